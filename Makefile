@@ -1,0 +1,32 @@
+# Two entry points for a fresh machine (Python 3.11, no GPU): `make demo` and `make test`.
+PYTHON ?= python3.11
+VENV ?= .venv
+BIN := $(VENV)/bin
+# An unpinned torch would download a multi-GB CUDA build: pin the CPU build first.
+TORCH := torch==2.13.0
+
+.PHONY: venv demo test lint clean
+
+$(BIN)/python:
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+
+$(VENV)/.installed: $(BIN)/python pyproject.toml
+	$(BIN)/python -m pip install --quiet $(TORCH)
+	$(BIN)/python -m pip install --quiet -e ".[train,test]"
+	touch $@
+
+venv: $(VENV)/.installed
+
+demo: venv
+	MUJOCO_GL=egl $(BIN)/python -m gym_trairl.demo
+
+lint: venv
+	$(BIN)/ruff check src tests benchmarks
+	$(BIN)/ruff format --check src tests benchmarks
+
+test: lint
+	MUJOCO_GL=egl $(BIN)/python -m pytest
+
+clean:
+	rm -rf $(VENV) build src/*.egg-info .pytest_cache

@@ -1,0 +1,119 @@
+"""The ``trairl`` command line: experts, demonstrations (and, later, training and transfer)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+
+def _expert_train(args) -> int:
+    from gym_trairl.experts import ship_expert
+    from gym_trairl.experts.train import train_expert
+
+    _, evaluation, state = train_expert(
+        args.env_id,
+        preset=args.preset,
+        seed=args.seed,
+        total_timesteps=args.timesteps,
+        run_dir=args.run_dir,
+        resume=args.resume,
+        checkpoint_every=args.checkpoint_every,
+        progress=not args.no_progress,
+    )
+    print(
+        f"{args.env_id}: {state.timesteps_done} steps, {state.wall_clock_s:.0f} s, "
+        f"true return {evaluation}"
+    )
+    if args.ship:
+        from gym_trairl.experts.train import default_run_dir
+
+        run_dir = args.run_dir or default_run_dir(args.env_id, args.preset, args.seed)
+        print("shipped:", ship_expert(run_dir))
+    return 0
+
+
+def _expert_eval(args) -> int:
+    from gym_trairl.evaluation import evaluate
+    from gym_trairl.experts import load_expert
+
+    policy = load_expert(args.expert or args.env_id)
+    print(f"{args.env_id}: true return {evaluate(args.env_id, policy, args.episodes, args.seed)}")
+    return 0
+
+
+def _expert_ship(args) -> int:
+    from gym_trairl.experts import ship_expert
+
+    print(ship_expert(args.run_dir))
+    return 0
+
+
+def _expert_collect(args) -> int:
+    from gym_trairl.experts.demonstrations import collect_demonstrations
+
+    dataset = collect_demonstrations(
+        args.env_id,
+        episodes=args.episodes,
+        seed=args.seed,
+        expert=args.expert,
+        dataset_id=args.dataset_id,
+        overwrite=args.overwrite,
+    )
+    print(
+        f"{dataset.spec.dataset_id}: {dataset.total_episodes} episodes, "
+        f"{dataset.total_steps} steps, stored at {dataset.spec.data_path}"
+    )
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="trairl", description=__doc__)
+    sub = parser.add_subparsers(dest="command", required=True)
+    expert = sub.add_parser("expert", help="train, evaluate and roll out expert policies")
+    esub = expert.add_subparsers(dest="expert_command", required=True)
+
+    train = esub.add_parser("train", help="train an expert with Stable-Baselines3")
+    train.add_argument("env_id")
+    train.add_argument("--preset", default="cpu", choices=["paper", "cpu", "cpu-sac"])
+    train.add_argument("--seed", type=int, default=0)
+    train.add_argument("--timesteps", type=int, default=None, help="override the preset's budget")
+    train.add_argument("--run-dir", default=None)
+    train.add_argument("--resume", action="store_true", help="continue the run's checkpoint")
+    train.add_argument("--checkpoint-every", type=int, default=25_000)
+    train.add_argument("--ship", action="store_true", help="copy the result into the package")
+    train.add_argument("--no-progress", action="store_true")
+    train.set_defaults(func=_expert_train)
+
+    ev = esub.add_parser("eval", help="mean ± std of an expert's true return")
+    ev.add_argument("env_id")
+    ev.add_argument("--expert", default=None, help="expert file (default: the shipped one)")
+    ev.add_argument("--episodes", type=int, default=25)
+    ev.add_argument("--seed", type=int, default=0)
+    ev.set_defaults(func=_expert_eval)
+
+    ship = esub.add_parser("ship", help="copy a finished run's expert into the package")
+    ship.add_argument("run_dir")
+    ship.set_defaults(func=_expert_ship)
+
+    collect = esub.add_parser("collect", help="roll out an expert into a Minari dataset")
+    collect.add_argument("env_id")
+    collect.add_argument("--episodes", type=int, default=50)
+    collect.add_argument("--seed", type=int, default=0)
+    collect.add_argument("--expert", default=None, help="expert file (default: the shipped one)")
+    collect.add_argument("--dataset-id", default=None)
+    collect.add_argument("--overwrite", action="store_true")
+    collect.set_defaults(func=_expert_collect)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except (ValueError, FileNotFoundError, FileExistsError) as exc:
+        print(f"trairl: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,82 @@
+"""The one rollout-and-evaluate routine, shared by experts, transfer and benchmarks."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import gymnasium as gym
+import numpy as np
+
+#: Episodes per evaluation (paper, Section 5: "25 evaluation episodes").
+EVAL_EPISODES = 25
+#: Evaluation episode ``i`` resets with seed ``EVAL_SEED_OFFSET + seed + i``: disjoint from
+#: the seeds used for training and demonstrations.
+EVAL_SEED_OFFSET = 1_000_000
+
+
+@dataclass(frozen=True)
+class Evaluation:
+    """Returns and lengths of a set of evaluation episodes, with the env's true reward."""
+
+    returns: np.ndarray
+    lengths: np.ndarray
+
+    @property
+    def mean(self) -> float:
+        return float(np.mean(self.returns))
+
+    @property
+    def std(self) -> float:
+        return float(np.std(self.returns))
+
+    def __str__(self) -> str:
+        return f"{self.mean:,.1f} ± {self.std:,.1f} over {len(self.returns)} episodes"
+
+    def to_dict(self) -> dict:
+        return {
+            "mean": self.mean,
+            "std": self.std,
+            "episodes": len(self.returns),
+            "returns": [float(r) for r in self.returns],
+            "mean_length": float(np.mean(self.lengths)),
+        }
+
+
+def evaluate(
+    env: gym.Env | str,
+    policy: Callable[[np.ndarray], np.ndarray] | None,
+    episodes: int = EVAL_EPISODES,
+    seed: int = 0,
+) -> Evaluation:
+    """Run ``episodes`` seeded episodes of ``policy`` and record the env's true return.
+
+    Args:
+        env: an environment or a registered ID. Its reward must be the true reward (do not
+            pass an ``AbstractRewardWrapper``-wrapped env; the wrapper keeps the true reward
+            in ``info["env_reward"]``, which is used when present).
+        policy: ``observation -> action``; ``None`` samples uniformly random actions.
+        episodes: number of episodes.
+        seed: base seed; episode ``i`` resets with ``EVAL_SEED_OFFSET + seed + i``.
+    """
+    own_env = isinstance(env, str)
+    if own_env:
+        env = gym.make(env)
+    env.action_space.seed(EVAL_SEED_OFFSET + seed)
+    returns, lengths = [], []
+    try:
+        for episode in range(episodes):
+            obs, _ = env.reset(seed=EVAL_SEED_OFFSET + seed + episode)
+            total, steps, done = 0.0, 0, False
+            while not done:
+                action = env.action_space.sample() if policy is None else policy(obs)
+                obs, reward, terminated, truncated, info = env.step(action)
+                total += float(info.get("env_reward", reward))
+                steps += 1
+                done = terminated or truncated
+            returns.append(total)
+            lengths.append(steps)
+    finally:
+        if own_env:
+            env.close()
+    return Evaluation(np.asarray(returns), np.asarray(lengths))

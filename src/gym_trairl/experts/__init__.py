@@ -1,0 +1,121 @@
+"""Expert policies: training, the shipped experts, and demonstrations.
+
+The package ships one expert per task in :data:`SHIPPED_EXPERT_IDS` (where trained), as
+numpy-evaluable safetensors files under ``gym_trairl/data/experts/`` with a
+``manifest.json`` recording how each was trained and how well it does.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+from importlib import resources
+from pathlib import Path
+
+from gym_trairl.experts.policy import ExpertPolicy
+from gym_trairl.safetensors_io import write_json_atomic
+
+__all__ = [
+    "SHIPPED_EXPERT_IDS",
+    "ExpertPolicy",
+    "expert_path",
+    "load_expert",
+    "load_manifest",
+    "ship_expert",
+]
+
+#: The tasks the paper needs experts for (sources and, for evaluation only, targets).
+SHIPPED_EXPERT_IDS: tuple[str, ...] = (
+    "TraIRLHalfCheetah-RearDisabled-v0",
+    "TraIRLHalfCheetah-FrontDisabled-v0",
+    "TraIRLHalfCheetah-NoDisability-v0",
+    "TraIRLAnt-Legs12Disabled-v0",
+    "TraIRLAnt-Legs03Disabled-v0",
+    "TraIRLAnt-Legs13Disabled-v0",
+    "TraIRLAnt-Legs02Disabled-v0",
+    "TraIRLAnt-NoDisability-v0",
+)
+
+#: The paper's expert returns (Tables 1a and 2), the reference of the 80% quality bar.
+PAPER_EXPERT_RETURNS: dict[str, float] = {
+    "TraIRLHalfCheetah-RearDisabled-v0": 5052.25,
+    "TraIRLHalfCheetah-FrontDisabled-v0": 5499.07,
+    "TraIRLHalfCheetah-NoDisability-v0": 6420.38,
+    "TraIRLAnt-Legs12Disabled-v0": 3312.12,
+    "TraIRLAnt-Legs03Disabled-v0": 3303.99,
+    "TraIRLAnt-Legs13Disabled-v0": 3369.05,
+    "TraIRLAnt-Legs02Disabled-v0": 3590.57,
+    "TraIRLAnt-NoDisability-v0": 4092.0,
+}
+#: A shipped expert must reach this share of the paper's expert return.
+QUALITY_BAR = 0.8
+
+
+def _data_dir() -> Path:
+    return Path(str(resources.files("gym_trairl"))) / "data" / "experts"
+
+
+def _manifest_path() -> Path:
+    return _data_dir() / "manifest.json"
+
+
+def load_manifest() -> dict[str, dict]:
+    """The shipped experts' manifest: env ID -> training record and evaluation."""
+    path = _manifest_path()
+    return json.loads(path.read_text()) if path.exists() else {}
+
+
+def expert_path(env_id: str) -> Path:
+    """Path of the shipped expert for ``env_id``; FileNotFoundError if none is shipped."""
+    path = _data_dir() / f"{env_id}.safetensors"
+    if not path.exists():
+        shipped = sorted(load_manifest())
+        raise FileNotFoundError(
+            f"no shipped expert for {env_id!r}; shipped experts: {shipped or 'none yet'}. "
+            f"Train one with `trairl expert train {env_id}`"
+        )
+    return path
+
+
+def load_expert(env_id_or_path: str | os.PathLike) -> ExpertPolicy:
+    """Load the shipped expert of an env ID, or an expert file by path."""
+    candidate = Path(env_id_or_path)
+    if candidate.suffix == ".safetensors" or candidate.exists():
+        return ExpertPolicy.load(candidate)
+    return ExpertPolicy.load(expert_path(str(env_id_or_path)))
+
+
+def ship_expert(run_dir: str | os.PathLike, data_dir: str | os.PathLike | None = None) -> dict:
+    """Copy a finished run's expert into the package and record it in the manifest."""
+    run_dir = Path(run_dir)
+    state = json.loads((run_dir / "state.json").read_text())
+    evaluation = json.loads((run_dir / "evaluation.json").read_text())
+    env_id = state["env_id"]
+    target_dir = Path(data_dir) if data_dir is not None else _data_dir()
+    target_dir.mkdir(parents=True, exist_ok=True)
+    tmp = target_dir / f".{env_id}.safetensors.tmp"
+    shutil.copyfile(run_dir / "expert.safetensors", tmp)
+    os.replace(tmp, target_dir / f"{env_id}.safetensors")
+    from gym_trairl.experts.presets import get_preset
+
+    preset = get_preset(state["preset"])
+    paper = PAPER_EXPERT_RETURNS.get(env_id)
+    entry = {
+        "algorithm": preset.algorithm,
+        "preset": state["preset"],
+        "env_steps": state["timesteps_done"],
+        "seed": state["seed"],
+        "wall_clock_s": round(state["wall_clock_s"], 1),
+        "return_mean": round(evaluation["mean"], 2),
+        "return_std": round(evaluation["std"], 2),
+        "eval_episodes": evaluation["episodes"],
+        "paper_return": paper,
+        "share_of_paper": None if paper is None else round(evaluation["mean"] / paper, 3),
+        "machine": "2-core CPU (project dev machine)",
+    }
+    manifest_path = target_dir / "manifest.json"
+    manifest = json.loads(manifest_path.read_text()) if manifest_path.exists() else {}
+    manifest[env_id] = entry
+    write_json_atomic(manifest_path, dict(sorted(manifest.items())))
+    return entry

@@ -1,0 +1,111 @@
+"""Expert training presets, each value defined once.
+
+* ``paper``: the paper's SAC (appendix table "Hyperparameter setting of SAC": learning rate
+  3e-4, gamma 0.99, batch 1024, net [400, 300], buffer 1e6, action noise N(0, 0.2), the rest
+  SB3's defaults). The paper trains "until convergence"; we name 1M steps. About 19 env
+  steps/s on a 2-core CPU, so about 15 hours per expert.
+* ``cpu``: PPO with rl-zoo's tuned HalfCheetah settings and VecNormalize (about 600 env
+  steps/s on 2 cores). A deviation from the paper, chosen for CPU budgets.
+* ``cpu-sac``: SB3's default SAC (256x256, batch 256) with rl-zoo's 10k warm-up steps,
+  about 70 env steps/s on 2 cores: slower than PPO but it reaches higher returns on the
+  disabled-leg HalfCheetah tasks, where PPO plateaus.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+
+@dataclass(frozen=True)
+class ExpertPreset:
+    """How to train one expert with Stable-Baselines3.
+
+    Attributes:
+        name: preset name.
+        algorithm: ``"PPO"`` or ``"SAC"``.
+        total_timesteps: env steps per domain (``"HalfCheetah"``, ``"Ant"``).
+        n_envs: parallel environments (``DummyVecEnv``).
+        normalize_observations: wrap in ``VecNormalize`` (observations only; rewards are
+            normalized for PPO's value targets but the exported policy needs only the
+            observation statistics).
+        hyperparameters: keyword arguments of the SB3 algorithm.
+        net_arch: hidden layer sizes of actor and critic.
+        activation: ``"tanh"`` or ``"relu"``.
+        action_noise_std: std of Gaussian action noise (SAC only; ``None`` for none).
+        log_std_init: initial log std of PPO's Gaussian policy (``None``: SB3's default).
+    """
+
+    name: str
+    algorithm: str
+    total_timesteps: dict[str, int]
+    n_envs: int = 1
+    normalize_observations: bool = False
+    hyperparameters: dict = field(default_factory=dict)
+    net_arch: tuple[int, ...] = (256, 256)
+    activation: str = "relu"
+    action_noise_std: float | None = None
+    log_std_init: float | None = None
+
+
+EXPERT_PRESETS: dict[str, ExpertPreset] = {
+    "paper": ExpertPreset(
+        name="paper",
+        algorithm="SAC",
+        total_timesteps={"HalfCheetah": 1_000_000, "Ant": 1_000_000},
+        hyperparameters={
+            "learning_rate": 3e-4,
+            "gamma": 0.99,
+            "batch_size": 1024,
+            "buffer_size": 1_000_000,
+        },
+        net_arch=(400, 300),
+        activation="relu",
+        action_noise_std=0.2,
+    ),
+    "cpu": ExpertPreset(
+        name="cpu",
+        algorithm="PPO",
+        total_timesteps={"HalfCheetah": 1_000_000, "Ant": 1_000_000},
+        n_envs=1,
+        normalize_observations=True,
+        # rl-zoo's tuned HalfCheetah PPO.
+        hyperparameters={
+            "n_steps": 512,
+            "batch_size": 64,
+            "gamma": 0.98,
+            "learning_rate": 2.0633e-05,
+            "ent_coef": 0.000401762,
+            "clip_range": 0.1,
+            "n_epochs": 20,
+            "gae_lambda": 0.92,
+            "max_grad_norm": 0.8,
+            "vf_coef": 0.58096,
+        },
+        net_arch=(256, 256),
+        activation="relu",
+        log_std_init=-2.0,
+    ),
+    "cpu-sac": ExpertPreset(
+        name="cpu-sac",
+        algorithm="SAC",
+        total_timesteps={"HalfCheetah": 600_000, "Ant": 600_000},
+        hyperparameters={"learning_starts": 10_000},
+        net_arch=(256, 256),
+        activation="relu",
+    ),
+}
+
+
+def domain_of(env_id: str) -> str:
+    """``"HalfCheetah"`` or ``"Ant"`` for a TraIRL env ID."""
+    for domain in ("HalfCheetah", "Ant"):
+        if env_id.startswith(f"TraIRL{domain}-"):
+            return domain
+    raise ValueError(f"expected a TraIRLHalfCheetah-* or TraIRLAnt-* env ID, got {env_id!r}")
+
+
+def get_preset(name: str) -> ExpertPreset:
+    """Look up a preset by name, with a clear error for unknown names."""
+    if name not in EXPERT_PRESETS:
+        raise ValueError(f"unknown expert preset {name!r}; expected one of {list(EXPERT_PRESETS)}")
+    return EXPERT_PRESETS[name]

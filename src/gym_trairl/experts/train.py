@@ -1,0 +1,251 @@
+"""Train an expert with Stable-Baselines3, checkpointing so that a run can be resumed.
+
+A run lives in one folder::
+
+    runs/experts/<ENV_ID>/<preset>-seed<k>/
+        checkpoint/model.zip, vecnormalize.pkl, replay_buffer.pkl   # resumable state (SB3's own)
+        state.json                                                  # steps done, wall-clock
+        logs/segment<n>/progress.csv + TensorBoard events           # one segment per sitting
+        expert.safetensors                                          # the exported policy
+        evaluation.json                                             # 25-episode true return
+
+The checkpoint files are SB3's (zip and pickle) and are only ever read back by the run that
+wrote them; what is shipped and loaded from others is the safetensors export.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+
+import gym_trairl  # noqa: F401  (registers the tasks)
+from gym_trairl.evaluation import Evaluation, evaluate
+from gym_trairl.experts.policy import ExpertPolicy, export_sb3_policy
+from gym_trairl.experts.presets import ExpertPreset, domain_of, get_preset
+from gym_trairl.safetensors_io import write_json_atomic
+
+DEFAULT_RUNS_DIR = Path("runs") / "experts"
+
+
+@dataclass
+class ExpertRunState:
+    """What a run has done so far; written atomically after every checkpoint."""
+
+    env_id: str
+    preset: str
+    seed: int
+    total_timesteps: int
+    timesteps_done: int = 0
+    wall_clock_s: float = 0.0
+    segments: int = 0
+    completed: bool = False
+
+
+def default_run_dir(env_id: str, preset: str, seed: int) -> Path:
+    return DEFAULT_RUNS_DIR / env_id / f"{preset}-seed{seed}"
+
+
+def _make_vec_env(env_id: str, preset: ExpertPreset, seed: int, monitor_dir: Path):
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    venv = make_vec_env(env_id, n_envs=preset.n_envs, seed=seed, monitor_dir=str(monitor_dir))
+    if preset.normalize_observations:
+        venv = VecNormalize(venv, norm_obs=True, norm_reward=preset.algorithm == "PPO")
+    return venv
+
+
+def _new_model(preset: ExpertPreset, venv, seed: int):
+    import torch.nn as nn
+    from stable_baselines3 import PPO, SAC
+    from stable_baselines3.common.noise import NormalActionNoise
+
+    act = {"tanh": nn.Tanh, "relu": nn.ReLU}[preset.activation]
+    policy_kwargs: dict = {"activation_fn": act}
+    if preset.algorithm == "PPO":
+        arch = list(preset.net_arch)
+        policy_kwargs.update(net_arch={"pi": arch, "vf": arch}, ortho_init=False)
+        if preset.log_std_init is not None:
+            policy_kwargs["log_std_init"] = preset.log_std_init
+        return PPO(
+            "MlpPolicy", venv, seed=seed, policy_kwargs=policy_kwargs, **preset.hyperparameters
+        )
+    if preset.algorithm == "SAC":
+        policy_kwargs["net_arch"] = list(preset.net_arch)
+        noise = None
+        if preset.action_noise_std is not None:
+            dim = venv.action_space.shape[0]
+            noise = NormalActionNoise(np.zeros(dim), preset.action_noise_std * np.ones(dim))
+        return SAC(
+            "MlpPolicy",
+            venv,
+            seed=seed,
+            action_noise=noise,
+            policy_kwargs=policy_kwargs,
+            **preset.hyperparameters,
+        )
+    raise ValueError(f"preset {preset.name!r}: unknown algorithm {preset.algorithm!r}")
+
+
+def _atomic(save, path: Path) -> None:
+    """Call ``save(tmp)`` then rename ``tmp`` over ``path``."""
+    tmp = path.with_name(path.name + ".tmp")
+    save(str(tmp))
+    os.replace(tmp, path)
+
+
+class _Checkpointer:
+    def __init__(self, run_dir: Path, state: ExpertRunState, started: float, wall_before: float):
+        self.run_dir, self.state = run_dir, state
+        self.started, self.wall_before = started, wall_before
+
+    def __call__(self, model) -> None:
+        ckpt = self.run_dir / "checkpoint"
+        ckpt.mkdir(parents=True, exist_ok=True)
+        _atomic(model.save, ckpt / "model.zip")
+        venv = model.get_env()
+        if hasattr(venv, "obs_rms"):
+            _atomic(venv.save, ckpt / "vecnormalize.pkl")
+        if hasattr(model, "replay_buffer"):
+            _atomic(model.save_replay_buffer, ckpt / "replay_buffer.pkl")
+        self.state.timesteps_done = int(model.num_timesteps)
+        self.state.wall_clock_s = self.wall_before + time.monotonic() - self.started
+        write_json_atomic(self.run_dir / "state.json", asdict(self.state))
+
+
+def _callback(checkpointer: _Checkpointer, every: int, total: int, done: int, progress: bool):
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class ProgressAndCheckpoint(BaseCallback):
+        def _on_training_start(self) -> None:
+            self.next_checkpoint = (done // every + 1) * every
+            self.bar = None
+            if progress:
+                from tqdm.auto import tqdm
+
+                self.bar = tqdm(
+                    total=total, initial=done, unit="step", desc="expert", smoothing=0.05
+                )
+
+        def _on_step(self) -> bool:
+            if self.bar is not None:
+                self.bar.update(self.model.num_timesteps - self.bar.n)
+            if self.model.num_timesteps >= self.next_checkpoint:
+                checkpointer(self.model)
+                self.next_checkpoint += every
+            return True
+
+        def _on_training_end(self) -> None:
+            if self.bar is not None:
+                self.bar.close()
+
+    return ProgressAndCheckpoint()
+
+
+def train_expert(
+    env_id: str,
+    preset: str = "cpu",
+    seed: int = 0,
+    total_timesteps: int | None = None,
+    run_dir: str | os.PathLike | None = None,
+    resume: bool = False,
+    checkpoint_every: int = 25_000,
+    progress: bool = True,
+    threads: int | None = 1,
+) -> tuple[ExpertPolicy, Evaluation, ExpertRunState]:
+    """Train (or resume) an expert for ``env_id``, export it and evaluate it.
+
+    Args:
+        env_id: a registered TraIRL HalfCheetah or Ant ID.
+        preset: ``"paper"``, ``"cpu"`` or ``"cpu-sac"`` (see :mod:`gym_trairl.experts.presets`).
+        seed: seed of the algorithm and environments.
+        total_timesteps: overrides the preset's step budget.
+        run_dir: where checkpoints, logs and the export go; default
+            ``runs/experts/<ENV_ID>/<preset>-seed<seed>``.
+        resume: continue from the run folder's checkpoint. Without it an existing run
+            folder is an error, so that no run is overwritten by accident.
+        checkpoint_every: env steps between checkpoints.
+        progress: show a progress bar.
+        threads: torch CPU threads (``None``: torch's default).
+
+    Returns:
+        ``(policy, evaluation, state)``; the policy is also written to
+        ``run_dir/expert.safetensors`` and the evaluation to ``run_dir/evaluation.json``.
+    """
+    import torch
+    from stable_baselines3 import PPO, SAC
+    from stable_baselines3.common.logger import configure
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    if threads is not None:
+        torch.set_num_threads(threads)
+    if env_id not in gym.registry:
+        raise ValueError(f"unknown env ID {env_id!r}; expected one of gym_trairl.ENV_IDS")
+    spec = get_preset(preset)
+    budget = total_timesteps or spec.total_timesteps[domain_of(env_id)]
+    run_dir = Path(run_dir) if run_dir is not None else default_run_dir(env_id, preset, seed)
+    state_path = run_dir / "state.json"
+    ckpt = run_dir / "checkpoint"
+
+    if state_path.exists() and not resume:
+        raise FileExistsError(
+            f"{run_dir} already holds a run; pass resume=True (--resume) to continue it, "
+            "or choose another run folder"
+        )
+    if resume and state_path.exists():
+        state = ExpertRunState(**json.loads(state_path.read_text()))
+        if (state.env_id, state.preset, state.seed) != (env_id, preset, seed):
+            raise ValueError(
+                f"{run_dir} holds a run of {state.env_id} / {state.preset} / seed {state.seed}, "
+                f"not {env_id} / {preset} / seed {seed}"
+            )
+        state.total_timesteps = budget
+    else:
+        state = ExpertRunState(env_id=env_id, preset=preset, seed=seed, total_timesteps=budget)
+    state.segments += 1
+    segment = run_dir / "logs" / f"segment{state.segments}"
+    venv = _make_vec_env(env_id, spec, seed + 1000 * state.segments, segment / "monitor")
+    algo = {"PPO": PPO, "SAC": SAC}[spec.algorithm]
+    if resume and (ckpt / "model.zip").exists():
+        if isinstance(venv, VecNormalize):
+            venv = VecNormalize.load(str(ckpt / "vecnormalize.pkl"), venv.venv)
+        model = algo.load(str(ckpt / "model.zip"), env=venv)
+        if (ckpt / "replay_buffer.pkl").exists():
+            model.load_replay_buffer(str(ckpt / "replay_buffer.pkl"))
+    else:
+        model = _new_model(spec, venv, seed)
+    model.set_logger(configure(str(segment), ["csv", "tensorboard"]))
+
+    done = int(model.num_timesteps)
+    started = time.monotonic()
+    checkpointer = _Checkpointer(run_dir, state, started, state.wall_clock_s)
+    if done < budget:
+        model.learn(
+            total_timesteps=budget - done,
+            reset_num_timesteps=False,
+            callback=_callback(checkpointer, checkpoint_every, budget, done, progress),
+        )
+    checkpointer(model)
+    policy = export_sb3_policy(
+        model,
+        venv if isinstance(venv, VecNormalize) else None,
+        metadata={
+            "env_id": env_id,
+            "preset": preset,
+            "seed": str(seed),
+            "env_steps": str(state.timesteps_done),
+        },
+    )
+    venv.close()
+    policy.save(run_dir / "expert.safetensors")
+    evaluation = evaluate(env_id, policy, seed=seed)
+    write_json_atomic(run_dir / "evaluation.json", evaluation.to_dict())
+    state.completed = state.timesteps_done >= budget
+    write_json_atomic(state_path, asdict(state))
+    return policy, evaluation, state

@@ -1,0 +1,85 @@
+"""A numpy forward pass for the package's small MLPs (rewards, encoders, expert policies).
+
+Applying a learned reward or an expert must not need torch: both are stored as plain weight
+matrices and evaluated here. ``torch.nn.Linear`` stores ``weight`` as ``(out, in)``; so do we.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+
+def _sigmoid(x: np.ndarray) -> np.ndarray:
+    return 0.5 * (np.tanh(0.5 * x) + 1.0)  # overflow-free logistic
+
+
+#: Activation name -> numpy function; the names are those stored in file metadata.
+ACTIVATIONS = {
+    "tanh": np.tanh,
+    "relu": lambda x: np.maximum(x, 0.0),
+    "sigmoid": _sigmoid,
+    "identity": lambda x: x,
+}
+
+
+class NumpyMLP:
+    """``x -> act_n(W_n ... act_1(W_1 x + b_1) ... + b_n)`` with numpy.
+
+    Args:
+        weights: per layer, an ``(out, in)`` matrix.
+        biases: per layer, an ``(out,)`` vector.
+        activations: per layer, a name from :data:`ACTIVATIONS`.
+        glu: optional ``(V, b_v, W, b_w)`` of a gated linear unit applied first,
+            ``sigmoid(x V^T + b_v) * (x W^T + b_w)`` (TraIRL's encoder input layer, Section 4.1).
+    """
+
+    def __init__(
+        self,
+        weights: Sequence[np.ndarray],
+        biases: Sequence[np.ndarray],
+        activations: Sequence[str],
+        glu: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None,
+    ):
+        if not (len(weights) == len(biases) == len(activations)):
+            raise ValueError(
+                f"expected as many weights, biases and activations, got {len(weights)}, "
+                f"{len(biases)} and {len(activations)}"
+            )
+        unknown = [a for a in activations if a not in ACTIVATIONS]
+        if unknown:
+            raise ValueError(f"unknown activations {unknown}; expected one of {list(ACTIVATIONS)}")
+        # Transposed once so the forward pass is x @ W.
+        self._layers = [
+            (np.ascontiguousarray(w.T, dtype=np.float64), b.astype(np.float64), ACTIVATIONS[a])
+            for w, b, a in zip(weights, biases, activations, strict=True)
+        ]
+        self._glu = None
+        if glu is not None:
+            v, bv, w, bw = glu
+            self._glu = (
+                np.ascontiguousarray(v.T, dtype=np.float64),
+                bv.astype(np.float64),
+                np.ascontiguousarray(w.T, dtype=np.float64),
+                bw.astype(np.float64),
+            )
+
+    @property
+    def in_features(self) -> int:
+        """Size of the input."""
+        return (self._glu[0] if self._glu is not None else self._layers[0][0]).shape[0]
+
+    @property
+    def out_features(self) -> int:
+        """Size of the output."""
+        return self._layers[-1][0].shape[1]
+
+    def __call__(self, x: np.ndarray) -> np.ndarray:
+        """Evaluate a batch ``(n, in_features)`` (or one ``(in_features,)`` input)."""
+        if self._glu is not None:
+            v, bv, w, bw = self._glu
+            x = _sigmoid(x @ v + bv) * (x @ w + bw)
+        for weight, bias, act in self._layers:
+            x = act(x @ weight + bias)
+        return x
