@@ -1,0 +1,51 @@
+"""What every benchmark records besides its numbers: the machine, and atomic result files."""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import subprocess
+from datetime import datetime, timezone
+from pathlib import Path
+
+from gym_trairl.safetensors_io import write_bytes_atomic, write_json_atomic
+
+RESULTS_DIR = Path(__file__).resolve().parent / "results"
+
+
+def machine() -> dict:
+    """A short description of where a benchmark ran."""
+    try:
+        commit = subprocess.run(
+            ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=False
+        ).stdout.strip()
+    except OSError:
+        commit = ""
+    return {
+        "platform": platform.platform(),
+        "processor": platform.processor() or platform.machine(),
+        "cpu_count": os.cpu_count(),
+        "python": platform.python_version(),
+        "git_commit": commit,
+        "date_utc": datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M"),
+    }
+
+
+def write_results(name: str, data: dict, markdown: str) -> tuple[Path, Path]:
+    """Write ``results/<name>.json`` and ``results/<name>.md`` atomically."""
+    RESULTS_DIR.mkdir(parents=True, exist_ok=True)
+    json_path, md_path = RESULTS_DIR / f"{name}.json", RESULTS_DIR / f"{name}.md"
+    write_json_atomic(json_path, data)
+    write_bytes_atomic(md_path, markdown.encode())
+    return json_path, md_path
+
+
+def machine_line(m: dict) -> str:
+    return (
+        f"Machine: {m['platform']}, {m['cpu_count']} CPUs, Python {m['python']}; "
+        f"commit {m['git_commit']}; {m['date_utc']} UTC."
+    )
+
+
+__all__ = ["RESULTS_DIR", "json", "machine", "machine_line", "write_results"]

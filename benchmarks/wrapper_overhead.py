@@ -1,0 +1,170 @@
+"""Per-step overhead of AbstractRewardWrapper on TraIRLHalfCheetah-NoDisability-v0.
+
+Raw and wrapped envs are timed in interleaved rounds in one process (so drift in the
+machine's load hits both alike), for a single env and for a 16-env gymnasium vector env,
+with paper-sized nets (encoder [32, 32, 32], latent 10, reward [16, 16]). The median over
+rounds is reported. Targets: at most +10% per single-env step, +2% per 16-env vector step.
+
+    python benchmarks/wrapper_overhead.py [--rounds 15] [--steps 2000]
+
+Writes benchmarks/results/wrapper_overhead.json and .md.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from common import machine, machine_line, write_results  # noqa: E402
+
+import gym_trairl  # noqa: E402, F401
+from gym_trairl.wrappers import AbstractRewardWrapper, VectorAbstractRewardWrapper  # noqa: E402
+
+ENV_ID = "TraIRLHalfCheetah-NoDisability-v0"
+TARGETS = {"single": 0.10, "vector16": 0.02}
+
+
+def paper_sized_reward():
+    import torch
+
+    from gym_trairl.networks import Encoder, RewardNet, to_reward_model
+
+    torch.manual_seed(0)
+    return to_reward_model(Encoder(17, 10), RewardNet(10), np.zeros(17), np.ones(17), [ENV_ID])
+
+
+def _time_steps(env, actions: np.ndarray) -> float:
+    """Seconds per step over ``actions`` (the env is never done within them)."""
+    step = env.step
+    start = time.perf_counter()
+    for a in actions:
+        step(a)
+    return (time.perf_counter() - start) / len(actions)
+
+
+def measure(make_raw, make_wrapped, action_shape, rounds: int, steps: int) -> dict:
+    raw, wrapped = make_raw(), make_wrapped()
+    rng = np.random.default_rng(0)
+    raw_times, wrapped_times = [], []
+    for r in range(rounds + 1):
+        actions = rng.uniform(-1, 1, size=(steps, *action_shape)).astype(np.float32)
+        raw.reset(seed=r)
+        wrapped.reset(seed=r)
+        t_raw = _time_steps(raw, actions)
+        t_wrapped = _time_steps(wrapped, actions)
+        if r > 0:  # round 0 warms caches up
+            raw_times.append(t_raw)
+            wrapped_times.append(t_wrapped)
+    raw_us, wrapped_us = np.median(raw_times) * 1e6, np.median(wrapped_times) * 1e6
+    ratios = np.asarray(wrapped_times) / np.asarray(raw_times)
+    return {
+        "raw_us_per_step": float(raw_us),
+        "wrapped_us_per_step": float(wrapped_us),
+        "overhead_us_per_step": float(wrapped_us - raw_us),
+        "overhead_fraction": float(np.median(ratios) - 1.0),
+        "rounds": rounds,
+        "steps_per_round": steps,
+    }
+
+
+def torch_forward_us(model_parts, repeats: int = 3000) -> float:
+    """For reference: one torch forward of the same nets on one observation."""
+    import torch
+
+    encoder, reward = model_parts
+    x = torch.zeros(1, 17)
+    with torch.no_grad():
+        for _ in range(100):
+            reward(encoder(x)[0])
+        start = time.perf_counter()
+        for _ in range(repeats):
+            reward(encoder(x)[0])
+    return (time.perf_counter() - start) / repeats * 1e6
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--rounds", type=int, default=15)
+    parser.add_argument("--steps", type=int, default=2000, help="single-env steps per round")
+    args = parser.parse_args()
+
+    import torch
+
+    torch.set_num_threads(1)
+    reward = paper_sized_reward()
+    obs = np.zeros(17)
+    start = time.perf_counter()
+    for _ in range(20_000):
+        reward(obs)
+    numpy_us = (time.perf_counter() - start) / 20_000 * 1e6
+    from gym_trairl.networks import Encoder, RewardNet
+
+    torch.manual_seed(0)
+    torch_us = torch_forward_us((Encoder(17, 10), RewardNet(10)))
+
+    results = {
+        "env_id": ENV_ID,
+        "nets": "encoder GLU + [32, 32, 32] -> 10, reward [16, 16] -> 1 (tanh)",
+        "numpy_forward_us_single": numpy_us,
+        "torch_forward_us_single": torch_us,
+        "single": measure(
+            lambda: gym.make(ENV_ID),
+            lambda: AbstractRewardWrapper(gym.make(ENV_ID), reward),
+            (6,),
+            args.rounds,
+            args.steps,
+        ),
+        "vector16": measure(
+            lambda: gym.make_vec(ENV_ID, num_envs=16, vectorization_mode="sync"),
+            lambda: VectorAbstractRewardWrapper(
+                gym.make_vec(ENV_ID, num_envs=16, vectorization_mode="sync"), reward
+            ),
+            (16, 6),
+            args.rounds,
+            max(args.steps // 16, 50),
+        ),
+        "targets": TARGETS,
+        "machine": machine(),
+    }
+    for key, target in TARGETS.items():
+        results[key]["target_fraction"] = target
+        results[key]["meets_target"] = results[key]["overhead_fraction"] <= target
+
+    rows = []
+    for key, label in (("single", "single env"), ("vector16", "16-env vector env (sync)")):
+        r = results[key]
+        rows.append(
+            f"| {label} | {r['raw_us_per_step']:.1f} | {r['wrapped_us_per_step']:.1f} | "
+            f"{100 * r['overhead_fraction']:+.1f}% | ≤ {100 * r['target_fraction']:.0f}% | "
+            f"{'yes' if r['meets_target'] else '**no**'} |"
+        )
+    md = "\n".join(
+        [
+            "# AbstractRewardWrapper overhead",
+            "",
+            f"`python benchmarks/wrapper_overhead.py --rounds {args.rounds} --steps {args.steps}`"
+            f" on `{ENV_ID}`, paper-sized nets, median of interleaved rounds.",
+            "",
+            "| env | raw µs/step | wrapped µs/step | overhead | target | met |",
+            "|-----|------------:|----------------:|---------:|-------:|:---:|",
+            *rows,
+            "",
+            f"For reference, one forward on one observation: numpy (this package) "
+            f"{numpy_us:.1f} µs, torch {torch_us:.1f} µs.",
+            "",
+            machine_line(results["machine"]),
+            "",
+        ]
+    )
+    write_results("wrapper_overhead", results, md)
+    print(md)
+
+
+if __name__ == "__main__":
+    main()

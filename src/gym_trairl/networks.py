@@ -1,0 +1,181 @@
+"""TraIRL's networks in torch (paper, Section 4; appendix table "Hyperparameter setting of TraIRL").
+
+* :class:`Encoder` p_phi(z|s): a gated linear unit ``sigmoid(s V + b_v) * (s W + b_w)``
+  (Section 4.1), a Tanh MLP, then the mean and log-std of a diagonal Gaussian z.
+* :class:`Decoder` q_psi_i(s|z): one per source task, a Tanh MLP to the state's mean.
+* :class:`Critic` D_omega(z): the WGAN critic, a Tanh MLP to a scalar.
+* :class:`RewardNet` R_theta(z): a Tanh MLP to a scalar with a Tanh output (or a clip).
+
+:func:`mlp` is the one MLP builder. :func:`to_reward_model` turns a trained encoder and
+reward into a :class:`gym_trairl.rewards.RewardModel` (a reward file).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+import torch
+from torch import nn
+
+import gym_trairl
+from gym_trairl.rewards import RewardModel
+
+
+def mlp(sizes: Sequence[int], activate_last: bool = False) -> nn.Sequential:
+    """Linear layers of the given sizes with Tanh between them (and after the last if asked)."""
+    layers: list[nn.Module] = []
+    for i, (n_in, n_out) in enumerate(zip(sizes[:-1], sizes[1:], strict=True)):
+        layers.append(nn.Linear(n_in, n_out))
+        if i < len(sizes) - 2 or activate_last:
+            layers.append(nn.Tanh())
+    return nn.Sequential(*layers)
+
+
+def _linears(seq: nn.Sequential) -> list[nn.Linear]:
+    return [m for m in seq if isinstance(m, nn.Linear)]
+
+
+class GLU(nn.Module):
+    """``sigmoid(x V + b_v) * (x W + b_w)``: the encoder's gated input layer (Section 4.1)."""
+
+    def __init__(self, n_in: int, n_out: int):
+        super().__init__()
+        self.gate = nn.Linear(n_in, n_out)
+        self.linear = nn.Linear(n_in, n_out)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return torch.sigmoid(self.gate(x)) * self.linear(x)
+
+
+class Encoder(nn.Module):
+    """p_phi(z|s) = N(mu_phi(s), diag(sigma_phi(s)^2)), shared by all source tasks."""
+
+    def __init__(
+        self,
+        observation_size: int,
+        latent_size: int,
+        hidden_sizes: Sequence[int] = (32, 32, 32),
+        glu_size: int | None = None,
+    ):
+        super().__init__()
+        self.observation_size, self.latent_size = observation_size, latent_size
+        self.hidden_sizes = tuple(hidden_sizes)
+        self.glu_size = glu_size or observation_size
+        self.glu = GLU(observation_size, self.glu_size)
+        self.body = mlp([self.glu_size, *self.hidden_sizes], activate_last=True)
+        self.mean = nn.Linear(self.hidden_sizes[-1], latent_size)
+        self.log_std = nn.Linear(self.hidden_sizes[-1], latent_size)
+
+    def forward(self, s: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        h = self.body(self.glu(s))
+        return self.mean(h), self.log_std(h).clamp(-10.0, 2.0)
+
+
+class Decoder(nn.Module):
+    """q_psi_i(s|z): a unit-variance Gaussian whose mean is a Tanh MLP of z."""
+
+    def __init__(self, latent_size: int, observation_size: int, hidden_sizes=(64, 64, 64)):
+        super().__init__()
+        self.net = mlp([latent_size, *hidden_sizes, observation_size])
+
+    def forward(self, z: torch.Tensor) -> torch.Tensor:
+        return self.net(z)
+
+
+class Critic(nn.Module):
+    """D_omega(z): the Wasserstein critic on abstract states."""
+
+    def __init__(self, latent_size: int, hidden_sizes=(32, 32), spectral_norm: bool = False):
+        super().__init__()
+        self.net = mlp([latent_size, *hidden_sizes, 1])
+        if spectral_norm:
+            for i, m in enumerate(self.net):
+                if isinstance(m, nn.Linear):
+                    self.net[i] = nn.utils.parametrizations.spectral_norm(m)
+
+    def forward(self, z: torch.Tensor) -> torch.Tensor:
+        return self.net(z).squeeze(-1)
+
+
+class RewardNet(nn.Module):
+    """R_theta(z): a Tanh MLP with a Tanh output (paper) or a clipped linear output.
+
+    Args:
+        output: ``"tanh"`` (the paper), ``"clip"`` (clamp to ``[-clip, clip]``) or
+            ``"identity"``.
+    """
+
+    def __init__(
+        self, latent_size: int, hidden_sizes=(16, 16), output: str = "tanh", clip: float = 10.0
+    ):
+        super().__init__()
+        if output not in ("tanh", "clip", "identity"):
+            raise ValueError(f"output must be 'tanh', 'clip' or 'identity', got {output!r}")
+        self.hidden_sizes, self.output, self.clip = tuple(hidden_sizes), output, float(clip)
+        self.net = mlp([latent_size, *hidden_sizes, 1])
+
+    def forward(self, z: torch.Tensor) -> torch.Tensor:
+        r = self.net(z).squeeze(-1)
+        if self.output == "tanh":
+            return torch.tanh(r)
+        if self.output == "clip":
+            return r.clamp(-self.clip, self.clip)
+        return r
+
+
+def _np(t: torch.Tensor) -> np.ndarray:
+    return t.detach().cpu().numpy().astype(np.float32)
+
+
+def to_reward_model(
+    encoder: Encoder,
+    reward: RewardNet,
+    obs_mean: np.ndarray | None = None,
+    obs_std: np.ndarray | None = None,
+    source_env_ids: Sequence[str] = (),
+    training: dict | None = None,
+) -> RewardModel:
+    """Package a trained encoder and reward (and the normalization before the encoder)."""
+    tensors: dict[str, np.ndarray] = {}
+    if obs_mean is not None:
+        tensors["obs_norm.mean"] = np.asarray(obs_mean, dtype=np.float32)
+        tensors["obs_norm.std"] = np.asarray(obs_std, dtype=np.float32)
+    for part in ("gate", "linear"):
+        layer = getattr(encoder.glu, part)
+        tensors[f"encoder.glu.{part}.weight"] = _np(layer.weight)
+        tensors[f"encoder.glu.{part}.bias"] = _np(layer.bias)
+    for prefix, layers in (
+        ("encoder.hidden", _linears(encoder.body)),
+        ("reward.hidden", _linears(reward.net)[:-1]),
+    ):
+        for i, layer in enumerate(layers):
+            tensors[f"{prefix}.{i}.weight"] = _np(layer.weight)
+            tensors[f"{prefix}.{i}.bias"] = _np(layer.bias)
+    tensors["encoder.mean.weight"] = _np(encoder.mean.weight)
+    tensors["encoder.mean.bias"] = _np(encoder.mean.bias)
+    out = _linears(reward.net)[-1]
+    tensors["reward.out.weight"], tensors["reward.out.bias"] = _np(out.weight), _np(out.bias)
+    config = {
+        "observation_size": encoder.observation_size,
+        "latent_size": encoder.latent_size,
+        "scored_observation": "next",
+        "observation_normalization": None
+        if obs_mean is None
+        else {"type": "standardize", "formula": "(s - mean) / std"},
+        "encoder": {
+            "glu_size": encoder.glu_size,
+            "hidden_sizes": list(encoder.hidden_sizes),
+            "activation": "tanh",
+        },
+        "reward": {
+            "hidden_sizes": list(reward.hidden_sizes),
+            "activation": "tanh",
+            "output": reward.output,
+            "clip": reward.clip if reward.output == "clip" else None,
+        },
+        "source_env_ids": list(source_env_ids),
+        "training": training or {},
+        "package_version": gym_trairl.__version__,
+    }
+    return RewardModel(tensors, config)

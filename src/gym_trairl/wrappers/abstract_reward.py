@@ -1,0 +1,128 @@
+"""Apply a learned TraIRL reward to a Gymnasium environment (single or vector)."""
+
+from __future__ import annotations
+
+import os
+
+import gymnasium as gym
+import numpy as np
+from gymnasium.vector import AutoresetMode, VectorEnv, VectorWrapper
+
+from gym_trairl.rewards import RewardModel, as_reward_model
+
+
+def _check_scale(scale: float) -> float:
+    scale = float(scale)
+    if not np.isfinite(scale):
+        raise ValueError(f"scale should be a finite number, found {scale}")
+    return scale
+
+
+class AbstractRewardWrapper(gym.Wrapper):
+    """Replace an env's reward by a learned TraIRL reward ``R_theta(mu_phi(s'))``.
+
+    ``step`` scores the observation it returns (the state reached). The env's own reward
+    goes to ``info["env_reward"]``; nothing else changes. The reward is evaluated with numpy
+    alone (no torch).
+
+    Args:
+        env: the environment; its observation space must match the reward file.
+        reward: a :class:`~gym_trairl.rewards.RewardModel` or the path of a reward file.
+        scale: multiplies the learned reward.
+        add_env_reward: return ``scale * learned + env_reward`` instead of replacing it.
+
+    Raises:
+        FileNotFoundError, ValueError: at construction, for a missing or malformed reward
+            file or an observation space that does not match it; at step time, for a
+            non-finite observation.
+
+    Example::
+
+        env = gym.make("TraIRLHalfCheetah-NoDisability-v0")
+        env = AbstractRewardWrapper(env, "reward.safetensors")
+    """
+
+    def __init__(
+        self,
+        env: gym.Env,
+        reward: RewardModel | str | os.PathLike,
+        scale: float = 1.0,
+        add_env_reward: bool = False,
+    ):
+        model = as_reward_model(reward)
+        model.check_observation_space(env.observation_space)
+        super().__init__(env)
+        self.reward_model = model
+        self.scale = _check_scale(scale)
+        self.add_env_reward = bool(add_env_reward)
+        self._score = model._score_one
+
+    def step(self, action):
+        obs, env_reward, terminated, truncated, info = self.env.step(action)
+        info["env_reward"] = env_reward
+        reward = self.scale * self._score(obs)
+        if self.add_env_reward:
+            reward += env_reward
+        return obs, reward, terminated, truncated, info
+
+
+class VectorAbstractRewardWrapper(VectorWrapper):
+    """The batched :class:`AbstractRewardWrapper` for ``gymnasium.vector`` environments.
+
+    One forward pass per step scores all sub-environments. Every autoreset mode is handled:
+
+    * ``NEXT_STEP`` (the default): the step after an episode ends only resets that
+      sub-environment; it is not a transition, so its reward stays 0 and it is not scored.
+    * ``SAME_STEP``: a finished episode's last observation is ``info["final_obs"]``; that is
+      what is scored, not the reset observation returned in its place.
+    * ``DISABLED``: every step is a real transition.
+
+    ``info["env_reward"]`` holds the env's own rewards (with the usual ``"_env_reward"`` mask).
+    Arguments are those of :class:`AbstractRewardWrapper`.
+    """
+
+    def __init__(
+        self,
+        env: VectorEnv,
+        reward: RewardModel | str | os.PathLike,
+        scale: float = 1.0,
+        add_env_reward: bool = False,
+    ):
+        model = as_reward_model(reward)
+        model.check_observation_space(env.single_observation_space, "vector env's single")
+        super().__init__(env)
+        self.reward_model = model
+        self.scale = _check_scale(scale)
+        self.add_env_reward = bool(add_env_reward)
+        self.autoreset_mode = AutoresetMode(
+            env.metadata.get("autoreset_mode", AutoresetMode.NEXT_STEP)
+        )
+        self._resetting = np.zeros(env.num_envs, dtype=bool)
+
+    def reset(self, *, seed=None, options=None):
+        mask = None if options is None else options.get("reset_mask")
+        obs, info = self.env.reset(seed=seed, options=options)
+        if mask is None:
+            self._resetting[:] = False
+        else:
+            self._resetting[np.asarray(mask, dtype=bool)] = False
+        return obs, info
+
+    def step(self, actions):
+        obs, env_rewards, terminations, truncations, info = self.env.step(actions)
+        scored = np.asarray(obs, dtype=np.float64)
+        if self.autoreset_mode == AutoresetMode.SAME_STEP and "_final_obs" in info:
+            finished = np.asarray(info["_final_obs"], dtype=bool)
+            if finished.any():
+                scored = scored.copy()
+                scored[finished] = np.stack(list(info["final_obs"][finished]))
+        rewards = self.scale * self.reward_model(scored)
+        if self.add_env_reward:
+            rewards = rewards + env_rewards
+        if self.autoreset_mode == AutoresetMode.NEXT_STEP:
+            # These sub-envs were only reset by this call: no transition, no reward.
+            rewards[self._resetting] = 0.0
+            self._resetting = np.logical_or(terminations, truncations)
+        info["env_reward"] = env_rewards
+        info["_env_reward"] = np.ones(self.num_envs, dtype=bool)
+        return obs, rewards, terminations, truncations, info

@@ -1,0 +1,36 @@
+"""Shared fixtures: small, deterministic reward files built from torch modules."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+
+def make_reward_model(obs_size: int = 17, latent: int = 10, output: str = "tanh", seed: int = 0):
+    """A paper-sized reward (encoder [32, 32, 32], reward [16, 16]) with random weights."""
+    import torch
+
+    from gym_trairl.networks import Encoder, RewardNet, to_reward_model
+
+    torch.manual_seed(seed)
+    encoder = Encoder(obs_size, latent)
+    reward = RewardNet(latent, output=output, clip=0.05)
+    rng = np.random.default_rng(seed)
+    mean, std = rng.normal(size=obs_size), rng.uniform(0.5, 2.0, size=obs_size)
+    model = to_reward_model(
+        encoder,
+        reward,
+        mean,
+        std,
+        source_env_ids=["TraIRLHalfCheetah-RearDisabled-v0", "TraIRLHalfCheetah-FrontDisabled-v0"],
+        training={"preset": "test"},
+    )
+    return model, encoder, reward
+
+
+@pytest.fixture(scope="session")
+def cheetah_reward_file(tmp_path_factory):
+    model, _, _ = make_reward_model()
+    path = tmp_path_factory.mktemp("reward") / "cheetah.safetensors"
+    model.save(path)
+    return path

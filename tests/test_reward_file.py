@@ -1,0 +1,206 @@
+"""The reward file: numpy forward equals torch, round trips, metadata, and strict loading."""
+
+from __future__ import annotations
+
+import json
+import os
+
+import numpy as np
+import pytest
+import torch
+from safetensors.numpy import load_file, save_file
+
+import gym_trairl
+from gym_trairl.rewards import REWARD_FORMAT_VERSION, RewardModel
+from tests.conftest import make_reward_model
+
+
+@pytest.mark.parametrize("output", ["tanh", "clip", "identity"])
+def test_numpy_forward_equals_the_torch_modules(output):
+    model, encoder, reward = make_reward_model(output=output)
+    obs = np.random.default_rng(1).normal(scale=3.0, size=(256, 17))
+    with torch.no_grad():
+        mean, std = model.tensors["obs_norm.mean"], model.tensors["obs_norm.std"]
+        z, _ = encoder(torch.as_tensor((obs - mean) / std, dtype=torch.float32))
+        expected = reward(z).numpy()
+    np.testing.assert_allclose(model(obs), expected, atol=1e-5)
+    np.testing.assert_allclose([model(o) for o in obs[:20]], expected[:20], atol=1e-5)
+    np.testing.assert_allclose(model.abstract_state(obs), z.numpy(), atol=1e-5)
+
+
+def test_single_observation_returns_a_float_and_batch_an_array(cheetah_reward_file):
+    model = RewardModel.load(cheetah_reward_file)
+    obs = np.zeros((3, 17))
+    assert isinstance(model(obs[0]), float)
+    assert model(obs).shape == (3,)
+    assert model(obs.astype(np.float32)).dtype == np.float64
+
+
+def test_saved_file_loads_back_identically(tmp_path):
+    model, _, _ = make_reward_model()
+    path = model.save(tmp_path / "r.safetensors")
+    loaded = RewardModel.load(path)
+    obs = np.random.default_rng(0).normal(size=(10, 17))
+    np.testing.assert_allclose(loaded(obs), model(obs), atol=1e-6)
+    assert loaded.config == model.config
+
+
+def test_metadata_describes_the_reward(cheetah_reward_file):
+    from safetensors import safe_open
+
+    with safe_open(str(cheetah_reward_file), "np") as f:
+        meta = f.metadata()
+        names = set(f.keys())
+    assert meta["format"] == "gym_trairl.reward"
+    assert meta["format_version"] == str(REWARD_FORMAT_VERSION)
+    config = json.loads(meta["config"])
+    assert config["observation_size"] == 17 and config["latent_size"] == 10
+    assert config["scored_observation"] == "next"
+    assert config["encoder"] == {"glu_size": 17, "hidden_sizes": [32, 32, 32], "activation": "tanh"}
+    assert config["reward"]["hidden_sizes"] == [16, 16]
+    assert config["reward"]["output"] == "tanh"
+    assert config["observation_normalization"]["formula"] == "(s - mean) / std"
+    assert config["source_env_ids"][0] == "TraIRLHalfCheetah-RearDisabled-v0"
+    assert config["training"] == {"preset": "test"}
+    assert config["package_version"] == gym_trairl.__version__
+    assert all(n.split(".")[0] in ("encoder", "reward", "obs_norm") for n in names)
+
+
+def test_save_is_atomic_when_interrupted(tmp_path, monkeypatch):
+    model, _, _ = make_reward_model()
+    path = model.save(tmp_path / "r.safetensors")
+    before = path.read_bytes()
+    other, _, _ = make_reward_model(seed=5)
+
+    def interrupted(src, dst):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(os, "replace", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        other.save(path)
+    assert path.read_bytes() == before
+    assert os.listdir(tmp_path) == ["r.safetensors"]
+
+
+# -- strictness: each malformed file raises one clear error ------------------------------------
+
+
+def _rewrite(src, dst, tensors=None, metadata=None):
+    from safetensors import safe_open
+
+    with safe_open(str(src), "np") as f:
+        meta = dict(f.metadata())
+    data = load_file(str(src))
+    if tensors is not None:
+        data = tensors(data)
+    if metadata is not None:
+        meta = metadata(meta)
+    save_file(data, str(dst), metadata=meta)
+    return dst
+
+
+def test_missing_file_is_a_file_not_found_error(tmp_path):
+    with pytest.raises(FileNotFoundError, match="no such file"):
+        RewardModel.load(tmp_path / "nope.safetensors")
+
+
+def test_a_file_that_is_not_safetensors_is_rejected(tmp_path):
+    path = tmp_path / "r.safetensors"
+    path.write_bytes(b"this is a pickle, honestly" * 10)
+    with pytest.raises(ValueError, match="is not a gym_trairl reward file"):
+        RewardModel.load(path)
+
+
+def test_a_truncated_file_is_rejected(tmp_path, cheetah_reward_file):
+    path = tmp_path / "r.safetensors"
+    path.write_bytes(cheetah_reward_file.read_bytes()[:-100])
+    with pytest.raises(ValueError, match="truncated"):
+        RewardModel.load(path)
+
+
+def test_missing_tensors_are_named(tmp_path, cheetah_reward_file):
+    def drop(t):
+        del t["reward.out.bias"]
+        return t
+
+    path = _rewrite(cheetah_reward_file, tmp_path / "r.safetensors", tensors=drop)
+    with pytest.raises(ValueError, match=r"missing \['reward.out.bias'\]"):
+        RewardModel.load(path)
+
+
+def test_extra_tensors_are_named(tmp_path, cheetah_reward_file):
+    def add(t):
+        t["encoder.backdoor"] = np.zeros(3, dtype=np.float32)
+        return t
+
+    path = _rewrite(cheetah_reward_file, tmp_path / "r.safetensors", tensors=add)
+    with pytest.raises(ValueError, match=r"extra \['encoder.backdoor'\]"):
+        RewardModel.load(path)
+
+
+def test_wrong_shapes_are_rejected(tmp_path, cheetah_reward_file):
+    def reshape(t):
+        t["encoder.hidden.1.weight"] = np.zeros((32, 31), dtype=np.float32)
+        return t
+
+    path = _rewrite(cheetah_reward_file, tmp_path / "r.safetensors", tensors=reshape)
+    with pytest.raises(ValueError, match=r"should have shape \(32, 32\), found \(32, 31\)"):
+        RewardModel.load(path)
+
+
+def test_wrong_dtypes_are_rejected(tmp_path, cheetah_reward_file):
+    def as_int(t):
+        t["reward.out.bias"] = np.zeros(1, dtype=np.int32)
+        return t
+
+    path = _rewrite(cheetah_reward_file, tmp_path / "r.safetensors", tensors=as_int)
+    with pytest.raises(ValueError, match="should be float32 or float64, found int32"):
+        RewardModel.load(path)
+
+
+def test_non_finite_weights_are_rejected(tmp_path, cheetah_reward_file):
+    def poison(t):
+        t["encoder.mean.weight"][0, 0] = np.nan
+        return t
+
+    path = _rewrite(cheetah_reward_file, tmp_path / "r.safetensors", tensors=poison)
+    with pytest.raises(ValueError, match="'encoder.mean.weight' holds non-finite"):
+        RewardModel.load(path)
+
+
+def test_a_newer_format_version_is_rejected(tmp_path, cheetah_reward_file):
+    def newer(m):
+        m["format_version"] = str(REWARD_FORMAT_VERSION + 1)
+        return m
+
+    path = _rewrite(cheetah_reward_file, tmp_path / "r.safetensors", metadata=newer)
+    with pytest.raises(ValueError, match="newer than this package reads"):
+        RewardModel.load(path)
+
+
+def test_a_safetensors_file_of_another_kind_is_rejected(tmp_path):
+    path = tmp_path / "model.safetensors"
+    save_file({"w": np.zeros(3, dtype=np.float32)}, str(path))
+    with pytest.raises(ValueError, match="metadata 'format' should be 'gym_trairl.reward'"):
+        RewardModel.load(path)
+
+
+def test_observations_of_the_wrong_size_are_rejected(cheetah_reward_file):
+    model = RewardModel.load(cheetah_reward_file)
+    with pytest.raises(ValueError, match=r"expected observations of shape \(17,\)"):
+        model(np.zeros(27))
+
+
+def test_non_finite_observations_are_rejected(cheetah_reward_file):
+    model = RewardModel.load(cheetah_reward_file)
+    obs = np.zeros((4, 17))
+    obs[2, 5] = np.inf
+    with pytest.raises(
+        ValueError, match=r"non-finite values \(first at \[batch, feature\] = \[2, 5\]"
+    ):
+        model(obs)
+    with pytest.raises(ValueError, match="non-finite"):
+        model(obs[2])
+    obs[2, 5] = np.nan
+    with pytest.raises(ValueError, match="non-finite"):
+        model(obs[2])
