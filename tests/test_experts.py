@@ -1,0 +1,157 @@
+"""Expert training, the safetensors expert format, shipping, and Minari demonstrations."""
+
+from __future__ import annotations
+
+import json
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import gym_trairl  # noqa: F401
+from gym_trairl.cli import main as cli
+from gym_trairl.experts import ExpertPolicy, load_expert, ship_expert
+from gym_trairl.experts.demonstrations import (
+    collect_demonstrations,
+    demonstration_states,
+    load_demonstrations,
+)
+from gym_trairl.experts.train import train_expert
+
+CHEETAH = "TraIRLHalfCheetah-NoDisability-v0"
+
+
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory):
+    """A 1,024-step PPO expert (the cpu preset's settings, a tiny budget)."""
+    run_dir = tmp_path_factory.mktemp("expert") / "run"
+    policy, evaluation, state = train_expert(
+        CHEETAH, "cpu", total_timesteps=1024, run_dir=run_dir, checkpoint_every=512, progress=False
+    )
+    return run_dir, policy, evaluation, state
+
+
+def test_training_writes_a_resumable_run(tiny_run):
+    run_dir, _, evaluation, state = tiny_run
+    assert state.timesteps_done == 1024 and state.completed
+    for name in ("state.json", "expert.safetensors", "evaluation.json", "checkpoint/model.zip"):
+        assert (run_dir / name).exists(), name
+    assert len(evaluation.returns) == 25
+    assert (run_dir / "logs" / "segment1" / "progress.csv").exists()
+
+
+def test_an_existing_run_is_not_overwritten_without_resume(tiny_run):
+    run_dir = tiny_run[0]
+    with pytest.raises(FileExistsError, match="--resume"):
+        train_expert(CHEETAH, "cpu", total_timesteps=1024, run_dir=run_dir, progress=False)
+
+
+def test_resume_continues_from_the_checkpoint(tiny_run, tmp_path):
+    import shutil
+
+    run_dir = tmp_path / "run"
+    shutil.copytree(tiny_run[0], run_dir)
+    _, _, state = train_expert(
+        CHEETAH, "cpu", total_timesteps=2048, run_dir=run_dir, resume=True, progress=False
+    )
+    assert state.timesteps_done == 2048 and state.segments == 2
+    assert (run_dir / "logs" / "segment2" / "progress.csv").exists()
+
+
+def test_exported_policy_acts_like_the_sb3_model(tiny_run):
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+    run_dir, policy, _, _ = tiny_run
+    model = PPO.load(run_dir / "checkpoint" / "model.zip", device="cpu")
+    norm = VecNormalize.load(
+        str(run_dir / "checkpoint" / "vecnormalize.pkl"), DummyVecEnv([lambda: gym.make(CHEETAH)])
+    )
+    obs = np.random.default_rng(0).normal(scale=2.0, size=(32, 17))
+    expected, _ = model.predict(norm.normalize_obs(obs), deterministic=True)
+    np.testing.assert_allclose(policy(obs), expected, atol=1e-5)
+
+
+def test_expert_file_round_trips_without_sb3(tiny_run, tmp_path):
+    _, policy, _, _ = tiny_run
+    loaded = ExpertPolicy.load(policy.save(tmp_path / "e.safetensors"))
+    obs = np.zeros(17)
+    np.testing.assert_array_equal(loaded(obs), policy(obs))
+    assert loaded.metadata["env_id"] == CHEETAH and loaded.metadata["algorithm"] == "PPO"
+
+
+def test_sac_experts_export_with_a_tanh_squash(tmp_path):
+    from stable_baselines3 import SAC
+
+    from gym_trairl.experts.policy import export_sb3_policy
+
+    model = SAC("MlpPolicy", gym.make(CHEETAH), learning_starts=10, seed=0, device="cpu")
+    model.learn(40)
+    policy = export_sb3_policy(model)
+    obs = np.random.default_rng(1).normal(size=(16, 17))
+    expected, _ = model.predict(obs, deterministic=True)
+    np.testing.assert_allclose(policy(obs), expected, atol=1e-5)
+
+
+def test_shipping_records_the_expert_in_the_manifest(tiny_run, tmp_path):
+    entry = ship_expert(tiny_run[0], data_dir=tmp_path)
+    manifest = json.loads((tmp_path / "manifest.json").read_text())
+    assert manifest[CHEETAH] == entry
+    assert entry["algorithm"] == "PPO" and entry["env_steps"] == 1024
+    assert {"return_mean", "return_std", "wall_clock_s", "seed", "preset"} <= set(entry)
+    assert ExpertPolicy.load(tmp_path / f"{CHEETAH}.safetensors").observation_size == 17
+
+
+def test_an_unshipped_expert_is_a_clear_error():
+    with pytest.raises(FileNotFoundError, match="trairl expert train TraIRLAnt-Leg0Disabled-v0"):
+        load_expert("TraIRLAnt-Leg0Disabled-v0")
+
+
+def test_demonstrations_are_a_deterministic_minari_dataset(tiny_run, tmp_path, monkeypatch):
+    import minari
+
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path / "datasets"))
+    expert = tiny_run[0] / "expert.safetensors"
+    first = collect_demonstrations(CHEETAH, episodes=2, seed=7, expert=expert)
+    states = demonstration_states(first)
+    again = collect_demonstrations(CHEETAH, episodes=2, seed=7, expert=expert, overwrite=True)
+    for a, b in zip(states, demonstration_states(again), strict=True):
+        np.testing.assert_array_equal(a, b)
+    dataset = minari.load_dataset("trairl/halfcheetah-nodisability-expert-v0")
+    episode = next(dataset.iterate_episodes())
+    assert episode.observations.shape == (1001, 17)  # the first observation included
+    assert episode.actions.shape == (1000, 6)
+    assert episode.truncations[-1] and not episode.terminations.any()
+    assert load_demonstrations(CHEETAH).total_episodes == 2
+    with pytest.raises(FileExistsError, match="overwrite"):
+        collect_demonstrations(CHEETAH, episodes=1, expert=expert)
+
+
+def test_missing_demonstrations_are_a_clear_error(tmp_path, monkeypatch):
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path))
+    with pytest.raises(FileNotFoundError, match="trairl expert collect"):
+        load_demonstrations("TraIRLAnt-Legs12Disabled-v0")
+
+
+def test_cli_evaluates_an_expert_file(tiny_run, capsys):
+    assert (
+        cli(
+            [
+                "expert",
+                "eval",
+                CHEETAH,
+                "--expert",
+                str(tiny_run[0] / "expert.safetensors"),
+                "--episodes",
+                "2",
+            ]
+        )
+        == 0
+    )
+    assert "true return" in capsys.readouterr().out
+
+
+def test_cli_reports_bad_input_in_one_line(capsys):
+    assert cli(["expert", "eval", "TraIRLAnt-Leg0Disabled-v0", "--episodes", "1"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("trairl: error: no shipped expert") and "Traceback" not in err
