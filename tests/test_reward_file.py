@@ -28,6 +28,22 @@ def test_numpy_forward_equals_the_torch_modules(output):
     np.testing.assert_allclose(model.abstract_state(obs), z.numpy(), atol=1e-5)
 
 
+def test_ground_state_reward_equals_the_torch_module():
+    from gym_trairl.networks import RewardNet, to_reward_model
+
+    torch.manual_seed(3)
+    reward = RewardNet(17, output="clip", clip=0.3)
+    mean, std = np.linspace(-1, 1, 17), np.linspace(0.5, 2, 17)
+    model = to_reward_model(None, reward, mean, std, observation_size=17)
+    assert not model.has_encoder and model.latent_size == 17
+    obs = np.random.default_rng(2).normal(size=(64, 17))
+    with torch.no_grad():
+        expected = reward(torch.as_tensor((obs - mean) / std, dtype=torch.float32)).numpy()
+    np.testing.assert_allclose(model(obs), expected, atol=1e-5)
+    assert model(obs[0]) == pytest.approx(float(expected[0]), abs=1e-5)
+    np.testing.assert_allclose(model.abstract_state(obs), (obs - mean) / std, atol=1e-6)
+
+
 def test_single_observation_returns_a_float_and_batch_an_array(cheetah_reward_file):
     model = RewardModel.load(cheetah_reward_file)
     obs = np.zeros((3, 17))

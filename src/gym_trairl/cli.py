@@ -1,4 +1,9 @@
-"""The ``trairl`` command line: experts, demonstrations (and, later, training and transfer)."""
+"""The ``trairl`` command line: experts and demonstrations, TraIRL training, and transfer.
+
+trairl expert train|eval|collect|ship ...
+trairl train SOURCE_ID [SOURCE_ID ...] --preset cpu --run-dir DIR [--resume]
+trairl transfer TARGET_ID --reward FILE --preset cpu --run-dir DIR [--resume]
+"""
 
 from __future__ import annotations
 
@@ -66,6 +71,62 @@ def _expert_collect(args) -> int:
     return 0
 
 
+def _config_from(args):
+    from gym_trairl.irl.config import get_config
+
+    overrides = {}
+    if getattr(args, "abstraction", None):
+        overrides["abstraction"] = args.abstraction
+    if getattr(args, "no_vae_loss", False):
+        overrides["use_vae_loss"] = False
+    if getattr(args, "no_encoder_wgan", False):
+        overrides["use_encoder_wgan"] = False
+    if getattr(args, "iterations", None):
+        overrides["iterations"] = args.iterations
+    if getattr(args, "steps", None):
+        overrides["transfer_steps"] = args.steps
+    return get_config(args.preset, **overrides)
+
+
+def _train(args) -> int:
+    from gym_trairl.irl.trainer import SourceTask, TraIRLTrainer
+
+    demos = args.demos or [None] * len(args.sources)
+    if len(demos) != len(args.sources):
+        raise ValueError(
+            f"--demos needs one dataset ID per source ({len(args.sources)}), got {len(demos)}"
+        )
+    sources = [
+        SourceTask.from_demonstrations(e, d) for e, d in zip(args.sources, demos, strict=True)
+    ]
+    trainer = TraIRLTrainer(sources, _config_from(args), args.run_dir, args.seed, args.resume)
+    model = trainer.train(progress=not args.no_progress, stop_after=args.stop_after)
+    if trainer.iteration >= trainer.config.iterations:
+        print(f"reward file: {trainer.run_dir / 'reward.safetensors'} ({model})")
+    else:
+        print(f"stopped after iteration {trainer.iteration}; continue with --resume")
+    return 0
+
+
+def _transfer(args) -> int:
+    from gym_trairl.irl.transfer import transfer
+
+    evaluation, record = transfer(
+        args.target,
+        args.reward,
+        _config_from(args),
+        args.run_dir,
+        seed=args.seed,
+        resume=args.resume,
+        progress=not args.no_progress,
+    )
+    print(
+        f"{args.target}: {record['env_steps']} steps on the learned reward; "
+        f"true return {evaluation}"
+    )
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="trairl", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -103,11 +164,60 @@ def build_parser() -> argparse.ArgumentParser:
     collect.add_argument("--dataset-id", default=None)
     collect.add_argument("--overwrite", action="store_true")
     collect.set_defaults(func=_expert_collect)
+
+    presets = ["paper", "cpu", "smoke"]
+    train = sub.add_parser("train", help="learn a transferable reward (Algorithm 1)")
+    train.add_argument("sources", nargs="+", help="source task IDs")
+    train.add_argument(
+        "--demos",
+        nargs="+",
+        default=None,
+        help="Minari dataset IDs, one per source (default: each source's)",
+    )
+    train.add_argument("--preset", default="cpu", choices=presets)
+    train.add_argument("--run-dir", required=True)
+    train.add_argument("--seed", type=int, default=0)
+    train.add_argument("--resume", action="store_true")
+    train.add_argument("--iterations", type=int, default=None)
+    train.add_argument(
+        "--stop-after",
+        type=int,
+        default=None,
+        help="stop (resumable) after this many iterations in total",
+    )
+    train.add_argument(
+        "--abstraction",
+        choices=["vae", "none"],
+        default=None,
+        help="'none': ground-state f-IRL with the W1 critic",
+    )
+    train.add_argument("--no-vae-loss", action="store_true", help="ablation: drop L_VAE")
+    train.add_argument(
+        "--no-encoder-wgan", action="store_true", help="ablation: no L_WGAN on the encoder"
+    )
+    train.add_argument("--no-progress", action="store_true")
+    train.set_defaults(func=_train)
+
+    tr = sub.add_parser("transfer", help="train a fresh policy on a learned reward (Algorithm 2)")
+    tr.add_argument("target", help="target task ID")
+    tr.add_argument("--reward", required=True, help="reward file (.safetensors)")
+    tr.add_argument("--preset", default="cpu", choices=presets)
+    tr.add_argument("--run-dir", required=True)
+    tr.add_argument("--seed", type=int, default=0)
+    tr.add_argument("--steps", type=int, default=None, help="override transfer_steps")
+    tr.add_argument("--resume", action="store_true")
+    tr.add_argument("--no-progress", action="store_true")
+    tr.set_defaults(func=_transfer)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    if args.command in ("train", "transfer"):
+        import torch
+
+        # Small networks: one thread each lets runs share the cores without contention.
+        torch.set_num_threads(1)
     try:
         return args.func(args)
     except (ValueError, FileNotFoundError, FileExistsError) as exc:

@@ -33,6 +33,11 @@ class Evaluation:
     def __str__(self) -> str:
         return f"{self.mean:,.1f} ± {self.std:,.1f} over {len(self.returns)} episodes"
 
+    @classmethod
+    def from_dict(cls, data: dict) -> Evaluation:
+        returns = np.asarray(data["returns"], dtype=float)
+        return cls(returns, np.full(len(returns), data.get("mean_length", 0.0)))
+
     def to_dict(self) -> dict:
         return {
             "mean": self.mean,

@@ -129,45 +129,56 @@ def _np(t: torch.Tensor) -> np.ndarray:
 
 
 def to_reward_model(
-    encoder: Encoder,
+    encoder: Encoder | None,
     reward: RewardNet,
     obs_mean: np.ndarray | None = None,
     obs_std: np.ndarray | None = None,
     source_env_ids: Sequence[str] = (),
     training: dict | None = None,
+    observation_size: int | None = None,
 ) -> RewardModel:
-    """Package a trained encoder and reward (and the normalization before the encoder)."""
+    """Package a trained encoder and reward (and the normalization before the encoder).
+
+    ``encoder=None`` packages a ground-state reward R_theta(normalize(s)) (f-IRL); then
+    ``observation_size`` must be given.
+    """
     tensors: dict[str, np.ndarray] = {}
     if obs_mean is not None:
         tensors["obs_norm.mean"] = np.asarray(obs_mean, dtype=np.float32)
         tensors["obs_norm.std"] = np.asarray(obs_std, dtype=np.float32)
-    for part in ("gate", "linear"):
-        layer = getattr(encoder.glu, part)
-        tensors[f"encoder.glu.{part}.weight"] = _np(layer.weight)
-        tensors[f"encoder.glu.{part}.bias"] = _np(layer.bias)
-    for prefix, layers in (
-        ("encoder.hidden", _linears(encoder.body)),
-        ("reward.hidden", _linears(reward.net)[:-1]),
-    ):
-        for i, layer in enumerate(layers):
-            tensors[f"{prefix}.{i}.weight"] = _np(layer.weight)
-            tensors[f"{prefix}.{i}.bias"] = _np(layer.bias)
-    tensors["encoder.mean.weight"] = _np(encoder.mean.weight)
-    tensors["encoder.mean.bias"] = _np(encoder.mean.bias)
-    out = _linears(reward.net)[-1]
-    tensors["reward.out.weight"], tensors["reward.out.bias"] = _np(out.weight), _np(out.bias)
+
+    def put(prefix: str, layer: nn.Linear) -> None:
+        tensors[f"{prefix}.weight"], tensors[f"{prefix}.bias"] = _np(layer.weight), _np(layer.bias)
+
+    encoder_config = None
+    if encoder is not None:
+        put("encoder.glu.gate", encoder.glu.gate)
+        put("encoder.glu.linear", encoder.glu.linear)
+        for i, layer in enumerate(_linears(encoder.body)):
+            put(f"encoder.hidden.{i}", layer)
+        put("encoder.mean", encoder.mean)
+        observation_size, latent_size = encoder.observation_size, encoder.latent_size
+        encoder_config = {
+            "glu_size": encoder.glu_size,
+            "hidden_sizes": list(encoder.hidden_sizes),
+            "activation": "tanh",
+        }
+    elif observation_size is None:
+        raise ValueError("a ground-state reward (encoder=None) needs observation_size")
+    else:
+        latent_size = observation_size
+    reward_layers = _linears(reward.net)
+    for i, layer in enumerate(reward_layers[:-1]):
+        put(f"reward.hidden.{i}", layer)
+    put("reward.out", reward_layers[-1])
     config = {
-        "observation_size": encoder.observation_size,
-        "latent_size": encoder.latent_size,
+        "observation_size": observation_size,
+        "latent_size": latent_size,
         "scored_observation": "next",
         "observation_normalization": None
         if obs_mean is None
         else {"type": "standardize", "formula": "(s - mean) / std"},
-        "encoder": {
-            "glu_size": encoder.glu_size,
-            "hidden_sizes": list(encoder.hidden_sizes),
-            "activation": "tanh",
-        },
+        "encoder": encoder_config,
         "reward": {
             "hidden_sizes": list(reward.hidden_sizes),
             "activation": "tanh",

@@ -34,28 +34,30 @@ def expected_tensor_shapes(config: dict) -> dict[str, tuple[int, ...]]:
     """Name -> shape of every tensor a file with this ``config`` must hold, and no other."""
     n, latent = config["observation_size"], config["latent_size"]
     enc, rew = config["encoder"], config["reward"]
-    g = enc["glu_size"]
     shapes: dict[str, tuple[int, ...]] = {}
+
+    def linear(prefix: str, n_out: int, n_in: int) -> None:
+        w, b = _linear_names(prefix)
+        shapes[w], shapes[b] = (n_out, n_in), (n_out,)
+
     if config["observation_normalization"] is not None:
         shapes["obs_norm.mean"] = (n,)
         shapes["obs_norm.std"] = (n,)
-    for part in ("gate", "linear"):
-        w, b = _linear_names(f"encoder.glu.{part}")
-        shapes[w], shapes[b] = (g, n), (g,)
-    width = g
-    for i, size in enumerate(enc["hidden_sizes"]):
-        w, b = _linear_names(f"encoder.hidden.{i}")
-        shapes[w], shapes[b] = (size, width), (size,)
-        width = size
-    w, b = _linear_names("encoder.mean")
-    shapes[w], shapes[b] = (latent, width), (latent,)
     width = latent
+    if enc is not None:
+        g = enc["glu_size"]
+        linear("encoder.glu.gate", g, n)
+        linear("encoder.glu.linear", g, n)
+        width = g
+        for i, size in enumerate(enc["hidden_sizes"]):
+            linear(f"encoder.hidden.{i}", size, width)
+            width = size
+        linear("encoder.mean", latent, width)
+        width = latent
     for i, size in enumerate(rew["hidden_sizes"]):
-        w, b = _linear_names(f"reward.hidden.{i}")
-        shapes[w], shapes[b] = (size, width), (size,)
+        linear(f"reward.hidden.{i}", size, width)
         width = size
-    w, b = _linear_names("reward.out")
-    shapes[w], shapes[b] = (1, width), (1,)
+    linear("reward.out", 1, width)
     return shapes
 
 
@@ -65,7 +67,6 @@ def _check_config(config: dict, where: str) -> None:
         "observation_size": int,
         "latent_size": int,
         "scored_observation": str,
-        "encoder": dict,
         "reward": dict,
     }
     for key, kind in required.items():
@@ -74,15 +75,24 @@ def _check_config(config: dict, where: str) -> None:
                 f"{where}: config field {key!r} should be a {kind.__name__}, "
                 f"found {config.get(key)!r}"
             )
-    if "observation_normalization" not in config:
-        raise ValueError(f"{where}: config lacks 'observation_normalization' (null or an object)")
+    for key in ("observation_normalization", "encoder"):
+        if key not in config:
+            raise ValueError(f"{where}: config lacks {key!r} (null or an object)")
     if config["scored_observation"] != "next":
         raise ValueError(
             f"{where}: scored_observation should be 'next' (the observation returned by "
             f"step), found {config['scored_observation']!r}"
         )
     enc, rew = config["encoder"], config["reward"]
-    for name, part in (("encoder", enc), ("reward", rew)):
+    if enc is None and config["latent_size"] != config["observation_size"]:
+        raise ValueError(
+            f"{where}: without an encoder (ground-state reward) latent_size should equal "
+            f"observation_size {config['observation_size']}, found {config['latent_size']}"
+        )
+    parts = [("reward", rew)] if enc is None else [("encoder", enc), ("reward", rew)]
+    for name, part in parts:
+        if not isinstance(part, dict):
+            raise ValueError(f"{where}: config field {name!r} should be an object")
         sizes = part.get("hidden_sizes")
         if not (isinstance(sizes, list) and all(isinstance(s, int) and s > 0 for s in sizes)):
             raise ValueError(f"{where}: {name}.hidden_sizes should be a list of positive ints")
@@ -91,7 +101,7 @@ def _check_config(config: dict, where: str) -> None:
                 f"{where}: {name}.activation should be one of {_ACTIVATIONS}, "
                 f"found {part.get('activation')!r}"
             )
-    if not isinstance(enc.get("glu_size"), int):
+    if enc is not None and not isinstance(enc.get("glu_size"), int):
         raise ValueError(f"{where}: encoder.glu_size should be an int")
     if rew.get("output") not in _OUTPUTS:
         raise ValueError(
@@ -105,7 +115,12 @@ class RewardModel:
     """A learned TraIRL reward, evaluated with numpy.
 
     ``model(observations)`` returns ``R_theta(mu_phi(normalize(s)))`` for a batch ``(n, d)``
-    (an array ``(n,)``) or one observation ``(d,)`` (a float).
+    (an array ``(n,)``) or one observation ``(d,)`` (a float). A file without an encoder
+    (``config["encoder"] is None``) is a ground-state reward ``R_theta(normalize(s))``, as
+    learned by f-IRL (``--abstraction none``).
+
+    A model keeps work arrays between calls, so one instance must not be called from two
+    threads at once (vector envs in subprocesses each load their own).
 
     Args:
         tensors: name -> array, exactly :func:`expected_tensor_shapes` (``config``).
@@ -154,6 +169,10 @@ class RewardModel:
         return int(self.config["latent_size"])
 
     @property
+    def has_encoder(self) -> bool:
+        return self.config["encoder"] is not None
+
+    @property
     def source_env_ids(self) -> list[str]:
         return list(self.config.get("source_env_ids", []))
 
@@ -161,64 +180,80 @@ class RewardModel:
     def _compile(self) -> None:
         """Fold normalization, biases and the linear mean head into few matrices.
 
-        Every layer becomes one ``[x, 1] @ A`` product (the bias is A's last row). The GLU's
-        sigmoid is computed as ``0.5 * (tanh(u / 2) + 1)`` with the halves folded into its
-        weights, the linear mean head mu is folded into the reward's first layer, and the
-        GLU matrix gets one extra column of ones whose output, the sum of the observation,
-        reveals a non-finite input at no extra cost.
+        Every layer becomes one ``[x, 1] @ A`` product (the bias is A's last row). The input
+        layer (the GLU, or the reward's first layer for a ground-state reward) folds in the
+        observation normalization and gets one extra column of ones whose output, the sum
+        of the observation, reveals a non-finite input at no extra cost. The GLU's sigmoid
+        is ``0.5 * (tanh(u / 2) + 1)`` with the halves folded into its weights, and the
+        linear mean head mu is folded into the reward's first layer.
         """
         t, n = self.tensors, self.observation_size
         mean = t.get("obs_norm.mean", np.zeros(n))
         inv_std = 1.0 / t.get("obs_norm.std", np.ones(n))
 
-        def folded(prefix: str, scale: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
-            w, b = t[f"{prefix}.weight"].T * inv_std[:, None], t[f"{prefix}.bias"]
-            return scale * w, scale * (b - mean @ w)
+        def augmented(prefix: str) -> np.ndarray:
+            return np.vstack([t[f"{prefix}.weight"].T, t[f"{prefix}.bias"][None, :]])
 
-        gate_w, gate_b = folded("encoder.glu.gate", 0.5)
-        lin_w, lin_b = folded("encoder.glu.linear", 0.5)
-        ones = np.ones((n, 1))
-        self._glu_size = gate_w.shape[1]
-        self._glu = np.block([[gate_w, lin_w, ones], [gate_b, lin_b, 0.0]])
+        def input_layer(prefixes: list[str], scale: float) -> np.ndarray:
+            cols = []
+            for prefix in prefixes:
+                w = t[f"{prefix}.weight"].T * inv_std[:, None]
+                b = t[f"{prefix}.bias"] - mean @ w
+                cols.append(scale * np.vstack([w, b[None, :]]))
+            sums = np.vstack([np.ones((n, 1)), np.zeros((1, 1))])
+            return np.hstack([*cols, sums])
 
-        def augmented(w: np.ndarray, b: np.ndarray) -> np.ndarray:
-            return np.vstack([w, b[None, :]])
-
-        enc_hidden = len(self.config["encoder"]["hidden_sizes"])
         rew_hidden = len(self.config["reward"]["hidden_sizes"])
-        self._encoder_layers = [
-            augmented(t[f"encoder.hidden.{i}.weight"].T, t[f"encoder.hidden.{i}.bias"])
-            for i in range(enc_hidden)
-        ]
-        mu = augmented(t["encoder.mean.weight"].T, t["encoder.mean.bias"])
-        self._mean_head = mu
-        reward_layers = [
-            augmented(t[f"reward.hidden.{i}.weight"].T, t[f"reward.hidden.{i}.bias"])
-            for i in range(rew_hidden)
-        ] + [augmented(t["reward.out.weight"].T, t["reward.out.bias"])]
-        # mu is linear: [h, 1] @ mu @ A = [h, 1] @ (mu @ A) once the bias row is carried.
-        first = reward_layers[0]
-        fused = (
-            mu @ first[:-1]
-            + np.concatenate([np.zeros(mu.shape[0] - 1), [1.0]])[:, None] * first[-1]
-        )
-        self._reward_tanh_layers = [fused, *reward_layers[1:-1]] if rew_hidden else []
-        self._reward_out = reward_layers[-1] if rew_hidden else fused
+        reward_layers = [augmented(f"reward.hidden.{i}") for i in range(rew_hidden)]
+        reward_layers.append(augmented("reward.out"))
+        if self.has_encoder:
+            self._glu_size = t["encoder.glu.gate.weight"].shape[0]
+            self._input = input_layer(["encoder.glu.gate", "encoder.glu.linear"], 0.5)
+            enc_hidden = len(self.config["encoder"]["hidden_sizes"])
+            self._encoder_layers = [augmented(f"encoder.hidden.{i}") for i in range(enc_hidden)]
+            mu = augmented("encoder.mean")
+            self._mean_head = mu
+            # mu is linear: [h, 1] @ mu @ A[:-1] + A[-1] = [h, 1] @ F with the bias carried.
+            carry_bias = np.zeros((mu.shape[0], 1))
+            carry_bias[-1] = 1.0
+            reward_layers[0] = mu @ reward_layers[0][:-1] + carry_bias * reward_layers[0][-1]
+            self._input_width = self._glu_size
+        else:
+            # Ground-state reward: the reward's first layer reads the normalized observation.
+            self._glu_size = 0
+            first = reward_layers.pop(0)
+            w = first[:-1] * inv_std[:, None]
+            b = first[-1] - mean @ w
+            self._input = np.hstack(
+                [np.vstack([w, b[None, :]]), np.vstack([np.ones((n, 1)), np.zeros((1, 1))])]
+            )
+            self._encoder_layers = []
+            self._mean_head = None
+            self._norm = (mean, inv_std)
+            self._input_width = self._input.shape[1] - 1
+            if not reward_layers:  # no hidden layer: the input layer is the output
+                raise ValueError("a ground-state reward needs at least one hidden layer")
+        self._reward_tanh_layers = reward_layers[:-1]
+        self._reward_out = reward_layers[-1][:, 0]
+        self._tanh_layers = [*self._encoder_layers, *self._reward_tanh_layers]
         out = self.config["reward"]
         self._output = out["output"]
         self._clip = float(out.get("clip") or 0.0)
-        self._tanh_layers = [*self._encoder_layers, *self._reward_tanh_layers]
-        # Work arrays of the single-observation path, whose last entry stays 1 (bias input).
-        n = self.observation_size
-        self._x1 = np.ones(n + 1)
-        self._z1 = np.empty(self._glu.shape[1])
-        widths = [self._glu_size] + [a.shape[1] for a in self._tanh_layers]
-        self._h1 = [np.ones(w + 1) for w in widths]
+        # Work arrays whose last entry (column) stays 1: the bias input of the next layer.
+        self._widths = [self._input_width] + [a.shape[1] for a in self._tanh_layers]
+        self._single = self._make_buffers(None)
         self._batch_cache: dict[int, tuple] = {}
-        self._chain1 = [
-            (a, src, dst[:-1])
-            for a, src, dst in zip(self._tanh_layers, self._h1[:-1], self._h1[1:], strict=True)
+
+    def _make_buffers(self, n: int | None) -> tuple:
+        lead = () if n is None else (n,)
+        x = np.ones((*lead, self.observation_size + 1))
+        z = np.empty((*lead, self._input.shape[1]))
+        h = [np.ones((*lead, w + 1)) for w in self._widths]
+        chain = [
+            (layer, src, dst[..., :-1])
+            for layer, src, dst in zip(self._tanh_layers, h[:-1], h[1:], strict=True)
         ]
+        return x, z, h, chain
 
     def _check_shape(self, x: np.ndarray) -> None:
         if x.ndim not in (1, 2) or x.shape[-1] != self.observation_size:
@@ -241,52 +276,37 @@ class RewardModel:
             return np.clip(r, -self._clip, self._clip)
         return r
 
-    def _score_one(self, obs: np.ndarray) -> float:
-        """The hot path of a single env's step: preallocated buffers, no temporaries."""
-        x, z, h, g = self._x1, self._z1, self._h1, self._glu_size
-        x[:-1] = obs
-        np.matmul(x, self._glu, out=z)
-        if not math.isfinite(z[-1]):  # z[-1] is the observation's sum
+    def _forward(self, obs: np.ndarray, buffers: tuple, upto: int | None = None) -> np.ndarray:
+        """Run the layers on ``obs`` into ``buffers``; return the last hidden activations."""
+        x, z, h, chain = buffers
+        x[..., :-1] = obs
+        np.matmul(x, self._input, out=z)
+        # The last column is each observation's sum: finite iff the observation is.
+        if not (math.isfinite(z[-1]) if z.ndim == 1 else np.isfinite(z[:, -1]).all()):
             raise self._non_finite(obs)
-        gate = z[:g]
-        np.tanh(gate, out=gate)
-        np.add(gate, 1.0, out=gate)
-        np.multiply(gate, z[g : 2 * g], out=h[0][:-1])
-        for layer, src, dst in self._chain1:
+        g = self._glu_size
+        if g:
+            gate = z[..., :g]
+            np.tanh(gate, out=gate)
+            np.add(gate, 1.0, out=gate)
+            np.multiply(gate, z[..., g : 2 * g], out=h[0][..., :-1])
+        else:
+            np.tanh(z[..., :-1], out=h[0][..., :-1])
+        for layer, src, dst in chain[:upto]:
             np.tanh(src @ layer, out=dst)
-        return float(self._output_of(float(h[-1] @ self._reward_out[:, 0])))
+        return h[len(chain) if upto is None else upto]
 
-    def _batch_buffers(self, n: int) -> tuple[np.ndarray, np.ndarray, list[np.ndarray]]:
-        """Work arrays for a batch of ``n``, kept for the next call of the same size."""
+    def _score_one(self, obs: np.ndarray) -> float:
+        """The hot path of a single env's step: preallocated work arrays, one float out."""
+        return float(self._output_of(float(self._forward(obs, self._single) @ self._reward_out)))
+
+    def _buffers_for(self, n: int) -> tuple:
         bufs = self._batch_cache.get(n)
         if bufs is None:
-            widths = [self._glu_size] + [a.shape[1] for a in self._tanh_layers]
-            bufs = (
-                np.ones((n, self.observation_size + 1)),
-                np.empty((n, self._glu.shape[1])),
-                [np.ones((n, w + 1)) for w in widths],
-            )
             if len(self._batch_cache) >= 4:
                 self._batch_cache.clear()
-            self._batch_cache[n] = bufs
+            bufs = self._batch_cache[n] = self._make_buffers(n)
         return bufs
-
-    def _encode_batch(self, x: np.ndarray) -> tuple[list[np.ndarray], np.ndarray]:
-        """Encoder up to its last hidden layer; returns the work arrays and that layer."""
-        xa, z, h = self._batch_buffers(x.shape[0])
-        xa[:, :-1] = x
-        np.matmul(xa, self._glu, out=z)
-        if not np.isfinite(z[:, -1]).all():  # the last column is each observation's sum
-            raise self._non_finite(x)
-        g = self._glu_size
-        gate = z[:, :g]
-        np.tanh(gate, out=gate)
-        np.add(gate, 1.0, out=gate)
-        np.multiply(gate, z[:, g : 2 * g], out=h[0][:, :-1])
-        k = len(self._encoder_layers)
-        for i in range(k):
-            np.tanh(h[i] @ self._encoder_layers[i], out=h[i + 1][:, :-1])
-        return h, h[k]
 
     def __call__(self, observations: np.ndarray) -> np.ndarray | float:
         """Reward of one observation ``(d,)`` (a float) or of a batch ``(n, d)`` (an array)."""
@@ -294,17 +314,20 @@ class RewardModel:
         self._check_shape(x)
         if x.ndim == 1:
             return self._score_one(x)
-        h, _ = self._encode_batch(x)
-        k = len(self._encoder_layers)
-        for i, layer in enumerate(self._reward_tanh_layers):
-            np.tanh(h[k + i] @ layer, out=h[k + i + 1][:, :-1])
-        return self._output_of(h[-1] @ self._reward_out[:, 0])
+        return self._output_of(self._forward(x, self._buffers_for(x.shape[0])) @ self._reward_out)
 
     def abstract_state(self, observations: np.ndarray) -> np.ndarray:
-        """The encoder's mean abstract state ``mu_phi(s)``, shape ``(..., latent_size)``."""
+        """The abstract state ``mu_phi(s)``, shape ``(..., latent_size)``.
+
+        For a ground-state reward this is the normalized observation.
+        """
         x = np.asarray(observations, dtype=np.float64)
         self._check_shape(x)
-        _, last = self._encode_batch(np.atleast_2d(x))
+        if not self.has_encoder:
+            mean, inv_std = self._norm
+            return (x - mean) * inv_std
+        x2 = np.atleast_2d(x)
+        last = self._forward(x2, self._buffers_for(x2.shape[0]), len(self._encoder_layers))
         z = last @ self._mean_head
         return z[0] if x.ndim == 1 else z
 

@@ -1,0 +1,281 @@
+"""The RL learners of Algorithms 1 and 2: SB3 PPO or SAC on a reward that keeps changing.
+
+A :class:`Learner` runs in lock-step with the reward update of Algorithm 1:
+
+1. :meth:`Learner.collect` gathers ``steps`` env steps with the current policy and returns
+   the states reached (line 5, state-only);
+2. the trainer updates the reward (line 9);
+3. :meth:`Learner.update` improves the policy on the *updated* reward (line 10).
+
+So that step 3 sees the reward of step 2, nothing is frozen at collection time: PPO's
+rollout is relabelled with the new reward (and its returns and advantages recomputed), and
+SAC's replay buffer recomputes rewards from the stored next states each time it is sampled.
+The env's true reward is kept for monitoring (``Monitor``) and never reaches the learner,
+except for the oracle (``reward_fn=None``), which learns from it.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import torch
+from stable_baselines3.common.buffers import ReplayBuffer
+
+from gym_trairl.irl.config import TraIRLConfig
+
+RewardFn = Callable[[np.ndarray], np.ndarray]
+
+
+class StateRecorder(gym.Wrapper):
+    """Record the state each step reaches, and the env's reward; emit a reward of 0.
+
+    The learner's reward is filled in later (relabelling), so the reward returned here is
+    a placeholder; ``info["env_reward"]`` keeps the env's own reward.
+    """
+
+    def __init__(self, env: gym.Env):
+        super().__init__(env)
+        self.next_states: list[np.ndarray] = []
+        self.env_rewards: list[float] = []
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        self.next_states.append(obs)
+        self.env_rewards.append(float(reward))
+        info["env_reward"] = reward
+        return obs, 0.0, terminated, truncated, info
+
+    def pop(self) -> tuple[np.ndarray, np.ndarray]:
+        states, rewards = np.asarray(self.next_states), np.asarray(self.env_rewards)
+        self.next_states, self.env_rewards = [], []
+        return states, rewards
+
+
+class RelabelingReplayBuffer(ReplayBuffer):
+    """A replay buffer whose rewards are recomputed from next states each time it is sampled.
+
+    So SAC always learns from the current learned reward, never from the one in force when
+    a transition was stored. ``reward_fn`` (batch of next states -> rewards) is set by the
+    learner; while it is ``None`` the stored rewards are used.
+    """
+
+    reward_fn: RewardFn | None = None
+
+    def _get_samples(self, batch_inds, env=None):
+        samples = super()._get_samples(batch_inds, env)
+        if self.reward_fn is None:
+            return samples
+        next_states = samples.next_observations.cpu().numpy()
+        rewards = np.asarray(self.reward_fn(next_states), dtype=np.float32).reshape(-1, 1)
+        return samples._replace(rewards=self.to_torch(rewards))
+
+    def __getstate__(self):
+        state = dict(self.__dict__)
+        state.pop("reward_fn", None)  # a learner's bound method: not part of the data
+        return state
+
+
+class Learner:
+    """One SB3 learner in one task, trained on a replaceable reward function.
+
+    Args:
+        env_id: the task.
+        config: the TraIRL configuration (``learner``, ``learner_kwargs``, ...).
+        seed: seed of the policy and the env.
+        reward_fn: batch of next states ``(n, d)`` -> rewards ``(n,)``; ``None`` trains on
+            the env's true reward (the oracle). Replace it with :meth:`set_reward`.
+        log_dir: where SB3 writes its CSV/TensorBoard logs and Monitor files (optional).
+    """
+
+    def __init__(
+        self,
+        env_id: str,
+        config: TraIRLConfig,
+        seed: int,
+        reward_fn: RewardFn | None,
+        log_dir: str | os.PathLike | None = None,
+    ):
+        from stable_baselines3.common.monitor import Monitor
+        from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+        self.env_id, self.config, self.seed = env_id, config, seed
+        self.steps = config.learner_steps_per_iteration
+        self.recorders: list[StateRecorder] = []
+        monitor_file = None
+        if log_dir is not None:
+            Path(log_dir).mkdir(parents=True, exist_ok=True)
+            monitor_file = str(Path(log_dir) / "monitor.csv")
+
+        def make() -> gym.Env:
+            recorder = StateRecorder(Monitor(gym.make(env_id), monitor_file))
+            self.recorders.append(recorder)
+            return recorder
+
+        venv = DummyVecEnv([make])
+        venv.seed(seed)
+        if config.learner == "PPO":
+            # Observations normalized for the policy; rewards are relabelled, not normalized.
+            venv = VecNormalize(venv, norm_obs=True, norm_reward=False)
+        self.venv = venv
+        self.reward_fn = reward_fn
+        self.model = self._new_model(seed)
+        self.log_dir = log_dir
+        self._setup()
+
+    # -- construction ------------------------------------------------------------------------
+    def _new_model(self, seed: int):
+        from stable_baselines3 import PPO, SAC
+
+        cfg = self.config
+        kwargs = dict(cfg.learner_kwargs)
+        arch = list(cfg.learner_net_arch)
+        if cfg.learner == "PPO":
+            kwargs["n_steps"] = self.steps  # one rollout per iteration of Algorithm 1
+            kwargs["batch_size"] = min(kwargs.get("batch_size", 64), self.steps)
+            policy_kwargs = {
+                "net_arch": {"pi": arch, "vf": arch},
+                "activation_fn": torch.nn.ReLU,
+                "ortho_init": False,
+                "log_std_init": -2.0,
+            }
+            return PPO(
+                "MlpPolicy",
+                self.venv,
+                seed=seed,
+                policy_kwargs=policy_kwargs,
+                device="cpu",
+                **kwargs,
+            )
+        from stable_baselines3.common.noise import NormalActionNoise
+
+        dim = self.venv.action_space.shape[0]
+        noise = NormalActionNoise(np.zeros(dim), 0.2 * np.ones(dim))  # paper: N(0, 0.2)
+        model = SAC(
+            "MlpPolicy",
+            self.venv,
+            seed=seed,
+            action_noise=noise,
+            policy_kwargs={"net_arch": arch},
+            replay_buffer_class=RelabelingReplayBuffer,
+            device="cpu",
+            **kwargs,
+        )
+        return model
+
+    def _setup(self) -> None:
+        from stable_baselines3.common.logger import configure
+
+        if self.log_dir is not None:
+            self.model.set_logger(configure(str(self.log_dir), ["csv", "tensorboard"]))
+        horizon = self.steps * max(self.config.iterations, 1)
+        _, self.callback = self.model._setup_learn(horizon, None, reset_num_timesteps=False)
+        self.callback.on_training_start(locals(), globals())
+        self._horizon = self.model.num_timesteps + horizon
+        self.set_reward(self.reward_fn)
+
+    def set_reward(self, reward_fn: RewardFn | None) -> None:
+        """Use ``reward_fn`` from now on (also for samples already in SAC's buffer)."""
+        self.reward_fn = reward_fn
+        if self.config.learner == "SAC":
+            self.model.replay_buffer.reward_fn = self._scaled if reward_fn is not None else None
+
+    def _scaled(self, states: np.ndarray) -> np.ndarray:
+        return self.config.reward_scale * np.asarray(self.reward_fn(states), dtype=np.float64)
+
+    # -- Algorithm 1, lines 5 and 10 ---------------------------------------------------------
+    def collect(self) -> np.ndarray:
+        """Run the policy for ``steps`` env steps; return the states reached ``(steps, d)``."""
+        from stable_baselines3.common.type_aliases import TrainFreq, TrainFrequencyUnit
+
+        model = self.model
+        if self.config.learner == "PPO":
+            model.collect_rollouts(model.env, self.callback, model.rollout_buffer, self.steps)
+        else:
+            model.collect_rollouts(
+                model.env,
+                self.callback,
+                TrainFreq(self.steps, TrainFrequencyUnit.STEP),
+                model.replay_buffer,
+                model.action_noise,
+                model.learning_starts,
+            )
+        states, env_rewards = self.recorders[0].pop()
+        self._pending = (states, env_rewards)
+        return states
+
+    def update(self) -> None:
+        """Improve the policy on the current reward, using what :meth:`collect` gathered."""
+        import torch as th
+        from stable_baselines3.common.utils import obs_as_tensor
+
+        model = self.model
+        states, env_rewards = self._pending
+        model._update_current_progress_remaining(model.num_timesteps, self._horizon)
+        if self.config.learner == "PPO":
+            buffer = model.rollout_buffer
+            # The buffer holds only SB3's timeout bootstrap terms (the env emitted 0).
+            rewards = env_rewards if self.reward_fn is None else self._scaled(states)
+            buffer.rewards += rewards.reshape(buffer.rewards.shape).astype(np.float32)
+            with th.no_grad():
+                last_values = model.policy.predict_values(obs_as_tensor(model._last_obs, "cpu"))
+            buffer.compute_returns_and_advantage(last_values, model._last_episode_starts)
+            model.train()
+        else:
+            if self.reward_fn is None:
+                self._store_true_rewards(env_rewards)
+            if model.num_timesteps > model.learning_starts:
+                model.train(gradient_steps=self.steps, batch_size=model.batch_size)
+
+    def _store_true_rewards(self, env_rewards: np.ndarray) -> None:
+        """Oracle SAC: write the true rewards of the last ``steps`` transitions."""
+        buf = self.model.replay_buffer
+        n = len(env_rewards)
+        idx = (buf.pos - n + np.arange(n)) % buf.buffer_size
+        buf.rewards[idx, 0] = env_rewards
+
+    # -- monitoring and evaluation -----------------------------------------------------------
+    @property
+    def env_steps(self) -> int:
+        return int(self.model.num_timesteps)
+
+    def recent_true_returns(self) -> list[float]:
+        """True returns of the episodes in SB3's info buffer (the last 100 finished)."""
+        return [float(e["r"]) for e in self.model.ep_info_buffer]
+
+    def act(self, observation: np.ndarray) -> np.ndarray:
+        """The deterministic action for a raw observation (normalized as in training)."""
+        obs = np.asarray(observation)[None]
+        if hasattr(self.venv, "normalize_obs"):
+            obs = self.venv.normalize_obs(obs)
+        action, _ = self.model.predict(obs, deterministic=True)
+        return action[0]
+
+    # -- checkpoints -------------------------------------------------------------------------
+    def save(self, prefix: Path) -> None:
+        """Write ``<prefix>.zip`` (+ VecNormalize / replay buffer); SB3's formats, our files."""
+        self.model.save(f"{prefix}.zip")
+        if hasattr(self.venv, "obs_rms"):
+            self.venv.save(f"{prefix}.vecnormalize.pkl")
+        if self.config.learner == "SAC":
+            self.model.save_replay_buffer(f"{prefix}.replay.pkl")
+
+    def load(self, prefix: Path) -> None:
+        """Restore what :meth:`save` wrote (env state restarts from a reset)."""
+        from stable_baselines3 import PPO, SAC
+        from stable_baselines3.common.vec_env import VecNormalize
+
+        if hasattr(self.venv, "obs_rms"):
+            self.venv = VecNormalize.load(f"{prefix}.vecnormalize.pkl", self.venv.venv)
+            self.venv.norm_reward = False
+        algo = PPO if self.config.learner == "PPO" else SAC
+        self.model = algo.load(f"{prefix}.zip", env=self.venv, device="cpu")
+        if self.config.learner == "SAC":
+            self.model.load_replay_buffer(f"{prefix}.replay.pkl")
+        self._setup()
+
+    def close(self) -> None:
+        self.venv.close()

@@ -1,0 +1,484 @@
+"""Algorithm 1 of the paper: TraIRL training from expert demonstrations in source tasks.
+
+Per iteration (appendix, Algorithm 1):
+
+* line 5-6: each source task's learner collects state-only trajectories into the buffer;
+* line 8-9: the encoder and decoders (L_VAE, plus L_WGAN on the encoder), the critic (L_WGAN
+  with a gradient penalty) and, with the encoder frozen, the reward (Theorem 1's covariance
+  on expert-mixed samples) are updated;
+* line 10: each learner is updated on R_theta(mu_phi(s')) of the states it reached.
+
+The trainer only ever reads the demonstrations of its source tasks: it has no notion of a
+target task, so no target demonstration can reach it. Everything a run needs to continue is
+checkpointed atomically after every iteration; a killed run resumes from the last one.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import os
+import shutil
+import time
+from collections import deque
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+import gym_trairl
+from gym_trairl.irl.config import TraIRLConfig, latent_size_for
+from gym_trairl.irl.learners import Learner
+from gym_trairl.irl.objectives import (
+    critic_value,
+    gradient_penalty,
+    reward_covariance_loss,
+    sample_latent,
+    vae_loss,
+)
+from gym_trairl.networks import Critic, Decoder, Encoder, RewardNet, to_reward_model
+from gym_trairl.rewards import RewardModel
+from gym_trairl.safetensors_io import write_bytes_atomic, write_json_atomic
+
+#: Columns of the per-iteration log, in order (CSV header and TensorBoard tags).
+LOG_FIELDS = (
+    "iteration",
+    "env_steps",
+    "wall_time_s",
+    "irl_time_s",
+    "learner_time_s",
+    "vae_reconstruction",
+    "vae_kl",
+)
+
+
+@dataclass(frozen=True)
+class SourceTask:
+    """A source task of Algorithm 1: its env ID and its expert's states.
+
+    Args:
+        env_id: a registered env ID.
+        expert_states: ``(n, d)`` states of the expert's demonstrations (observations,
+            including each episode's first).
+    """
+
+    env_id: str
+    expert_states: np.ndarray
+
+    @classmethod
+    def from_demonstrations(cls, env_id: str, dataset_id: str | None = None) -> SourceTask:
+        """Load the task's local Minari demonstrations; their env must be ``env_id``."""
+        from gym_trairl.experts.demonstrations import demonstration_states, load_demonstrations
+
+        dataset = load_demonstrations(dataset_id or env_id)
+        recorded = dataset.spec.env_spec.id if dataset.spec.env_spec is not None else None
+        if recorded != env_id:
+            raise ValueError(
+                f"demonstrations {dataset.spec.dataset_id!r} were recorded in {recorded!r}, "
+                f"not in the source task {env_id!r}"
+            )
+        return cls(env_id, np.concatenate(demonstration_states(dataset)))
+
+
+class TraIRLTrainer:
+    """Learn a transferable reward from expert demonstrations in several source tasks.
+
+    Args:
+        sources: the source tasks (two or more for transfer; one is the single-source
+            ablation). Their observation spaces must agree.
+        config: hyperparameters (see :mod:`gym_trairl.irl.config`).
+        run_dir: where checkpoints, logs and ``reward.safetensors`` are written.
+        seed: seed of networks, sampling and learners.
+        resume: continue the checkpoint in ``run_dir``; without it an existing run is an
+            error, so no run is overwritten by accident.
+    """
+
+    def __init__(
+        self,
+        sources: Sequence[SourceTask],
+        config: TraIRLConfig,
+        run_dir: str | os.PathLike,
+        seed: int = 0,
+        resume: bool = False,
+    ):
+        if not sources:
+            raise ValueError("TraIRL needs at least one source task")
+        sizes = {s.env_id: np.asarray(s.expert_states).shape for s in sources}
+        dims = {shape[1] for shape in sizes.values() if len(shape) == 2}
+        if len(dims) != 1 or any(len(shape) != 2 or shape[0] < 2 for shape in sizes.values()):
+            raise ValueError(
+                f"every source needs expert states of shape (n >= 2, d) with one d for all; "
+                f"found {sizes}"
+            )
+        ids = [s.env_id for s in sources]
+        if len(set(ids)) != len(ids):
+            raise ValueError(f"source tasks must be distinct, got {ids}")
+        self.sources, self.config, self.seed = list(sources), config, seed
+        self.run_dir = Path(run_dir)
+        self.obs_dim = dims.pop()
+        latest = self.run_dir / "checkpoint" / "latest.json"
+        if latest.exists() and not resume:
+            raise FileExistsError(
+                f"{self.run_dir} already holds a TraIRL run; pass resume=True (--resume) to "
+                "continue it, or choose another run folder"
+            )
+        torch.manual_seed(seed)
+        self.rng = np.random.default_rng(seed)
+        self.iteration = 0
+        self.history: list[dict] = []
+        self.wall_time = self.irl_time = self.learner_time = 0.0
+        self._build()
+        if resume and latest.exists():
+            self._load_checkpoint(json.loads(latest.read_text())["dir"])
+
+    # -- construction ------------------------------------------------------------------------
+    def _build(self) -> None:
+        cfg = self.config
+        expert = np.concatenate([s.expert_states for s in self.sources])
+        # The normalization before the encoder is fixed from the expert states of all sources.
+        self.obs_mean = expert.mean(0)
+        self.obs_std = expert.std(0) + 1e-6
+        self.expert = [self._tensor(s.expert_states) for s in self.sources]
+        self.learner_states: list[deque] = [
+            deque(maxlen=cfg.learner_buffer_iterations) for _ in self.sources
+        ]
+        if cfg.abstraction == "vae":
+            latent = latent_size_for(cfg, self.sources[0].env_id)
+            self.encoder = Encoder(self.obs_dim, latent, cfg.encoder_hidden)
+            self.decoders = torch.nn.ModuleList(
+                [Decoder(latent, self.obs_dim, cfg.decoder_hidden) for _ in self.sources]
+            )
+            vae_params = [*self.encoder.parameters(), *self.decoders.parameters()]
+            self.vae_opt = torch.optim.Adam(vae_params, lr=cfg.lr, weight_decay=cfg.weight_decay)
+        else:  # ground-state f-IRL: z is the normalized state
+            latent = self.obs_dim
+            self.encoder, self.decoders, self.vae_opt = None, None, None
+        self.latent = latent
+        self.critic = Critic(latent, cfg.critic_hidden, cfg.critic_spectral_norm)
+        self.reward = RewardNet(latent, cfg.reward_hidden, cfg.reward_output, cfg.reward_clip)
+        self.critic_opt = torch.optim.Adam(
+            self.critic.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay
+        )
+        self.reward_opt = torch.optim.Adam(
+            self.reward.parameters(), lr=cfg.reward_lr, weight_decay=cfg.weight_decay
+        )
+        self.reward_model = self.export()
+        self.learners = [
+            Learner(
+                s.env_id,
+                cfg,
+                seed=1000 * self.seed + i,
+                reward_fn=self.reward_model,
+                log_dir=self.run_dir / "learners" / f"source{i}",
+            )
+            for i, s in enumerate(self.sources)
+        ]
+
+    def _tensor(self, states: np.ndarray) -> torch.Tensor:
+        """Normalized states as a float32 tensor."""
+        return torch.as_tensor((states - self.obs_mean) / self.obs_std, dtype=torch.float32)
+
+    def _sample(self, states: torch.Tensor, n: int) -> torch.Tensor:
+        return states[torch.as_tensor(self.rng.integers(0, len(states), size=n))]
+
+    def _encode(self, states: torch.Tensor, sample: bool) -> torch.Tensor:
+        if self.encoder is None:
+            return states
+        mean, log_std = self.encoder(states)
+        return sample_latent(mean, log_std) if sample else mean
+
+    # -- Algorithm 1, line 9 -------------------------------------------------------------------
+    def update_reward(self, latest: list[torch.Tensor]) -> dict:
+        """One update of encoder, decoders, critic and reward; returns diagnostics."""
+        cfg, n = self.config, self.config.batch_size
+        stats: dict[str, float] = {}
+        buffers = [torch.cat(list(b)) for b in self.learner_states]
+        k = len(self.sources)
+
+        # Encoder and decoders: L_VAE over expert and learner states of every task, plus
+        # L_WGAN through the (fixed) critic, which pushes expert and learner apart in z.
+        if self.encoder is not None and (cfg.use_vae_loss or cfg.use_encoder_wgan):
+            for _ in range(cfg.vae_steps):
+                loss = torch.zeros(())
+                recon_total = kl_total = 0.0
+                for i in range(k):
+                    e, lrn = self._sample(self.expert[i], n // 2), self._sample(buffers[i], n // 2)
+                    states = torch.cat([e, lrn])
+                    task_loss, recon, kl, z = vae_loss(
+                        self.encoder, self.decoders[i], states, cfg.kl_weight
+                    )
+                    if cfg.use_vae_loss:
+                        loss = loss + cfg.vae_weight * task_loss
+                    if cfg.use_encoder_wgan:
+                        # min over phi of E_L[D] - E_E[D] (Eq. L_WGAN).
+                        loss = loss - cfg.encoder_wgan_weight * critic_value(
+                            self.critic, z[: n // 2], z[n // 2 :]
+                        )
+                    recon_total += recon.item()
+                    kl_total += kl.item()
+                self.vae_opt.zero_grad()
+                loss.backward()
+                self.vae_opt.step()
+            stats["vae_reconstruction"] = recon_total / k
+            stats["vae_kl"] = kl_total / k
+
+        # Critic: maximize E_E[D] - E_L[D] under the gradient penalty (Eq. L_WGAN).
+        for _ in range(cfg.critic_steps):
+            loss = torch.zeros(())
+            for i in range(k):
+                with torch.no_grad():
+                    ze = self._encode(self._sample(self.expert[i], n), sample=True)
+                    zl = self._encode(self._sample(buffers[i], n), sample=True)
+                loss = loss - cfg.wgan_weight * critic_value(self.critic, ze, zl)
+                loss = loss + cfg.gradient_penalty * gradient_penalty(self.critic, ze, zl)
+            self.critic_opt.zero_grad()
+            loss.backward()
+            self.critic_opt.step()
+
+        # Reward, encoder frozen: Theorem 1 on rho-hat = (rho_L + rho_E) / 2, the latest
+        # learner states (Theorem 1 needs the current policy's density).
+        with torch.no_grad():
+            mixed = []
+            for i in range(k):
+                states = torch.cat(
+                    [self._sample(latest[i], n // 2), self._sample(self.expert[i], n // 2)]
+                )
+                z = self._encode(states, sample=False)
+                mixed.append((z, self.critic(z)))
+        for _ in range(cfg.reward_steps):
+            loss = sum(
+                reward_covariance_loss(self.reward, d, z, cfg.standardize_critic) for z, d in mixed
+            )
+            self.reward_opt.zero_grad()
+            (cfg.reward_weight * loss).backward()
+            self.reward_opt.step()
+
+        # Diagnostics on fresh samples: W1 per task, reward on expert / learner states, and
+        # the share of learner states whose reward is saturated at its bound.
+        bound = 1.0 if cfg.reward_output == "tanh" else cfg.reward_clip
+        with torch.no_grad():
+            for i in range(k):
+                ze = self._encode(self._sample(self.expert[i], n), sample=False)
+                zl = self._encode(latest[i], sample=False)
+                stats[f"w1/source{i}"] = float(critic_value(self.critic, ze, zl))
+                re, rl = self.reward(ze), self.reward(zl)
+                stats[f"reward_expert_mean/source{i}"] = float(re.mean())
+                stats[f"reward_learner_mean/source{i}"] = float(rl.mean())
+                stats[f"reward_learner_std/source{i}"] = float(rl.std())
+                if cfg.reward_output == "identity":
+                    stats[f"reward_saturated_share/source{i}"] = 0.0
+                else:
+                    saturated = (rl.abs() >= 0.99 * bound).float().mean()
+                    stats[f"reward_saturated_share/source{i}"] = float(saturated)
+        return stats
+
+    # -- the loop ----------------------------------------------------------------------------
+    def export(self) -> RewardModel:
+        """The current reward as a :class:`RewardModel` (what the reward file holds)."""
+        return to_reward_model(
+            self.encoder,
+            self.reward,
+            self.obs_mean,
+            self.obs_std,
+            source_env_ids=[s.env_id for s in self.sources],
+            training={
+                "config": self.config.to_dict(),
+                "seed": self.seed,
+                "iterations_done": self.iteration,
+                "env_steps_per_source": [lrn.env_steps for lrn in getattr(self, "learners", [])],
+            },
+            observation_size=self.obs_dim,
+        )
+
+    def train(self, progress: bool = True, stop_after: int | None = None) -> RewardModel:
+        """Run the remaining iterations; write ``reward.safetensors``; return the reward.
+
+        Args:
+            progress: show a progress bar.
+            stop_after: stop (checkpointed, resumable) after this many iterations in total.
+        """
+        from tqdm.auto import tqdm
+
+        cfg = self.config
+        end = cfg.iterations if stop_after is None else min(cfg.iterations, stop_after)
+        bar = tqdm(
+            total=cfg.iterations,
+            initial=self.iteration,
+            desc="TraIRL",
+            unit="it",
+            disable=not progress,
+        )
+        writer = self._tensorboard()
+        while self.iteration < end:
+            started = time.monotonic()
+            latest = []
+            for i, learner in enumerate(self.learners):  # lines 4-7
+                states = self._tensor(learner.collect())
+                self.learner_states[i].append(states)
+                latest.append(states)
+            collected = time.monotonic()
+            stats = self.update_reward(latest)  # line 9
+            self.reward_model = self.export()
+            for learner in self.learners:
+                learner.set_reward(self.reward_model)
+            irl_done = time.monotonic()
+            for learner in self.learners:  # line 10 (PPO relabels inside update)
+                learner.update()
+            finished = time.monotonic()
+            self.iteration += 1
+            # Relabelling happens inside update(); it is cheap and counted with the learner.
+            self.irl_time += irl_done - collected
+            self.learner_time += (collected - started) + (finished - irl_done)
+            self.wall_time += finished - started
+            row = {
+                "iteration": self.iteration,
+                "env_steps": sum(lrn.env_steps for lrn in self.learners),
+                "wall_time_s": round(self.wall_time, 2),
+                "irl_time_s": round(self.irl_time, 2),
+                "learner_time_s": round(self.learner_time, 2),
+                **{k: round(v, 6) for k, v in stats.items()},
+            }
+            for i, learner in enumerate(self.learners):
+                returns = learner.recent_true_returns()[-5:]
+                row[f"true_return/source{i}"] = round(float(np.mean(returns)), 2) if returns else ""
+            self.history.append(row)
+            for key, value in row.items():
+                if key != "iteration" and value != "":
+                    writer.add_scalar(key, value, self.iteration)
+            writer.flush()
+            self.save_checkpoint()
+            bar.update(1)
+            bar.set_postfix(
+                w1=" ".join(f"{row[f'w1/source{i}']:.2f}" for i in range(len(self.sources))),
+                ret=" ".join(str(row[f"true_return/source{i}"]) for i in range(len(self.sources))),
+            )
+        bar.close()
+        writer.close()
+        model = self.export()
+        if self.iteration >= cfg.iterations:
+            model.save(self.run_dir / "reward.safetensors")
+        return model
+
+    def _tensorboard(self):
+        from torch.utils.tensorboard import SummaryWriter
+
+        return SummaryWriter(str(self.run_dir / "tensorboard"), purge_step=self.iteration + 1)
+
+    # -- checkpoints -------------------------------------------------------------------------
+    def _torch_state(self) -> dict:
+        state = {
+            "critic": self.critic.state_dict(),
+            "reward": self.reward.state_dict(),
+            "critic_opt": self.critic_opt.state_dict(),
+            "reward_opt": self.reward_opt.state_dict(),
+            "torch_rng": torch.get_rng_state(),
+        }
+        if self.encoder is not None:
+            state["encoder"] = self.encoder.state_dict()
+            state["decoders"] = self.decoders.state_dict()
+            state["vae_opt"] = self.vae_opt.state_dict()
+        return state
+
+    def save_checkpoint(self) -> None:
+        """Write everything needed to resume into a new folder, then point ``latest`` at it."""
+        root = self.run_dir / "checkpoint"
+        name = f"iter{self.iteration:05d}"
+        tmp = root / f"{name}.tmp"
+        if tmp.exists():
+            shutil.rmtree(tmp)
+        tmp.mkdir(parents=True)
+        buffer = io.BytesIO()
+        torch.save(self._torch_state(), buffer)
+        (tmp / "trainer.pt").write_bytes(buffer.getvalue())
+        for i, learner in enumerate(self.learners):
+            learner.save(tmp / f"learner{i}")
+        np.savez(
+            tmp / "buffers.npz",
+            obs_mean=self.obs_mean,
+            obs_std=self.obs_std,
+            **{
+                f"learner{i}_{j}": t.numpy()
+                for i, buf in enumerate(self.learner_states)
+                for j, t in enumerate(buf)
+            },
+        )
+        meta = {
+            "iteration": self.iteration,
+            "seed": self.seed,
+            "config": self.config.to_dict(),
+            "sources": [s.env_id for s in self.sources],
+            "rng": self.rng.bit_generator.state,
+            "wall_time": self.wall_time,
+            "irl_time": self.irl_time,
+            "learner_time": self.learner_time,
+            "history": self.history,
+            "package_version": gym_trairl.__version__,
+        }
+        write_json_atomic(tmp / "state.json", meta)
+        final = root / name
+        if final.exists():
+            shutil.rmtree(final)
+        os.replace(tmp, final)
+        write_json_atomic(root / "latest.json", {"dir": name, "iteration": self.iteration})
+        for old in root.iterdir():
+            if old.is_dir() and old.name != name:
+                shutil.rmtree(old, ignore_errors=True)
+        self._write_csv()
+        self.reward_model.save(self.run_dir / "reward_latest.safetensors")
+
+    def _write_csv(self) -> None:
+        """The log CSV, rewritten from the checkpointed history (so it never disagrees)."""
+        fields = list(LOG_FIELDS)
+        for row in self.history:
+            fields += [k for k in row if k not in fields]
+        out = io.StringIO()
+        w = csv.DictWriter(out, fieldnames=fields, restval="")
+        w.writeheader()
+        w.writerows(self.history)
+        write_bytes_atomic(self.run_dir / "log.csv", out.getvalue().encode())
+
+    def _load_checkpoint(self, name: str) -> None:
+        folder = self.run_dir / "checkpoint" / name
+        meta = json.loads((folder / "state.json").read_text())
+        sources = [s.env_id for s in self.sources]
+        if meta["sources"] != sources or meta["seed"] != self.seed:
+            raise ValueError(
+                f"{self.run_dir} holds a run on {meta['sources']} with seed {meta['seed']}, "
+                f"not {sources} with seed {self.seed}"
+            )
+        saved = TraIRLConfig.from_dict(meta["config"])
+        if saved.replace(iterations=self.config.iterations) != self.config:
+            raise ValueError(
+                f"{self.run_dir} was trained with another configuration ({saved.name}); only "
+                "the number of iterations may change on resume"
+            )
+        state = torch.load(folder / "trainer.pt", weights_only=False)
+        self.critic.load_state_dict(state["critic"])
+        self.reward.load_state_dict(state["reward"])
+        self.critic_opt.load_state_dict(state["critic_opt"])
+        self.reward_opt.load_state_dict(state["reward_opt"])
+        torch.set_rng_state(state["torch_rng"])
+        if self.encoder is not None:
+            self.encoder.load_state_dict(state["encoder"])
+            self.decoders.load_state_dict(state["decoders"])
+            self.vae_opt.load_state_dict(state["vae_opt"])
+        arrays = np.load(folder / "buffers.npz")
+        self.obs_mean, self.obs_std = arrays["obs_mean"], arrays["obs_std"]
+        for i, buf in enumerate(self.learner_states):
+            buf.clear()
+            j = 0
+            while f"learner{i}_{j}" in arrays:
+                buf.append(torch.as_tensor(arrays[f"learner{i}_{j}"]))
+                j += 1
+        self.rng.bit_generator.state = meta["rng"]
+        self.iteration = meta["iteration"]
+        self.history = meta["history"]
+        self.wall_time, self.irl_time = meta["wall_time"], meta["irl_time"]
+        self.learner_time = meta["learner_time"]
+        self.reward_model = self.export()
+        for i, learner in enumerate(self.learners):
+            learner.load(folder / f"learner{i}")
+            learner.set_reward(self.reward_model)

@@ -1,0 +1,269 @@
+"""TraIRL training (Algorithm 1), transfer (Algorithm 2), objectives, and resumability."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+import torch
+
+import gym_trairl  # noqa: F401
+from gym_trairl.irl import SourceTask, TraIRLTrainer, get_config
+from gym_trairl.irl.config import CPU_DEVIATIONS, PAPER, PRESETS
+from gym_trairl.irl.objectives import critic_value, gradient_penalty, reward_covariance_loss
+from gym_trairl.irl.transfer import transfer
+from gym_trairl.networks import Critic, RewardNet
+from gym_trairl.rewards import RewardModel
+from gym_trairl.wrappers import AbstractRewardWrapper
+
+REAR, FRONT = "TraIRLHalfCheetah-RearDisabled-v0", "TraIRLHalfCheetah-FrontDisabled-v0"
+TARGET = "TraIRLHalfCheetah-NoDisability-v0"
+
+
+def fake_sources(n: int = 400) -> list[SourceTask]:
+    rng = np.random.default_rng(0)
+    return [SourceTask(REAR, rng.normal(size=(n, 17))), SourceTask(FRONT, rng.normal(size=(n, 17)))]
+
+
+# -- configuration ----------------------------------------------------------------------------
+
+
+def test_paper_preset_is_the_papers_table():
+    assert (PAPER.encoder_hidden, PAPER.decoder_hidden) == ((32, 32, 32), (64, 64, 64))
+    assert (PAPER.critic_hidden, PAPER.reward_hidden) == ((32, 32), (16, 16))
+    assert PAPER.reward_output == "tanh" and PAPER.kl_weight == 0.1
+    assert (PAPER.lr, PAPER.weight_decay, PAPER.batch_size) == (3e-4, 1e-3, 2048)
+    assert (PAPER.vae_steps, PAPER.critic_steps, PAPER.reward_steps) == (10, 10, 10)
+    assert PAPER.vae_weight == PAPER.wgan_weight == PAPER.reward_weight == 1.0
+    assert PAPER.learner == "SAC" and PAPER.learner_net_arch == (400, 300)
+    assert PAPER.learner_kwargs["batch_size"] == 1024
+
+
+def test_every_cpu_deviation_is_documented():
+    cpu, paper = PRESETS["cpu"].to_dict(), PAPER.to_dict()
+    changed = {k for k in cpu if cpu[k] != paper[k] and k != "name"}
+    assert changed == set(CPU_DEVIATIONS)
+
+
+def test_unknown_choices_are_rejected():
+    with pytest.raises(ValueError, match="abstraction must be one of"):
+        get_config("cpu", abstraction="pca")
+    with pytest.raises(ValueError, match="unknown TraIRL preset"):
+        get_config("fast")
+
+
+# -- objectives -------------------------------------------------------------------------------
+
+
+def test_critic_value_is_the_expert_minus_learner_mean():
+    critic = Critic(3)
+    ze, zl = torch.randn(64, 3), torch.randn(64, 3) + 1
+    assert torch.isclose(critic_value(critic, ze, zl), critic(ze).mean() - critic(zl).mean())
+
+
+def test_gradient_penalty_vanishes_for_a_unit_slope_critic():
+    class Linear(torch.nn.Module):
+        def forward(self, z):
+            return z[:, 0]
+
+    assert gradient_penalty(Linear(), torch.randn(32, 2), torch.randn(32, 2)).item() < 1e-10
+
+
+def test_reward_step_raises_the_reward_where_the_critic_is_high():
+    torch.manual_seed(0)
+    reward = RewardNet(1, output="identity")
+    z = torch.linspace(-1, 1, 200)[:, None]
+    critic_values = z[:, 0]  # the critic rates larger z as more expert-like
+    opt = torch.optim.SGD(reward.parameters(), lr=0.5)
+    before = reward(z)
+    for _ in range(20):
+        opt.zero_grad()
+        reward_covariance_loss(reward, critic_values, z, standardize=True).backward()
+        opt.step()
+    after = reward(z)
+    slope = lambda r: float(r[-1] - r[0])  # noqa: E731
+    assert slope(after) > slope(before) and slope(after) > 0
+
+
+# -- training ---------------------------------------------------------------------------------
+
+
+def test_smoke_training_writes_a_reward_file_the_wrapper_loads(tmp_path):
+    trainer = TraIRLTrainer(fake_sources(), get_config("smoke"), tmp_path / "run", seed=0)
+    trainer.train(progress=False)
+    model = RewardModel.load(tmp_path / "run" / "reward.safetensors")
+    assert model.source_env_ids == [REAR, FRONT] and model.latent_size == 10
+    assert model.config["training"]["config"]["name"] == "smoke"
+    import gymnasium as gym
+
+    env = AbstractRewardWrapper(gym.make(TARGET), tmp_path / "run" / "reward.safetensors")
+    env.reset(seed=0)
+    assert np.isfinite(env.step(env.action_space.sample())[1])
+
+
+def test_the_log_holds_the_diagnostics(tmp_path):
+    trainer = TraIRLTrainer(fake_sources(), get_config("smoke"), tmp_path / "run", seed=0)
+    trainer.train(progress=False)
+    import csv
+
+    rows = list(csv.DictReader((tmp_path / "run" / "log.csv").open()))
+    assert len(rows) == get_config("smoke").iterations
+    for key in (
+        "vae_reconstruction",
+        "vae_kl",
+        "w1/source0",
+        "w1/source1",
+        "reward_saturated_share/source0",
+        "reward_learner_mean/source1",
+        "true_return/source0",
+        "env_steps",
+        "wall_time_s",
+        "irl_time_s",
+    ):
+        assert key in rows[0], key
+    assert int(rows[-1]["env_steps"]) == 2 * 4 * 256
+    assert any((tmp_path / "run" / "tensorboard").iterdir())
+
+
+def test_ground_state_baseline_has_no_encoder(tmp_path):
+    config = get_config("smoke", abstraction="none")
+    TraIRLTrainer(fake_sources(), config, tmp_path / "run", seed=0).train(progress=False)
+    model = RewardModel.load(tmp_path / "run" / "reward.safetensors")
+    assert not model.has_encoder and model.latent_size == 17
+
+
+@pytest.mark.parametrize("ablation", [{"use_vae_loss": False}, {"use_encoder_wgan": False}])
+def test_ablations_train(tmp_path, ablation):
+    config = get_config("smoke", iterations=2, **ablation)
+    TraIRLTrainer(fake_sources(), config, tmp_path / "run", seed=0).train(progress=False)
+    assert (tmp_path / "run" / "reward.safetensors").exists()
+
+
+def test_single_source_ablation_trains(tmp_path):
+    config = get_config("smoke", iterations=2)
+    TraIRLTrainer(fake_sources()[:1], config, tmp_path / "run", seed=0).train(progress=False)
+    assert RewardModel.load(tmp_path / "run" / "reward.safetensors").source_env_ids == [REAR]
+
+
+def test_sac_learners_train_on_relabelled_rewards(tmp_path):
+    config = get_config(
+        "smoke",
+        learner="SAC",
+        learner_kwargs={"learning_starts": 0, "batch_size": 64},
+        iterations=2,
+        learner_steps_per_iteration=128,
+    )
+    trainer = TraIRLTrainer(fake_sources(), config, tmp_path / "run", seed=0)
+    trainer.train(progress=False)
+    buffer = trainer.learners[0].model.replay_buffer
+    samples = buffer.sample(16)
+    expected = trainer.reward_model(samples.next_observations.numpy())
+    np.testing.assert_allclose(samples.rewards.numpy()[:, 0], expected, atol=1e-5)
+
+
+def test_an_existing_run_needs_resume(tmp_path):
+    config = get_config("smoke", iterations=1)
+    TraIRLTrainer(fake_sources(), config, tmp_path / "run").train(progress=False)
+    with pytest.raises(FileExistsError, match="--resume"):
+        TraIRLTrainer(fake_sources(), config, tmp_path / "run")
+
+
+def test_bad_sources_are_rejected(tmp_path):
+    with pytest.raises(ValueError, match="at least one source"):
+        TraIRLTrainer([], get_config("smoke"), tmp_path)
+    rng = np.random.default_rng(0)
+    mixed = [
+        SourceTask(REAR, rng.normal(size=(10, 17))),
+        SourceTask(FRONT, rng.normal(size=(10, 27))),
+    ]
+    with pytest.raises(ValueError, match="one d for all"):
+        TraIRLTrainer(mixed, get_config("smoke"), tmp_path)
+
+
+def test_demonstrations_of_another_task_are_rejected(tmp_path, monkeypatch):
+    from gym_trairl.experts.demonstrations import collect_demonstrations
+
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path))
+    collect_demonstrations(FRONT, episodes=1, expert=lambda obs: np.zeros(6, dtype=np.float32))
+    with pytest.raises(ValueError, match="recorded in 'TraIRLHalfCheetah-FrontDisabled-v0'"):
+        SourceTask.from_demonstrations(REAR, "trairl/halfcheetah-frontdisabled-expert-v0")
+
+
+def test_a_killed_run_resumes_and_completes(tmp_path, monkeypatch):
+    from gym_trairl.experts.demonstrations import collect_demonstrations
+
+    datasets = tmp_path / "datasets"
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(datasets))
+    rng = np.random.default_rng(0)
+    for env_id in (REAR, FRONT):
+        collect_demonstrations(
+            env_id, episodes=1, expert=lambda obs: rng.uniform(-1, 1, 6).astype(np.float32)
+        )
+    run = tmp_path / "run"
+    cmd = [
+        sys.executable,
+        "-m",
+        "gym_trairl.cli",
+        "train",
+        REAR,
+        FRONT,
+        "--preset",
+        "smoke",
+        "--iterations",
+        "8",
+        "--run-dir",
+        str(run),
+        "--no-progress",
+    ]
+    env = {**os.environ, "MINARI_DATASETS_PATH": str(datasets)}
+    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    latest = run / "checkpoint" / "latest.json"
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and proc.poll() is None:
+        if latest.exists() and json.loads(latest.read_text())["iteration"] >= 2:
+            break
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    done = json.loads(latest.read_text())["iteration"]
+    assert 2 <= done < 8, "the run should have been killed part-way"
+    assert not (run / "reward.safetensors").exists()
+    out = subprocess.run([*cmd, "--resume"], env=env, capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    assert json.loads(latest.read_text())["iteration"] == 8
+    model = RewardModel.load(run / "reward.safetensors")
+    assert model.config["training"]["iterations_done"] == 8
+    import csv
+
+    rows = list(csv.DictReader((run / "log.csv").open()))
+    assert [int(r["iteration"]) for r in rows] == list(range(1, 9))
+
+
+# -- transfer ---------------------------------------------------------------------------------
+
+
+def test_transfer_trains_on_the_learned_reward_and_evaluates_on_the_true_one(
+    tmp_path, cheetah_reward_file
+):
+    config = get_config("smoke", transfer_steps=512)
+    evaluation, record = transfer(
+        TARGET, cheetah_reward_file, config, tmp_path / "t", seed=0, progress=False
+    )
+    assert len(evaluation.returns) == 25 and record["env_steps"] == 512
+    saved = json.loads((tmp_path / "t" / "result.json").read_text())
+    assert saved["evaluation"]["mean"] == pytest.approx(evaluation.mean)
+    again, _ = transfer(
+        TARGET, cheetah_reward_file, config, tmp_path / "t", resume=True, progress=False
+    )
+    assert again.mean == pytest.approx(evaluation.mean)
+
+
+def test_transfer_rejects_a_reward_of_another_domain(tmp_path, cheetah_reward_file):
+    with pytest.raises(ValueError, match=r"shape \(17,\)"):
+        transfer("TraIRLAnt-Legs13Disabled-v0", cheetah_reward_file, get_config("smoke"), tmp_path)
