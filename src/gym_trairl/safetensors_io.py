@@ -94,6 +94,7 @@ def write_bytes_atomic(path: str | os.PathLike, blob: bytes) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
+        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp's 0600 would make shipped files private
         with os.fdopen(fd, "wb") as handle:
             handle.write(blob)
             handle.flush()
@@ -103,6 +104,12 @@ def write_bytes_atomic(path: str | os.PathLike, blob: bytes) -> None:
         if os.path.exists(tmp):
             os.unlink(tmp)
         raise
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
 
 
 def write_json_atomic(path: str | os.PathLike, obj) -> None:

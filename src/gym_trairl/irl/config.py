@@ -37,7 +37,12 @@ class TraIRLConfig:
             the identity replaces the encoder, no VAE).
         use_vae_loss, use_encoder_wgan: ablations of L_VAE and of L_WGAN on the encoder.
         standardize_critic: divide D by its std over the batch before the covariance, so the
-            reward's step size does not grow with the W1 estimate.
+            reward's target does not grow with the W1 estimate.
+        reward_variance_penalty: lambda_R, adds ``lambda_R * Var_rho-hat(R)`` to the reward's
+            loss. The covariance alone is linear in R's scale and grows it until the Tanh
+            saturates; with the penalty its minimizer is the bounded
+            ``R - E[R] = (D - E[D]) / (2 lambda_R)``, the critic distilled into R. 0 is the
+            paper's objective.
 
     Optimization:
         lr, weight_decay, batch_size: Adam for VAE and critic.
@@ -76,6 +81,7 @@ class TraIRLConfig:
     use_vae_loss: bool = True
     use_encoder_wgan: bool = True
     standardize_critic: bool = False
+    reward_variance_penalty: float = 0.0
     # optimization
     lr: float = 3e-4
     reward_lr: float = 3e-4

@@ -51,18 +51,28 @@ def gradient_penalty(critic, z_expert: torch.Tensor, z_learner: torch.Tensor) ->
 
 
 def reward_covariance_loss(
-    reward, critic_values: torch.Tensor, z_mixed: torch.Tensor, standardize: bool
+    reward,
+    critic_values: torch.Tensor,
+    z_mixed: torch.Tensor,
+    standardize: bool,
+    variance_penalty: float = 0.0,
 ) -> torch.Tensor:
     """A surrogate whose gradient is -cov_{rho-hat}(D(z), grad_theta R(z)) (Theorem 1).
 
     Descending it raises the reward where the critic rates states expert-like: with a
     max-ent learner, that moves rho_L towards rho_E and lowers W1. ``z_mixed`` are abstract
     states from rho-hat = (rho_L + rho_E) / 2 and ``critic_values`` D(z_mixed), constant here.
-    ``standardize`` divides D by its std, so the step size does not scale with W1.
+    ``standardize`` divides D by its std, so the target does not scale with W1.
+    ``variance_penalty`` (lambda_R) adds lambda_R Var(R): the minimizer is then
+    ``R - E[R] = (D - E[D]) / (2 lambda_R)`` instead of an unbounded R.
     """
     d = critic_values.detach()
     d = d - d.mean()
     if standardize:
         d = d / (d.std() + 1e-8)
     r = reward(z_mixed)
-    return -(d * (r - r.mean())).mean()
+    centered = r - r.mean()
+    loss = -(d * centered).mean()
+    if variance_penalty:
+        loss = loss + variance_penalty * centered.pow(2).mean()
+    return loss

@@ -359,8 +359,24 @@ class TraIRLTrainer:
         writer.close()
         model = self.export()
         if self.iteration >= cfg.iterations:
+            self.evaluate_learners()
             model.save(self.run_dir / "reward.safetensors")
         return model
+
+    def evaluate_learners(self) -> dict[str, dict]:
+        """Evaluate each source learner's policy with the env's true reward (25 episodes).
+
+        For monitoring and the benchmark's source columns only; written to
+        ``run_dir/source_evaluation.json``.
+        """
+        from gym_trairl.evaluation import evaluate
+
+        results = {
+            s.env_id: evaluate(s.env_id, learner.act, seed=self.seed).to_dict()
+            for s, learner in zip(self.sources, self.learners, strict=True)
+        }
+        write_json_atomic(self.run_dir / "source_evaluation.json", results)
+        return results
 
     def _tensorboard(self):
         from torch.utils.tensorboard import SummaryWriter
