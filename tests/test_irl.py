@@ -45,6 +45,10 @@ def test_paper_preset_is_the_papers_table():
     assert PAPER.learner_kwargs["batch_size"] == 1024
 
 
+def test_cpu_and_paper_presets_evaluate_over_25_episodes():
+    assert PAPER.eval_episodes == PRESETS["cpu"].eval_episodes == 25
+
+
 def test_every_cpu_deviation_is_documented():
     cpu, paper = PRESETS["cpu"].to_dict(), PAPER.to_dict()
     changed = {k for k in cpu if cpu[k] != paper[k] and k != "name"}
@@ -255,7 +259,7 @@ def test_transfer_trains_on_the_learned_reward_and_evaluates_on_the_true_one(
     evaluation, record = transfer(
         TARGET, cheetah_reward_file, config, tmp_path / "t", seed=0, progress=False
     )
-    assert len(evaluation.returns) == 25 and record["env_steps"] == 512
+    assert len(evaluation.returns) == config.eval_episodes and record["env_steps"] == 512
     saved = json.loads((tmp_path / "t" / "result.json").read_text())
     assert saved["evaluation"]["mean"] == pytest.approx(evaluation.mean)
     again, _ = transfer(

@@ -1,19 +1,36 @@
-"""The package's demonstration: every registered task, a random policy, a summary table.
+"""The package's demonstration, end to end on a short budget (a few minutes on 2 cores).
 
-Run with ``make demo`` (or ``python -m gym_trairl.demo``). For each registered ID it makes
-the env, rolls out a uniformly random policy for a few seeded episodes and prints the
-observation size, the disabled legs and the mean true return. Where shipped experts exist,
-their recorded returns are printed beside the random policy's.
+Run with ``make demo`` (or ``python -m gym_trairl.demo``). It
+
+1. makes every registered task, rolls out a random policy and prints a table;
+2. shows each shipped expert's recorded true return beside the random policy's;
+3. if the pretrained HalfCheetah reward is shipped, trains a fresh PPO policy on it alone in
+   ``TraIRLHalfCheetah-NoDisability-v0`` (Algorithm 2) and prints its true return beside a
+   random policy's and the expert's;
+4. collects a few demonstrations from the shipped HalfCheetah experts and runs a few TraIRL
+   iterations on them (Algorithm 1), printing the critic's W1 estimate per source;
+5. saves a plot of steps 3-4 to ``demo.png``.
+
+Parts whose inputs are not shipped yet are skipped with a message saying what is missing.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
+import tempfile
+from pathlib import Path
 
 import gymnasium as gym
+import numpy as np
 
 import gym_trairl
 from gym_trairl.evaluation import evaluate
+
+TARGET = "TraIRLHalfCheetah-NoDisability-v0"
+PRETRAINED_REWARD = (
+    Path(gym_trairl.__file__).parent / "data" / "rewards" / "halfcheetah.safetensors"
+)
 
 
 def task_table(episodes: int = 2, seed: int = 0) -> list[dict]:
@@ -34,29 +51,126 @@ def task_table(episodes: int = 2, seed: int = 0) -> list[dict]:
     return rows
 
 
-def main(argv: list[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument("--episodes", type=int, default=2)
-    args = parser.parse_args(argv)
+def print_tasks(episodes: int) -> dict[str, float]:
     from gym_trairl.experts import load_manifest
 
     manifest = load_manifest()
     print(f"gym_trairl {gym_trairl.__version__}: {len(gym_trairl.ENV_IDS)} registered tasks\n")
-    header = f"{'ID':38s} {'obs':>4s} {'disabled legs':>16s} {'random return':>14s} {'expert':>9s}"
+    header = f"{'ID':38s} {'obs':>4s} {'disabled legs':>14s} {'random':>9s} {'expert':>9s}"
     print(header)
     print("-" * len(header))
-    for row in task_table(args.episodes):
+    random_returns = {}
+    for row in task_table(episodes):
         expert = manifest.get(row["env_id"], {}).get("return_mean")
         expert_text = f"{expert:9,.0f}" if expert is not None else f"{'-':>9s}"
         legs = ", ".join(map(str, row["disabled_legs"])) or "none"
         print(
-            f"{row['env_id']:38s} {row['obs_dim']:4d} {legs:>16s} "
-            f"{row['random_return']:14,.1f} {expert_text}"
+            f"{row['env_id']:38s} {row['obs_dim']:4d} {legs:>14s} "
+            f"{row['random_return']:9,.0f} {expert_text}"
         )
+        random_returns[row["env_id"]] = row["random_return"]
     print(
-        f"\nrandom return: mean true return over {args.episodes} seeded episodes of 1000 "
-        "steps (Ant episodes end early when the torso falls)."
+        f"\nrandom: mean true return of {episodes} seeded episodes; expert: the shipped "
+        "expert's 25-episode mean (manifest.json); '-': not shipped yet.\n"
     )
+    return random_returns
+
+
+def transfer_demo(steps: int, work: Path, random_return: float):
+    if not PRETRAINED_REWARD.exists():
+        print(
+            "[transfer] skipped: the pretrained HalfCheetah reward is not shipped yet "
+            "(benchmarks/halfcheetah_transfer.py writes it).\n"
+        )
+        return None
+    from gym_trairl.experts import load_manifest
+    from gym_trairl.irl import get_config
+    from gym_trairl.irl.transfer import transfer
+
+    print(f"[transfer] PPO, {steps:,} steps on the shipped learned reward in {TARGET} ...")
+    evaluation, record = transfer(
+        TARGET, PRETRAINED_REWARD, get_config("cpu", transfer_steps=steps), work / "transfer"
+    )
+    expert = load_manifest().get(TARGET, {}).get("return_mean")
+    print(f"  learned-reward policy: {evaluation}")
+    print(f"  random policy:         {random_return:,.1f}")
+    print(f"  shipped expert:        {expert:,.1f}" if expert else "  shipped expert: -")
+    print()
+    return work / "transfer" / "learner" / "monitor.csv"
+
+
+def training_demo(iterations: int, work: Path):
+    from gym_trairl.experts import load_manifest
+    from gym_trairl.experts.demonstrations import collect_demonstrations, demonstration_states
+    from gym_trairl.irl import SourceTask, TraIRLTrainer, get_config
+
+    sources = [e for e in load_manifest() if e.startswith("TraIRLHalfCheetah-") and e != TARGET]
+    if not sources:
+        print("[training] skipped: no HalfCheetah source-task expert is shipped yet.\n")
+        return None
+    print(
+        f"[training] {iterations} TraIRL iterations (cpu preset) on 3 demonstrations "
+        f"from each shipped source expert: {', '.join(sources)}"
+    )
+    os.environ["MINARI_DATASETS_PATH"] = str(work / "datasets")
+    tasks = []
+    for env_id in sources:
+        dataset = collect_demonstrations(env_id, episodes=3, seed=0)
+        tasks.append(
+            SourceTask(env_id, __import__("numpy").concatenate(demonstration_states(dataset)))
+        )
+    config = get_config("cpu", iterations=iterations)
+    trainer = TraIRLTrainer(tasks, config, work / "traIRL", seed=0)
+    trainer.train(progress=True)
+    for row in trainer.history:
+        w1 = "  ".join(f"{row[f'w1/source{i}']:.3f}" for i in range(len(sources)))
+        print(f"  iteration {row['iteration']:2d}: W1 per source {w1}")
+    print(f"  reward file: {work / 'traIRL' / 'reward.safetensors'}\n")
+    return trainer.history
+
+
+def plot(monitor_csv, history, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
+    if monitor_csv is not None and Path(monitor_csv).exists():
+        lines = Path(monitor_csv).read_text().splitlines()[2:]
+        returns = [float(line.split(",")[0]) for line in lines]
+        steps = np.cumsum([int(line.split(",")[1]) for line in lines])
+        axes[0].plot(steps, returns)
+    axes[0].set_title("transfer: true return while training on the learned reward", fontsize=9)
+    axes[0].set_xlabel("env steps")
+    if history:
+        its = [r["iteration"] for r in history]
+        for key in [k for k in history[0] if k.startswith("w1/")]:
+            axes[1].plot(its, [r[key] for r in history], label=key)
+        axes[1].legend(fontsize=8)
+    axes[1].set_title("training: critic's W1 estimate per source", fontsize=9)
+    axes[1].set_xlabel("iteration")
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    print(f"plot: {path}")
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--episodes", type=int, default=2, help="random-policy episodes per task")
+    parser.add_argument("--transfer-steps", type=int, default=100_000)
+    parser.add_argument("--iterations", type=int, default=3)
+    parser.add_argument("--plot", default="demo.png")
+    args = parser.parse_args(argv)
+    import torch
+
+    torch.set_num_threads(1)
+    random_returns = print_tasks(args.episodes)
+    with tempfile.TemporaryDirectory(prefix="trairl-demo-") as tmp:
+        work = Path(tmp)
+        monitor = transfer_demo(args.transfer_steps, work, random_returns[TARGET])
+        history = training_demo(args.iterations, work)
+        plot(monitor, history, Path(args.plot))
 
 
 if __name__ == "__main__":

@@ -48,6 +48,10 @@ class TraIRLConfig:
         lr, weight_decay, batch_size: Adam for VAE and critic.
         reward_lr: Adam learning rate of the reward.
         vae_steps, critic_steps, reward_steps: updates per iteration.
+        warmup_steps: VAE and critic updates in the first iteration, before the first
+            reward update. Without them the gradient penalty dominates the young critic, its
+            W1 estimate has a random sign for the first ~10 iterations, and the reward
+            follows it the wrong way (0 is the paper: no warm-up).
         learner_buffer_iterations: learner states from this many recent iterations feed the
             VAE and the critic (the reward uses only the latest, as Theorem 1 needs rho_L).
 
@@ -57,7 +61,12 @@ class TraIRLConfig:
         iterations: number of iterations of Algorithm 1.
         learner_kwargs: SB3 keyword arguments; ``learner_net_arch`` the policy's layers.
         reward_scale: multiplies the learned reward seen by the learners.
+        learner_normalize_reward: PPO only: divide the (relabelled) rewards by the running
+            std of discounted returns, as rl-zoo's VecNormalize does. Measured here: PPO on
+            ``0.01 * x_velocity`` reached a return of 143 after 61k steps, on ``x_velocity``
+            525; the learned reward's scale should not decide how fast the learner learns.
         transfer_steps: env steps of Algorithm 2's fresh learner in the target.
+        eval_episodes: episodes of each true-return evaluation (paper, Section 5: 25).
     """
 
     name: str = "custom"
@@ -90,6 +99,7 @@ class TraIRLConfig:
     vae_steps: int = 10
     critic_steps: int = 10
     reward_steps: int = 10
+    warmup_steps: int = 0
     learner_buffer_iterations: int = 5
     # learners
     learner: str = "SAC"
@@ -98,7 +108,9 @@ class TraIRLConfig:
     learner_net_arch: tuple[int, ...] = (400, 300)
     learner_kwargs: dict = field(default_factory=dict)
     reward_scale: float = 1.0
+    learner_normalize_reward: bool = True
     transfer_steps: int = 1_000_000
+    eval_episodes: int = 25
 
     def __post_init__(self):
         choices = {
@@ -144,18 +156,25 @@ CPU_PPO = {
 
 PAPER = TraIRLConfig(name="paper", learner="SAC", learner_kwargs=PAPER_SAC)
 
-#: Each deviation of ``cpu`` from ``paper``, with the reason; see the benchmark notes.
+#: Each deviation of ``cpu`` from ``paper``, with the reason and what was measured. The
+#: runs named here (A-E) are described in ``docs/training_notes.md``; the ``cpu`` preset is
+#: provisional: it has not yet met the HalfCheetah benchmark's bar.
 CPU_DEVIATIONS: dict[str, str] = {
-    "learner": "PPO: the paper's SAC runs at ~19 steps/s here, PPO at ~600",
+    "learner": "PPO: the paper's SAC runs at ~19 steps/s on 2 cores, PPO at ~600",
     "learner_net_arch": "PPO's rl-zoo [256, 256] instead of SAC's [400, 300]",
-    "learner_kwargs": "rl-zoo's tuned HalfCheetah PPO",
-    "iterations": "a 2-core budget",
-    "transfer_steps": "a 2-core budget",
-    "encoder_wgan_weight": "1.0 lets the encoder push expert and learner apart without bound",
-    "reward_steps": "f-IRL's single reward step per iteration",
-    "reward_lr": "f-IRL's reward learning rate",
-    "reward_output": "a Tanh output saturates at -1 on every learner state",
-    "standardize_critic": "keeps the reward step independent of the W1 scale",
+    "learner_kwargs": "rl-zoo's tuned HalfCheetah PPO (n_steps becomes the iteration's steps)",
+    "iterations": "a 2-core budget: 75 x 2,048 steps per source",
+    "transfer_steps": "a 2-core budget: 350k steps (PPO on the true reward: ~5,400 there)",
+    "encoder_wgan_weight": "0: with 1.0 (prototype) or 0.1 (run C) the encoder pushed expert "
+    "and learner apart, W1 rose to ~4 in 30 iterations and the learner's reward saturated; "
+    "with 0 (run D) W1 stayed ~0.9 and the learners' true returns rose",
+    "reward_output": "clip at ±10: the Tanh saturated at -1 on learner states (prototype, C)",
+    "standardize_critic": "the reward's target does not grow with W1",
+    "reward_variance_penalty": "1: bounds the reward (R - E[R] -> (D - E[D]) / 2) instead of "
+    "letting the covariance grow it until it saturates",
+    "warmup_steps": "500 VAE and critic steps before the first reward step: without them the "
+    "young critic's W1 had a random sign for ~10 iterations and the reward learned the wrong "
+    "direction (runs A, B)",
 }
 
 CPU = PAPER.replace(
@@ -165,11 +184,11 @@ CPU = PAPER.replace(
     learner_kwargs=CPU_PPO,
     iterations=75,
     transfer_steps=350_000,
-    encoder_wgan_weight=0.1,
-    reward_steps=1,
-    reward_lr=1e-4,
+    encoder_wgan_weight=0.0,
     reward_output="clip",
     standardize_critic=True,
+    reward_variance_penalty=1.0,
+    warmup_steps=500,
 )
 
 SMOKE = CPU.replace(
@@ -182,7 +201,9 @@ SMOKE = CPU.replace(
     vae_steps=2,
     critic_steps=2,
     reward_steps=1,
+    warmup_steps=2,
     transfer_steps=512,
+    eval_episodes=2,
 )
 
 PRESETS: dict[str, TraIRLConfig] = {"paper": PAPER, "cpu": CPU, "smoke": SMOKE}

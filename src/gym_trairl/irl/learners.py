@@ -24,6 +24,7 @@ import gymnasium as gym
 import numpy as np
 import torch
 from stable_baselines3.common.buffers import ReplayBuffer
+from stable_baselines3.common.running_mean_std import RunningMeanStd
 
 from gym_trairl.irl.config import TraIRLConfig
 
@@ -122,6 +123,10 @@ class Learner:
             venv = VecNormalize(venv, norm_obs=True, norm_reward=False)
         self.venv = venv
         self.reward_fn = reward_fn
+        # Running variance of discounted returns, as VecNormalize(norm_reward=True) keeps:
+        # VecNormalize cannot do it here, since the rewards are only known after relabelling.
+        self.return_rms = RunningMeanStd(shape=())
+        self._running_return = np.zeros(venv.num_envs)
         self.model = self._new_model(seed)
         self.log_dir = log_dir
         self._setup()
@@ -219,7 +224,10 @@ class Learner:
             buffer = model.rollout_buffer
             # The buffer holds only SB3's timeout bootstrap terms (the env emitted 0).
             rewards = env_rewards if self.reward_fn is None else self._scaled(states)
-            buffer.rewards += rewards.reshape(buffer.rewards.shape).astype(np.float32)
+            rewards = rewards.reshape(buffer.rewards.shape)
+            if self.config.learner_normalize_reward:
+                rewards = self._normalized(rewards, buffer.episode_starts)
+            buffer.rewards += rewards.astype(np.float32)
             with th.no_grad():
                 last_values = model.policy.predict_values(obs_as_tensor(model._last_obs, "cpu"))
             buffer.compute_returns_and_advantage(last_values, model._last_episode_starts)
@@ -229,6 +237,18 @@ class Learner:
                 self._store_true_rewards(env_rewards)
             if model.num_timesteps > model.learning_starts:
                 model.train(gradient_steps=self.steps, batch_size=model.batch_size)
+
+    def _normalized(self, rewards: np.ndarray, episode_starts: np.ndarray) -> np.ndarray:
+        """Divide by the running std of discounted returns (VecNormalize's reward scaling)."""
+        gamma = self.model.gamma
+        returns = np.empty_like(rewards)
+        running = self._running_return
+        for t in range(len(rewards)):
+            running = np.where(episode_starts[t] > 0, 0.0, running) * gamma + rewards[t]
+            returns[t] = running
+        self._running_return = running
+        self.return_rms.update(returns.reshape(-1))
+        return rewards / np.sqrt(self.return_rms.var + 1e-8)
 
     def _store_true_rewards(self, env_rewards: np.ndarray) -> None:
         """Oracle SAC: write the true rewards of the last ``steps`` transitions."""
@@ -258,6 +278,14 @@ class Learner:
     def save(self, prefix: Path) -> None:
         """Write ``<prefix>.zip`` (+ VecNormalize / replay buffer); SB3's formats, our files."""
         self.model.save(f"{prefix}.zip")
+        rms = self.return_rms
+        np.savez(
+            f"{prefix}.returns.npz",
+            mean=rms.mean,
+            var=rms.var,
+            count=rms.count,
+            running=self._running_return,
+        )
         if hasattr(self.venv, "obs_rms"):
             self.venv.save(f"{prefix}.vecnormalize.pkl")
         if self.config.learner == "SAC":
@@ -275,6 +303,10 @@ class Learner:
         self.model = algo.load(f"{prefix}.zip", env=self.venv, device="cpu")
         if self.config.learner == "SAC":
             self.model.load_replay_buffer(f"{prefix}.replay.pkl")
+        saved = np.load(f"{prefix}.returns.npz")
+        self.return_rms.mean, self.return_rms.var = saved["mean"], saved["var"]
+        self.return_rms.count = float(saved["count"])
+        self._running_return = saved["running"]
         self._setup()
 
     def close(self) -> None:

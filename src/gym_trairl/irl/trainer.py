@@ -197,11 +197,14 @@ class TraIRLTrainer:
         stats: dict[str, float] = {}
         buffers = [torch.cat(list(b)) for b in self.learner_states]
         k = len(self.sources)
+        first = self.iteration == 0
+        vae_steps = max(cfg.vae_steps, cfg.warmup_steps) if first else cfg.vae_steps
+        critic_steps = max(cfg.critic_steps, cfg.warmup_steps) if first else cfg.critic_steps
 
         # Encoder and decoders: L_VAE over expert and learner states of every task, plus
         # L_WGAN through the (fixed) critic, which pushes expert and learner apart in z.
         if self.encoder is not None and (cfg.use_vae_loss or cfg.use_encoder_wgan):
-            for _ in range(cfg.vae_steps):
+            for _ in range(vae_steps):
                 loss = torch.zeros(())
                 recon_total = kl_total = 0.0
                 for i in range(k):
@@ -226,7 +229,7 @@ class TraIRLTrainer:
             stats["vae_kl"] = kl_total / k
 
         # Critic: maximize E_E[D] - E_L[D] under the gradient penalty (Eq. L_WGAN).
-        for _ in range(cfg.critic_steps):
+        for _ in range(critic_steps):
             loss = torch.zeros(())
             for i in range(k):
                 with torch.no_grad():
@@ -364,7 +367,7 @@ class TraIRLTrainer:
         return model
 
     def evaluate_learners(self) -> dict[str, dict]:
-        """Evaluate each source learner's policy with the env's true reward (25 episodes).
+        """Evaluate each source learner's policy with the env's true reward.
 
         For monitoring and the benchmark's source columns only; written to
         ``run_dir/source_evaluation.json``.
@@ -372,7 +375,9 @@ class TraIRLTrainer:
         from gym_trairl.evaluation import evaluate
 
         results = {
-            s.env_id: evaluate(s.env_id, learner.act, seed=self.seed).to_dict()
+            s.env_id: evaluate(
+                s.env_id, learner.act, episodes=self.config.eval_episodes, seed=self.seed
+            ).to_dict()
             for s, learner in zip(self.sources, self.learners, strict=True)
         }
         write_json_atomic(self.run_dir / "source_evaluation.json", results)

@@ -34,7 +34,8 @@ def transfer(
     checkpoint_every: int = 20,
     progress: bool = True,
 ) -> tuple[Evaluation, dict]:
-    """Train a fresh learner in ``target_id`` on ``reward``; evaluate it on the true reward.
+    """Train a fresh learner in ``target_id`` on ``reward``; evaluate it on the true reward
+    (``config.eval_episodes`` episodes, 25 in the paper and cpu presets).
 
     Args:
         target_id: the target task (no demonstration of it is used, or can be).
@@ -99,7 +100,7 @@ def transfer(
             shutil.rmtree(ckpt, ignore_errors=True)
             os.replace(tmp, ckpt)
     bar.close()
-    evaluation = evaluate(target_id, learner.act, seed=seed)
+    evaluation = evaluate(target_id, learner.act, episodes=config.eval_episodes, seed=seed)
     record = {
         "target": target_id,
         "reward": "true reward (oracle)" if model is None else model.source_env_ids,
