@@ -185,3 +185,9 @@ def test_rendered_frame_shows_red_disabled_legs(env_id):
     healthy = env_id.split("-")[0] + "-NoDisability-v0"
     assert red_pixels(env_id) > 200
     assert red_pixels(healthy) < 20
+
+
+def test_making_a_task_writes_no_mujoco_log(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    gym.make("TraIRLHalfCheetah-RearDisabled-v0").close()
+    assert not (tmp_path / "MUJOCO_LOG.TXT").exists()

@@ -7,7 +7,7 @@ from collections.abc import Sequence
 from gymnasium import utils
 from gymnasium.envs.mujoco.ant_v5 import AntEnv
 
-from gym_trairl.envs.disability import disable_limbs, disabled_joint_ids
+from gym_trairl.envs.disability import disable_limbs, disabled_joint_ids, quiet_model_loading
 
 #: Number of legs; leg ``k`` is driven by action indices ``2k`` (hip) and ``2k + 1`` (ankle).
 ANT_NUM_LEGS = 4
@@ -91,7 +91,10 @@ class TraIRLAntEnv(AntEnv):
             raise ValueError(
                 f"disabled_legs must be leg indices in 0..{ANT_NUM_LEGS - 1}, got {disabled_legs!r}"
             )
-        super().__init__(include_cfrc_ext_in_observation=include_cfrc_ext_in_observation, **kwargs)
+        with quiet_model_loading():
+            super().__init__(
+                include_cfrc_ext_in_observation=include_cfrc_ext_in_observation, **kwargs
+            )
         utils.EzPickle.__init__(
             self,
             disabled_legs=legs,

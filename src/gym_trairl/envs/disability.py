@@ -9,7 +9,9 @@ action) and everything else stay those of the base Gymnasium environment.
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+import warnings
+from collections.abc import Iterable, Iterator
+from contextlib import contextmanager
 
 import mujoco
 import numpy as np
@@ -58,3 +60,25 @@ def disable_limbs(
 def disabled_joint_ids(model: mujoco.MjModel, actuators: Iterable[int]) -> list[int]:
     """Return the joints driven by ``actuators``."""
     return [int(model.actuator_trnid[a, 0]) for a in actuators]
+
+
+@contextmanager
+def quiet_model_loading() -> Iterator[None]:
+    """While loading a Gymnasium model: drop MuJoCo's ``settotalmass`` deprecation warning.
+
+    Gymnasium's ``half_cheetah.xml`` uses ``settotalmass``, which MuJoCo 4 deprecates; its
+    default warning handler writes ``MUJOCO_LOG.TXT`` into the working directory on every
+    ``gym.make``. Other MuJoCo warnings become Python ``RuntimeWarning`` s. The previous
+    handler is restored afterwards, so nothing changes outside this block.
+    """
+    previous = mujoco.get_mju_user_warning()
+
+    def handler(message: str) -> None:
+        if "settotalmass" not in message:
+            warnings.warn(f"MuJoCo: {message}", RuntimeWarning, stacklevel=2)
+
+    mujoco.set_mju_user_warning(handler)
+    try:
+        yield
+    finally:
+        mujoco.set_mju_user_warning(previous)

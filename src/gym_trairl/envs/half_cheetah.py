@@ -8,7 +8,7 @@ import mujoco
 from gymnasium import utils
 from gymnasium.envs.mujoco.half_cheetah_v5 import HalfCheetahEnv
 
-from gym_trairl.envs.disability import disable_limbs, disabled_joint_ids
+from gym_trairl.envs.disability import disable_limbs, disabled_joint_ids, quiet_model_loading
 
 #: The actuators (and joints, which share their names) of each HalfCheetah leg.
 HALF_CHEETAH_LEGS: dict[str, tuple[str, ...]] = {
@@ -79,7 +79,8 @@ class TraIRLHalfCheetahEnv(HalfCheetahEnv):
             raise ValueError(
                 f"disabled_legs must be a subset of {tuple(HALF_CHEETAH_LEGS)}, got {legs!r}"
             )
-        super().__init__(**kwargs)
+        with quiet_model_loading():
+            super().__init__(**kwargs)
         utils.EzPickle.__init__(self, disabled_legs=legs, **kwargs)
         #: The disabled legs, in the order given.
         self.disabled_legs: tuple[str, ...] = legs
