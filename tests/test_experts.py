@@ -54,7 +54,7 @@ def test_resume_continues_from_the_checkpoint(tiny_run, tmp_path):
     _, _, state = train_expert(
         CHEETAH, "cpu", total_timesteps=2048, run_dir=run_dir, resume=True, progress=False
     )
-    assert state.timesteps_done == 2048 and state.segments == 2
+    assert state.timesteps_done == 2048 and state.segments == 2 and state.completed
     assert (run_dir / "logs" / "segment2" / "progress.csv").exists()
 
 

@@ -206,6 +206,7 @@ def train_expert(
                 f"not {env_id} / {preset} / seed {seed}"
             )
         state.total_timesteps = budget
+        state.completed = False
     else:
         state = ExpertRunState(env_id=env_id, preset=preset, seed=seed, total_timesteps=budget)
     state.segments += 1
