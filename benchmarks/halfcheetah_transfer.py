@@ -71,13 +71,22 @@ class Stages:
         }
 
 
-def collect_demos(work: Path) -> dict:
+def expert_for(env_id: str, experts_dir: Path | None):
+    """The shipped expert, or ``experts_dir/<ENV_ID>.safetensors`` when given."""
+    from gym_trairl.experts import load_expert
+
+    return load_expert(experts_dir / f"{env_id}.safetensors" if experts_dir else env_id)
+
+
+def collect_demos(work: Path, experts_dir: Path | None) -> dict:
     from gym_trairl.experts.demonstrations import collect_demonstrations, dataset_id_for
 
     os.environ["MINARI_DATASETS_PATH"] = str(work / "datasets")
     out = {}
     for env_id in SOURCES:
-        dataset = collect_demonstrations(env_id, episodes=50, seed=0, overwrite=True)
+        dataset = collect_demonstrations(
+            env_id, episodes=50, seed=0, expert=expert_for(env_id, experts_dir), overwrite=True
+        )
         out[env_id] = {"dataset_id": dataset_id_for(env_id), "steps": dataset.total_steps}
     return out
 
@@ -183,6 +192,12 @@ def main() -> None:
         "--work-dir", default=None, help="default runs/benchmarks/halfcheetah-<preset>"
     )
     parser.add_argument("--no-ship", action="store_true", help="do not ship the best reward")
+    parser.add_argument(
+        "--experts-dir",
+        type=Path,
+        default=None,
+        help="experts as <ENV_ID>.safetensors (default: the shipped ones)",
+    )
     args = parser.parse_args()
     import torch
 
@@ -191,7 +206,7 @@ def main() -> None:
     stages = Stages(work)
     seeds = list(range(args.seeds))
 
-    stages.run("demonstrations", lambda: collect_demos(work))
+    stages.run("demonstrations", lambda: collect_demos(work, args.experts_dir))
     results: dict = {"training": {}, "transfer": {}}
     for method in METHODS:
         results["training"][method] = [
@@ -224,9 +239,9 @@ def main() -> None:
     )
 
     def experts() -> dict:
-        from gym_trairl.experts import load_expert
-
-        return {e: evaluate(e, load_expert(e)).to_dict() for e in (*SOURCES, TARGET)}
+        return {
+            e: evaluate(e, expert_for(e, args.experts_dir)).to_dict() for e in (*SOURCES, TARGET)
+        }
 
     expert = stages.run("evaluate-experts", experts)
 
@@ -263,7 +278,7 @@ def main() -> None:
     # Ship the best TraIRL run's reward as the package's pretrained HalfCheetah reward.
     best = int(np.argmax(traIRL_seeds))
     best_reward = Path(results["training"]["TraIRL"][best]["run_dir"]) / "reward.safetensors"
-    if not args.no_ship and args.preset != "smoke":
+    if not args.no_ship and args.preset != "smoke" and args.experts_dir is None:
         SHIPPED_REWARD.parent.mkdir(parents=True, exist_ok=True)
         tmp = SHIPPED_REWARD.with_suffix(".tmp")
         shutil.copyfile(best_reward, tmp)
@@ -294,7 +309,8 @@ def main() -> None:
         "",
         f"`python benchmarks/halfcheetah_transfer.py --preset {args.preset} --seeds {args.seeds}`",
         "",
-        "Mean ± std of the true return over seeds × 25 evaluation episodes. Sources: the IRL "
+        "Mean ± std of the true return over seeds × evaluation episodes (25 per seed in the cpu "
+        "and paper presets). Sources: the IRL "
         "learners' policies; target: a fresh policy trained on the learned reward only.",
         "",
         "| | "

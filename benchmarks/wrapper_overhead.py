@@ -1,7 +1,8 @@
 """Per-step overhead of AbstractRewardWrapper on TraIRLHalfCheetah-NoDisability-v0.
 
-Raw and wrapped envs are timed in interleaved rounds in one process (so drift in the
-machine's load hits both alike), for a single env and for a 16-env gymnasium vector env,
+The wrapper wraps the very env it is compared with, and raw and wrapped steps are timed in
+interleaved rounds in one process (so drift in the machine's load, and the cache, hit both
+alike), for a single env and for a 16-env gymnasium vector env,
 with paper-sized nets (encoder [32, 32, 32], latent 10, reward [16, 16]). The median over
 rounds is reported. Targets: at most +10% per single-env step, +2% per 16-env vector step.
 
@@ -28,6 +29,8 @@ from gym_trairl.wrappers import AbstractRewardWrapper, VectorAbstractRewardWrapp
 
 ENV_ID = "TraIRLHalfCheetah-NoDisability-v0"
 TARGETS = {"single": 0.10, "vector16": 0.02}
+#: Episodes never end inside a timing round (the reset would be timed too).
+LONG = 10**9
 
 
 def paper_sized_reward():
@@ -40,7 +43,7 @@ def paper_sized_reward():
 
 
 def _time_steps(env, actions: np.ndarray) -> float:
-    """Seconds per step over ``actions`` (the env is never done within them)."""
+    """Seconds per step over ``actions`` (episodes never end within them)."""
     step = env.step
     start = time.perf_counter()
     for a in actions:
@@ -48,14 +51,14 @@ def _time_steps(env, actions: np.ndarray) -> float:
     return (time.perf_counter() - start) / len(actions)
 
 
-def measure(make_raw, make_wrapped, action_shape, rounds: int, steps: int) -> dict:
-    raw, wrapped = make_raw(), make_wrapped()
+def measure(make_raw, wrap, action_shape, rounds: int, steps: int) -> dict:
+    raw = make_raw()
+    wrapped = wrap(raw)
     rng = np.random.default_rng(0)
     raw_times, wrapped_times = [], []
+    wrapped.reset(seed=0)
     for r in range(rounds + 1):
         actions = rng.uniform(-1, 1, size=(steps, *action_shape)).astype(np.float32)
-        raw.reset(seed=r)
-        wrapped.reset(seed=r)
         t_raw = _time_steps(raw, actions)
         t_wrapped = _time_steps(wrapped, actions)
         if r > 0:  # round 0 warms caches up
@@ -114,17 +117,17 @@ def main() -> None:
         "numpy_forward_us_single": numpy_us,
         "torch_forward_us_single": torch_us,
         "single": measure(
-            lambda: gym.make(ENV_ID),
-            lambda: AbstractRewardWrapper(gym.make(ENV_ID), reward),
+            lambda: gym.make(ENV_ID, max_episode_steps=LONG),
+            lambda env: AbstractRewardWrapper(env, reward),
             (6,),
             args.rounds,
             args.steps,
         ),
         "vector16": measure(
-            lambda: gym.make_vec(ENV_ID, num_envs=16, vectorization_mode="sync"),
-            lambda: VectorAbstractRewardWrapper(
-                gym.make_vec(ENV_ID, num_envs=16, vectorization_mode="sync"), reward
+            lambda: gym.make_vec(
+                ENV_ID, num_envs=16, vectorization_mode="sync", max_episode_steps=LONG
             ),
+            lambda env: VectorAbstractRewardWrapper(env, reward),
             (16, 6),
             args.rounds,
             max(args.steps // 16, 50),
