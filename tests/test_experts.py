@@ -99,6 +99,7 @@ def test_shipping_records_the_expert_in_the_manifest(tiny_run, tmp_path):
     assert manifest[CHEETAH] == entry
     assert entry["algorithm"] == "PPO" and entry["env_steps"] == 1024
     assert {"return_mean", "return_std", "wall_clock_s", "seed", "preset"} <= set(entry)
+    assert entry["meets_quality_bar"] is False  # 1,024 steps are far from 80% of 6,420
     assert ExpertPolicy.load(tmp_path / f"{CHEETAH}.safetensors").observation_size == 17
 
 

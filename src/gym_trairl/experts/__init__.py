@@ -112,6 +112,7 @@ def ship_expert(run_dir: str | os.PathLike, data_dir: str | os.PathLike | None =
         "eval_episodes": evaluation["episodes"],
         "paper_return": paper,
         "share_of_paper": None if paper is None else round(evaluation["mean"] / paper, 3),
+        "meets_quality_bar": None if paper is None else evaluation["mean"] >= QUALITY_BAR * paper,
         "machine": "2-core CPU (project dev machine)",
     }
     manifest_path = target_dir / "manifest.json"
