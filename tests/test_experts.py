@@ -156,3 +156,11 @@ def test_cli_reports_bad_input_in_one_line(capsys):
     assert cli(["expert", "eval", "TraIRLAnt-Leg0Disabled-v0", "--episodes", "1"]) == 2
     err = capsys.readouterr().err
     assert err.startswith("trairl: error: no shipped expert") and "Traceback" not in err
+
+
+def test_a_relative_datasets_path_works(tiny_run, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setenv("MINARI_DATASETS_PATH", "relative/datasets")
+    collect_demonstrations(CHEETAH, episodes=1, expert=tiny_run[0] / "expert.safetensors")
+    assert load_demonstrations(CHEETAH).total_episodes == 1
+    assert (tmp_path / "relative" / "datasets").is_dir()

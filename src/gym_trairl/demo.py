@@ -9,7 +9,9 @@ Run with ``make demo`` (or ``python -m gym_trairl.demo``). It
    random policy's and the expert's;
 4. collects a few demonstrations from the shipped HalfCheetah experts and runs a few TraIRL
    iterations on them (Algorithm 1), printing the critic's W1 estimate per source;
-5. saves a plot of steps 3-4 to ``demo.png``.
+5. saves a plot of steps 3-4.
+
+Everything it writes (datasets, runs, the reward file, ``demo.png``) goes to ``demo_output/``.
 
 Parts whose inputs are not shipped yet are skipped with a message saying what is missing.
 """
@@ -18,7 +20,7 @@ from __future__ import annotations
 
 import argparse
 import os
-import tempfile
+import shutil
 from pathlib import Path
 
 import gymnasium as gym
@@ -160,17 +162,19 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--episodes", type=int, default=2, help="random-policy episodes per task")
     parser.add_argument("--transfer-steps", type=int, default=100_000)
     parser.add_argument("--iterations", type=int, default=3)
-    parser.add_argument("--plot", default="demo.png")
+    parser.add_argument("--work-dir", type=Path, default=Path("demo_output"))
     args = parser.parse_args(argv)
     import torch
 
     torch.set_num_threads(1)
     random_returns = print_tasks(args.episodes)
-    with tempfile.TemporaryDirectory(prefix="trairl-demo-") as tmp:
-        work = Path(tmp)
-        monitor = transfer_demo(args.transfer_steps, work, random_returns[TARGET])
-        history = training_demo(args.iterations, work)
-        plot(monitor, history, Path(args.plot))
+    work = args.work_dir
+    if work.exists():
+        shutil.rmtree(work)  # the demo always starts afresh
+    work.mkdir(parents=True)
+    monitor = transfer_demo(args.transfer_steps, work, random_returns[TARGET])
+    history = training_demo(args.iterations, work)
+    plot(monitor, history, work / "demo.png")
 
 
 if __name__ == "__main__":

@@ -23,6 +23,13 @@ from gym_trairl.experts.policy import ExpertPolicy
 DEMO_EPISODES = 50
 
 
+def _absolute_datasets_path() -> None:
+    """Minari mishandles a relative ``MINARI_DATASETS_PATH``; make it absolute."""
+    path = os.environ.get("MINARI_DATASETS_PATH")
+    if path and not os.path.isabs(path):
+        os.environ["MINARI_DATASETS_PATH"] = os.path.abspath(path)
+
+
 def dataset_id_for(env_id: str) -> str:
     """The default dataset ID of an env's expert demonstrations, e.g.
     ``trairl/halfcheetah-reardisabled-expert-v0`` for ``TraIRLHalfCheetah-RearDisabled-v0``."""
@@ -63,6 +70,7 @@ def collect_demonstrations(
     """
     import minari
 
+    _absolute_datasets_path()
     if episodes < 1:
         raise ValueError(f"episodes should be at least 1, got {episodes}")
     policy = _resolve_expert(env_id, expert)
@@ -129,6 +137,7 @@ def load_demonstrations(env_id_or_dataset_id: str):
     """Load a local demonstration dataset by env ID or dataset ID (never downloads)."""
     import minari
 
+    _absolute_datasets_path()
     dataset_id = env_id_or_dataset_id
     if dataset_id.startswith("TraIRL"):
         dataset_id = dataset_id_for(dataset_id)
