@@ -143,6 +143,14 @@ def plot(monitor_csv, history, path: Path) -> None:
         returns = [float(line.split(",")[0]) for line in lines]
         steps = np.cumsum([int(line.split(",")[1]) for line in lines])
         axes[0].plot(steps, returns)
+    else:
+        axes[0].text(
+            0.5,
+            0.5,
+            "not run: no pretrained reward shipped",
+            ha="center",
+            transform=axes[0].transAxes,
+        )
     axes[0].set_title("transfer: true return while training on the learned reward", fontsize=9)
     axes[0].set_xlabel("env steps")
     if history:
@@ -150,6 +158,10 @@ def plot(monitor_csv, history, path: Path) -> None:
         for key in [k for k in history[0] if k.startswith("w1/")]:
             axes[1].plot(its, [r[key] for r in history], label=key)
         axes[1].legend(fontsize=8)
+    else:
+        axes[1].text(
+            0.5, 0.5, "not run: no source expert shipped", ha="center", transform=axes[1].transAxes
+        )
     axes[1].set_title("training: critic's W1 estimate per source", fontsize=9)
     axes[1].set_xlabel("iteration")
     fig.tight_layout()
