@@ -1,0 +1,1 @@
+"""Analyses of learned rewards and abstractions."""
