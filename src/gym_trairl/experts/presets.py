@@ -15,6 +15,31 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+#: The paper's SAC (appendix table "Hyperparameter setting of SAC"); TraIRL's learners use
+#: the same settings (appendix: "the SAC in TraIRL adopts the same hyperparameters").
+PAPER_SAC: dict = {
+    "learning_rate": 3e-4,
+    "gamma": 0.99,
+    "batch_size": 1024,
+    "buffer_size": 1_000_000,
+}
+PAPER_SAC_NET_ARCH = (400, 300)
+PAPER_SAC_ACTION_NOISE = 0.2
+
+#: rl-zoo's tuned HalfCheetah PPO (used with VecNormalize and a [256, 256] ReLU policy).
+RL_ZOO_HALFCHEETAH_PPO: dict = {
+    "n_steps": 512,
+    "batch_size": 64,
+    "gamma": 0.98,
+    "learning_rate": 2.0633e-05,
+    "ent_coef": 0.000401762,
+    "clip_range": 0.1,
+    "n_epochs": 20,
+    "gae_lambda": 0.92,
+    "max_grad_norm": 0.8,
+    "vf_coef": 0.58096,
+}
+
 
 @dataclass(frozen=True)
 class ExpertPreset:
@@ -52,15 +77,10 @@ EXPERT_PRESETS: dict[str, ExpertPreset] = {
         name="paper",
         algorithm="SAC",
         total_timesteps={"HalfCheetah": 1_000_000, "Ant": 1_000_000},
-        hyperparameters={
-            "learning_rate": 3e-4,
-            "gamma": 0.99,
-            "batch_size": 1024,
-            "buffer_size": 1_000_000,
-        },
-        net_arch=(400, 300),
+        hyperparameters=PAPER_SAC,
+        net_arch=PAPER_SAC_NET_ARCH,
         activation="relu",
-        action_noise_std=0.2,
+        action_noise_std=PAPER_SAC_ACTION_NOISE,
     ),
     "cpu": ExpertPreset(
         name="cpu",
@@ -68,19 +88,7 @@ EXPERT_PRESETS: dict[str, ExpertPreset] = {
         total_timesteps={"HalfCheetah": 1_000_000, "Ant": 1_000_000},
         n_envs=1,
         normalize_observations=True,
-        # rl-zoo's tuned HalfCheetah PPO.
-        hyperparameters={
-            "n_steps": 512,
-            "batch_size": 64,
-            "gamma": 0.98,
-            "learning_rate": 2.0633e-05,
-            "ent_coef": 0.000401762,
-            "clip_range": 0.1,
-            "n_epochs": 20,
-            "gae_lambda": 0.92,
-            "max_grad_norm": 0.8,
-            "vf_coef": 0.58096,
-        },
+        hyperparameters=RL_ZOO_HALFCHEETAH_PPO,
         net_arch=(256, 256),
         activation="relu",
         log_std_init=-2.0,

@@ -10,6 +10,9 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field, replace
 
+from gym_trairl.experts.presets import PAPER_SAC as PAPER_SAC_SETTINGS
+from gym_trairl.experts.presets import PAPER_SAC_NET_ARCH, RL_ZOO_HALFCHEETAH_PPO
+
 
 @dataclass(frozen=True)
 class TraIRLConfig:
@@ -105,7 +108,7 @@ class TraIRLConfig:
     learner: str = "SAC"
     learner_steps_per_iteration: int = 2048
     iterations: int = 500
-    learner_net_arch: tuple[int, ...] = (400, 300)
+    learner_net_arch: tuple[int, ...] = PAPER_SAC_NET_ARCH
     learner_kwargs: dict = field(default_factory=dict)
     reward_scale: float = 1.0
     learner_normalize_reward: bool = True
@@ -137,22 +140,10 @@ class TraIRLConfig:
         return replace(self, **changes)
 
 
-#: SAC settings of the paper (appendix table "Hyperparameter setting of SAC").
-PAPER_SAC = {"learning_rate": 3e-4, "gamma": 0.99, "batch_size": 1024, "buffer_size": 1_000_000}
-#: rl-zoo's tuned HalfCheetah PPO (as for the cpu experts), without reward normalization:
-#: the learned reward is relabelled after each reward update, see ``irl/learners.py``.
-CPU_PPO = {
-    "n_steps": 512,
-    "batch_size": 64,
-    "gamma": 0.98,
-    "learning_rate": 2.0633e-05,
-    "ent_coef": 0.000401762,
-    "clip_range": 0.1,
-    "n_epochs": 20,
-    "gae_lambda": 0.92,
-    "max_grad_norm": 0.8,
-    "vf_coef": 0.58096,
-}
+#: The learners' SB3 settings: the paper's SAC, and rl-zoo's HalfCheetah PPO for ``cpu``
+#: (its n_steps becomes the iteration's steps, see ``irl/learners.py``).
+PAPER_SAC = PAPER_SAC_SETTINGS
+CPU_PPO = RL_ZOO_HALFCHEETAH_PPO
 
 PAPER = TraIRLConfig(name="paper", learner="SAC", learner_kwargs=PAPER_SAC)
 

@@ -26,6 +26,7 @@ import torch
 from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.running_mean_std import RunningMeanStd
 
+from gym_trairl.experts.presets import PAPER_SAC_ACTION_NOISE
 from gym_trairl.irl.config import TraIRLConfig
 
 RewardFn = Callable[[np.ndarray], np.ndarray]
@@ -158,7 +159,7 @@ class Learner:
         from stable_baselines3.common.noise import NormalActionNoise
 
         dim = self.venv.action_space.shape[0]
-        noise = NormalActionNoise(np.zeros(dim), 0.2 * np.ones(dim))  # paper: N(0, 0.2)
+        noise = NormalActionNoise(np.zeros(dim), PAPER_SAC_ACTION_NOISE * np.ones(dim))
         model = SAC(
             "MlpPolicy",
             self.venv,

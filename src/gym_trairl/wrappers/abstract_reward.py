@@ -11,11 +11,19 @@ from gymnasium.vector import AutoresetMode, VectorEnv, VectorWrapper
 from gym_trairl.rewards import RewardModel, as_reward_model
 
 
-def _check_scale(scale: float) -> float:
+def prepare_reward(
+    reward: RewardModel | str | os.PathLike, observation_space, where: str, scale: float
+) -> tuple[RewardModel, float]:
+    """Load the reward, check it against ``observation_space`` and check ``scale``.
+
+    Shared by the three wrappers, so each rejects bad input the same way, at construction.
+    """
+    model = as_reward_model(reward)
+    model.check_observation_space(observation_space, where)
     scale = float(scale)
     if not np.isfinite(scale):
         raise ValueError(f"scale should be a finite number, found {scale}")
-    return scale
+    return model, scale
 
 
 class AbstractRewardWrapper(gym.Wrapper):
@@ -49,11 +57,9 @@ class AbstractRewardWrapper(gym.Wrapper):
         scale: float = 1.0,
         add_env_reward: bool = False,
     ):
-        model = as_reward_model(reward)
-        model.check_observation_space(env.observation_space)
+        model, self.scale = prepare_reward(reward, env.observation_space, "environment", scale)
         super().__init__(env)
         self.reward_model = model
-        self.scale = _check_scale(scale)
         self.add_env_reward = bool(add_env_reward)
         self._score = model._score_one
 
@@ -88,11 +94,11 @@ class VectorAbstractRewardWrapper(VectorWrapper):
         scale: float = 1.0,
         add_env_reward: bool = False,
     ):
-        model = as_reward_model(reward)
-        model.check_observation_space(env.single_observation_space, "vector env's single")
+        model, self.scale = prepare_reward(
+            reward, env.single_observation_space, "vector env's single", scale
+        )
         super().__init__(env)
         self.reward_model = model
-        self.scale = _check_scale(scale)
         self.add_env_reward = bool(add_env_reward)
         self.autoreset_mode = AutoresetMode(
             env.metadata.get("autoreset_mode", AutoresetMode.NEXT_STEP)

@@ -7,8 +7,8 @@ import os
 import numpy as np
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
-from gym_trairl.rewards import RewardModel, as_reward_model
-from gym_trairl.wrappers.abstract_reward import _check_scale
+from gym_trairl.rewards import RewardModel
+from gym_trairl.wrappers.abstract_reward import prepare_reward
 
 
 class AbstractRewardVecEnvWrapper(VecEnvWrapper):
@@ -29,11 +29,9 @@ class AbstractRewardVecEnvWrapper(VecEnvWrapper):
         scale: float = 1.0,
         add_env_reward: bool = False,
     ):
-        model = as_reward_model(reward)
-        model.check_observation_space(venv.observation_space, "VecEnv's")
+        model, scale = prepare_reward(reward, venv.observation_space, "VecEnv's", scale)
         super().__init__(venv)
-        self.reward_model = model
-        self.scale = _check_scale(scale)
+        self.reward_model, self.scale = model, scale
         self.add_env_reward = bool(add_env_reward)
 
     def reset(self):
