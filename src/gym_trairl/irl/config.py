@@ -148,7 +148,7 @@ CPU_PPO = RL_ZOO_HALFCHEETAH_PPO
 PAPER = TraIRLConfig(name="paper", learner="SAC", learner_kwargs=PAPER_SAC)
 
 #: Each deviation of ``cpu`` from ``paper``, with the reason and what was measured. The
-#: runs named here (A-E) are described in ``docs/training_notes.md``; the ``cpu`` preset is
+#: runs named here (A-H) are described in ``docs/training_notes.md``; the ``cpu`` preset is
 #: provisional: it has not yet met the HalfCheetah benchmark's bar.
 CPU_DEVIATIONS: dict[str, str] = {
     "learner": "PPO: the paper's SAC runs at ~19 steps/s on 2 cores, PPO at ~600",
