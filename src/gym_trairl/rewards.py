@@ -298,7 +298,13 @@ class RewardModel:
 
     def _score_one(self, obs: np.ndarray) -> float:
         """The hot path of a single env's step: preallocated work arrays, one float out."""
-        return float(self._output_of(float(self._forward(obs, self._single) @ self._reward_out)))
+        r = float(self._forward(obs, self._single) @ self._reward_out)
+        # Python's math on a float: numpy's ufuncs on a scalar cost microseconds here.
+        if self._output == "tanh":
+            return math.tanh(r)
+        if self._output == "clip":
+            return min(max(r, -self._clip), self._clip)
+        return r
 
     def _buffers_for(self, n: int) -> tuple:
         bufs = self._batch_cache.get(n)
