@@ -155,7 +155,8 @@ CPU_DEVIATIONS: dict[str, str] = {
     "learner_net_arch": "PPO's rl-zoo [256, 256] instead of SAC's [400, 300]",
     "learner_kwargs": "rl-zoo's tuned HalfCheetah PPO (n_steps becomes the iteration's steps)",
     "iterations": "a 2-core budget: 75 x 2,048 steps per source",
-    "transfer_steps": "a 2-core budget: 350k steps (PPO on the true reward: ~5,400 there)",
+    "transfer_steps": "a 2-core budget: 350k steps (this PPO on the target's true reward "
+    "reached 4,545 ± 24 there, seed 0)",
     "encoder_wgan_weight": "0: with 1.0 (prototype) or 0.1 (run C) the encoder pushed expert "
     "and learner apart, W1 rose to ~4 in 30 iterations and the learner's reward saturated; "
     "with 0 (run D) W1 stayed ~0.9 and the learners' true returns rose",
