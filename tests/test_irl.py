@@ -171,6 +171,41 @@ def test_sac_learners_train_on_relabelled_rewards(tmp_path):
     np.testing.assert_allclose(samples.rewards.numpy()[:, 0], expected, atol=1e-5)
 
 
+def test_the_reward_variance_penalty_bounds_the_reward(tmp_path):
+    def learner_reward_std(penalty: float) -> float:
+        config = get_config(
+            "smoke",
+            iterations=2,
+            reward_steps=30,
+            reward_lr=1e-2,
+            reward_output="identity",
+            reward_variance_penalty=penalty,
+        )
+        trainer = TraIRLTrainer(fake_sources(), config, tmp_path / f"p{penalty}", seed=0)
+        trainer.train(progress=False)
+        return trainer.history[-1]["reward_learner_std/source0"]
+
+    # With lambda_R = 1 the reward's spread settles near (standardized D) / 2; without it
+    # the covariance keeps growing it.
+    assert learner_reward_std(1.0) < 0.5 * learner_reward_std(0.0)
+
+
+def test_ppo_rollouts_within_an_iteration_each_update_the_policy(tmp_path):
+    from gym_trairl.irl.learners import Learner
+
+    config = get_config("smoke", learner_steps_per_iteration=256, learner_rollout_steps=64)
+    learner = Learner(TARGET, config, seed=0, reward_fn=lambda s: s[:, 8])
+    states = learner.collect()
+    assert states.shape == (256, 17)
+    assert learner.model._n_updates == 3 * config.learner_kwargs["n_epochs"]
+    learner.update()
+    assert learner.model._n_updates == 4 * config.learner_kwargs["n_epochs"]
+    assert learner.env_steps == 256
+    learner.close()
+    with pytest.raises(ValueError, match="multiple of learner_rollout_steps, got 256 and 100"):
+        Learner(TARGET, config.replace(learner_rollout_steps=100), 0, lambda s: s[:, 0])
+
+
 def test_an_existing_run_needs_resume(tmp_path):
     config = get_config("smoke", iterations=1)
     TraIRLTrainer(fake_sources(), config, tmp_path / "run").train(progress=False)

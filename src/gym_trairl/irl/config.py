@@ -62,6 +62,9 @@ class TraIRLConfig:
         learner: ``"SAC"`` (paper) or ``"PPO"``.
         learner_steps_per_iteration: env steps per source task per iteration.
         iterations: number of iterations of Algorithm 1.
+        learner_rollout_steps: PPO only: its ``n_steps``. An iteration's env steps are
+            gathered in rollouts of this size and the policy is updated after each (the
+            last one after the reward update); ``None``: one rollout per iteration.
         learner_kwargs: SB3 keyword arguments; ``learner_net_arch`` the policy's layers.
         reward_scale: multiplies the learned reward seen by the learners.
         learner_normalize_reward: PPO only: divide the (relabelled) rewards by the running
@@ -107,6 +110,7 @@ class TraIRLConfig:
     # learners
     learner: str = "SAC"
     learner_steps_per_iteration: int = 2048
+    learner_rollout_steps: int | None = None
     iterations: int = 500
     learner_net_arch: tuple[int, ...] = PAPER_SAC_NET_ARCH
     learner_kwargs: dict = field(default_factory=dict)
@@ -153,7 +157,10 @@ PAPER = TraIRLConfig(name="paper", learner="SAC", learner_kwargs=PAPER_SAC)
 CPU_DEVIATIONS: dict[str, str] = {
     "learner": "PPO: the paper's SAC runs at ~19 steps/s on 2 cores, PPO at ~600",
     "learner_net_arch": "PPO's rl-zoo [256, 256] instead of SAC's [400, 300]",
-    "learner_kwargs": "rl-zoo's tuned HalfCheetah PPO (n_steps becomes the iteration's steps)",
+    "learner_kwargs": "rl-zoo's tuned HalfCheetah PPO",
+    "learner_rollout_steps": "rl-zoo's n_steps 512: four PPO rollouts and updates per "
+    "iteration. One 2,048-step rollout per iteration learned far slower: the oracle PPO on "
+    "the true reward had a return of 228 after 47k steps with it, 1,426 with 512 (seed 0)",
     "iterations": "a 2-core budget: 75 x 2,048 steps per source",
     "transfer_steps": "a 2-core budget: 350k steps (this PPO on the target's true reward "
     "reached 4,545 ± 24 there, seed 0)",
@@ -174,6 +181,7 @@ CPU = PAPER.replace(
     learner="PPO",
     learner_net_arch=(256, 256),
     learner_kwargs=CPU_PPO,
+    learner_rollout_steps=512,
     iterations=75,
     transfer_steps=350_000,
     encoder_wgan_weight=0.0,
@@ -187,8 +195,9 @@ SMOKE = CPU.replace(
     name="smoke",
     iterations=4,
     learner_steps_per_iteration=256,
+    learner_rollout_steps=128,
     learner_net_arch=(32, 32),
-    learner_kwargs={**CPU_PPO, "n_steps": 256, "n_epochs": 1},
+    learner_kwargs={**CPU_PPO, "n_epochs": 1},
     batch_size=256,
     vae_steps=2,
     critic_steps=2,

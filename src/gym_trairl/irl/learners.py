@@ -106,6 +106,16 @@ class Learner:
 
         self.env_id, self.config, self.seed = env_id, config, seed
         self.steps = config.learner_steps_per_iteration
+        # PPO gathers an iteration's steps in rollouts of ``rollout_steps`` (its n_steps),
+        # and updates the policy after each one.
+        self.rollout_steps = self.steps
+        if config.learner == "PPO" and config.learner_rollout_steps is not None:
+            if self.steps % config.learner_rollout_steps:
+                raise ValueError(
+                    "learner_steps_per_iteration must be a multiple of learner_rollout_steps, "
+                    f"got {self.steps} and {config.learner_rollout_steps}"
+                )
+            self.rollout_steps = config.learner_rollout_steps
         self.recorders: list[StateRecorder] = []
         monitor_file = None
         if log_dir is not None:
@@ -140,8 +150,8 @@ class Learner:
         kwargs = dict(cfg.learner_kwargs)
         arch = list(cfg.learner_net_arch)
         if cfg.learner == "PPO":
-            kwargs["n_steps"] = self.steps  # one rollout per iteration of Algorithm 1
-            kwargs["batch_size"] = min(kwargs.get("batch_size", 64), self.steps)
+            kwargs["n_steps"] = self.rollout_steps
+            kwargs["batch_size"] = min(kwargs.get("batch_size", 64), self.rollout_steps)
             policy_kwargs = {
                 "net_arch": {"pi": arch, "vf": arch},
                 "activation_fn": torch.nn.ReLU,
@@ -194,12 +204,30 @@ class Learner:
 
     # -- Algorithm 1, lines 5 and 10 ---------------------------------------------------------
     def collect(self) -> np.ndarray:
-        """Run the policy for ``steps`` env steps; return the states reached ``(steps, d)``."""
+        """Run the policy for ``steps`` env steps; return the states reached ``(steps, d)``.
+
+        PPO with ``learner_rollout_steps`` below ``steps`` trains after each rollout but the
+        last on the reward in force; the last rollout waits for :meth:`update`, which sees
+        the reward updated in between.
+        """
         from stable_baselines3.common.type_aliases import TrainFreq, TrainFrequencyUnit
 
         model = self.model
         if self.config.learner == "PPO":
-            model.collect_rollouts(model.env, self.callback, model.rollout_buffer, self.steps)
+            states = []
+            for _ in range(self.steps // self.rollout_steps - 1):
+                model.collect_rollouts(
+                    model.env, self.callback, model.rollout_buffer, self.rollout_steps
+                )
+                self._pending = self.recorders[0].pop()
+                states.append(self._pending[0])
+                self.update()
+            model.collect_rollouts(
+                model.env, self.callback, model.rollout_buffer, self.rollout_steps
+            )
+            self._pending = self.recorders[0].pop()
+            states.append(self._pending[0])
+            return np.concatenate(states)
         else:
             model.collect_rollouts(
                 model.env,

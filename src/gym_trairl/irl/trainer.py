@@ -253,7 +253,10 @@ class TraIRLTrainer:
                 mixed.append((z, self.critic(z)))
         for _ in range(cfg.reward_steps):
             loss = sum(
-                reward_covariance_loss(self.reward, d, z, cfg.standardize_critic) for z, d in mixed
+                reward_covariance_loss(
+                    self.reward, d, z, cfg.standardize_critic, cfg.reward_variance_penalty
+                )
+                for z, d in mixed
             )
             self.reward_opt.zero_grad()
             (cfg.reward_weight * loss).backward()
