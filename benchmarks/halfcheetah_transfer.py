@@ -22,6 +22,7 @@ import os
 import shutil
 import sys
 import time
+from fnmatch import fnmatch
 from pathlib import Path
 
 import numpy as np
@@ -48,14 +49,22 @@ SHIPPED_REWARD = Path(gym_trairl.__file__).parent / "data" / "rewards" / "halfch
 class Stages:
     """Results of finished stages, one JSON file each, and their wall-clock."""
 
-    def __init__(self, work: Path):
+    def __init__(self, work: Path, only: list[str] | None = None):
         self.dir = work / "stages"
         self.dir.mkdir(parents=True, exist_ok=True)
+        self.only = only
+        self.pending: list[str] = []
 
-    def run(self, name: str, fn):
+    def run(self, name: str, fn, needs=()):
+        """The stage's saved result; else run it (unless ``--only`` excludes it, or a stage
+        it ``needs`` is pending: then it is pending too and ``None`` is returned)."""
         path = self.dir / f"{name}.json"
         if path.exists():
             return json.loads(path.read_text())["result"]
+        excluded = self.only is not None and not any(fnmatch(name, p) for p in self.only)
+        if excluded or any(n is None for n in needs):
+            self.pending.append(name)
+            return None
         print(f"[stage] {name} ...", flush=True)
         started = time.monotonic()
         result = fn()
@@ -198,21 +207,30 @@ def main() -> None:
         default=None,
         help="experts as <ENV_ID>.safetensors (default: the shipped ones)",
     )
+    parser.add_argument(
+        "--only",
+        action="append",
+        metavar="PATTERN",
+        help="run only the stages matching this glob (repeatable), e.g. 'train-*-seed0' or "
+        "'transfer-oracle-*'; two processes with different --only share the 2 cores. The "
+        "table is written once every stage is finished (a final run without --only).",
+    )
     args = parser.parse_args()
     import torch
 
     torch.set_num_threads(1)
     work = Path(args.work_dir or f"runs/benchmarks/halfcheetah-{args.preset}")
-    stages = Stages(work)
+    stages = Stages(work, args.only)
     seeds = list(range(args.seeds))
 
-    stages.run("demonstrations", lambda: collect_demos(work, args.experts_dir))
+    demos = stages.run("demonstrations", lambda: collect_demos(work, args.experts_dir))
     results: dict = {"training": {}, "transfer": {}}
     for method in METHODS:
         results["training"][method] = [
             stages.run(
                 f"train-{slug(method)}-seed{s}",
                 lambda s=s, m=method: train_method(work, args.preset, m, s),
+                needs=(demos,),
             )
             for s in seeds
         ]
@@ -223,6 +241,7 @@ def main() -> None:
                 lambda r=run, s=r_seed, m=method: transfer_stage(
                     work, args.preset, m, Path(r["run_dir"]) / "reward.safetensors", s
                 ),
+                needs=(run,),
             )
             for r_seed, run in zip(seeds, results["training"][method], strict=True)
         ]
@@ -244,6 +263,9 @@ def main() -> None:
         }
 
     expert = stages.run("evaluate-experts", experts)
+    if stages.pending:
+        print(f"[benchmark] not written yet; stages pending: {', '.join(stages.pending)}")
+        return
 
     # -- the table ------------------------------------------------------------------------
     table: dict[str, dict] = {}

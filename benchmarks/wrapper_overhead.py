@@ -2,9 +2,10 @@
 
 The wrapper wraps the very env it is compared with, and raw and wrapped steps are timed in
 interleaved rounds in one process (so drift in the machine's load, and the cache, hit both
-alike), for a single env and for a 16-env gymnasium vector env,
-with paper-sized nets (encoder [32, 32, 32], latent 10, reward [16, 16]). The median over
-rounds is reported. Targets: at most +10% per single-env step, +2% per 16-env vector step.
+alike), for a single env and for a 16-env gymnasium vector env, with paper-sized nets
+(encoder [32, 32, 32], latent 10, reward [16, 16]), for each reward backend (the compiled
+kernel and numpy). The median over rounds is reported. Targets: at most +10% per
+single-env step, +2% per 16-env vector step.
 
     python benchmarks/wrapper_overhead.py [--rounds 15] [--steps 2000]
 
@@ -14,6 +15,7 @@ Writes benchmarks/results/wrapper_overhead.json and .md.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 from pathlib import Path
@@ -91,6 +93,47 @@ def torch_forward_us(model_parts, repeats: int = 3000) -> float:
     return (time.perf_counter() - start) / repeats * 1e6
 
 
+def forward_us(reward, obs: np.ndarray, repeats: int) -> float:
+    for _ in range(200):
+        reward(obs)
+    start = time.perf_counter()
+    for _ in range(repeats):
+        reward(obs)
+    return (time.perf_counter() - start) / repeats * 1e6
+
+
+def backend_results(backend: str, rounds: int, steps: int) -> dict:
+    """Forward and wrapper timings with the reward evaluated by ``backend`` (c or numpy)."""
+    os.environ["GYM_TRAIRL_REWARD_BACKEND"] = backend
+    reward = paper_sized_reward()
+    if reward.backend != backend:
+        raise RuntimeError(f"backend {backend!r} requested, {reward.backend!r} in use")
+    out = {
+        "forward_us_single": forward_us(reward, np.zeros(17), 20_000),
+        "forward_us_batch16": forward_us(reward, np.zeros((16, 17)), 5_000),
+        "single": measure(
+            lambda: gym.make(ENV_ID, max_episode_steps=LONG),
+            lambda env: AbstractRewardWrapper(env, reward),
+            (6,),
+            rounds,
+            steps,
+        ),
+        "vector16": measure(
+            lambda: gym.make_vec(
+                ENV_ID, num_envs=16, vectorization_mode="sync", max_episode_steps=LONG
+            ),
+            lambda env: VectorAbstractRewardWrapper(env, reward),
+            (16, 6),
+            rounds,
+            max(steps // 16, 50),
+        ),
+    }
+    for key, target in TARGETS.items():
+        out[key]["target_fraction"] = target
+        out[key]["meets_target"] = out[key]["overhead_fraction"] <= target
+    return out
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--rounds", type=int, default=15)
@@ -100,66 +143,50 @@ def main() -> None:
     import torch
 
     torch.set_num_threads(1)
-    reward = paper_sized_reward()
-    obs = np.zeros(17)
-    start = time.perf_counter()
-    for _ in range(20_000):
-        reward(obs)
-    numpy_us = (time.perf_counter() - start) / 20_000 * 1e6
     from gym_trairl.networks import Encoder, RewardNet
+    from gym_trairl.rewards import _reward_kernel
 
     torch.manual_seed(0)
     torch_us = torch_forward_us((Encoder(17, 10), RewardNet(10)))
-
+    backends = (["c"] if _reward_kernel is not None else []) + ["numpy"]
     results = {
         "env_id": ENV_ID,
         "nets": "encoder GLU + [32, 32, 32] -> 10, reward [16, 16] -> 1 (tanh)",
-        "numpy_forward_us_single": numpy_us,
         "torch_forward_us_single": torch_us,
-        "single": measure(
-            lambda: gym.make(ENV_ID, max_episode_steps=LONG),
-            lambda env: AbstractRewardWrapper(env, reward),
-            (6,),
-            args.rounds,
-            args.steps,
-        ),
-        "vector16": measure(
-            lambda: gym.make_vec(
-                ENV_ID, num_envs=16, vectorization_mode="sync", max_episode_steps=LONG
-            ),
-            lambda env: VectorAbstractRewardWrapper(env, reward),
-            (16, 6),
-            args.rounds,
-            max(args.steps // 16, 50),
-        ),
+        "default_backend": backends[0],
+        "backends": {b: backend_results(b, args.rounds, args.steps) for b in backends},
         "targets": TARGETS,
         "machine": machine(),
     }
-    for key, target in TARGETS.items():
-        results[key]["target_fraction"] = target
-        results[key]["meets_target"] = results[key]["overhead_fraction"] <= target
 
     rows = []
-    for key, label in (("single", "single env"), ("vector16", "16-env vector env (sync)")):
-        r = results[key]
-        rows.append(
-            f"| {label} | {r['raw_us_per_step']:.1f} | {r['wrapped_us_per_step']:.1f} | "
-            f"{100 * r['overhead_fraction']:+.1f}% | ≤ {100 * r['target_fraction']:.0f}% | "
-            f"{'yes' if r['meets_target'] else '**no**'} |"
-        )
+    for b in backends:
+        for key, label in (("single", "single env"), ("vector16", "16-env vector env (sync)")):
+            r = results["backends"][b][key]
+            rows.append(
+                f"| {b} | {label} | {r['raw_us_per_step']:.1f} | {r['wrapped_us_per_step']:.1f} | "
+                f"{100 * r['overhead_fraction']:+.1f}% | ≤ {100 * r['target_fraction']:.0f}% | "
+                f"{'yes' if r['meets_target'] else '**no**'} |"
+            )
+    forwards = ", ".join(
+        f"{b} {results['backends'][b]['forward_us_single']:.1f} µs single / "
+        f"{results['backends'][b]['forward_us_batch16']:.1f} µs for a batch of 16"
+        for b in backends
+    )
     md = "\n".join(
         [
             "# AbstractRewardWrapper overhead",
             "",
             f"`python benchmarks/wrapper_overhead.py --rounds {args.rounds} --steps {args.steps}`"
-            f" on `{ENV_ID}`, paper-sized nets, median of interleaved rounds.",
+            f" on `{ENV_ID}`, paper-sized nets, median of interleaved rounds. The default "
+            f"backend is `{backends[0]}` (`RewardModel.backend`; `numpy` is the fallback when "
+            "the C kernel is not built, or with `GYM_TRAIRL_REWARD_BACKEND=numpy`).",
             "",
-            "| env | raw µs/step | wrapped µs/step | overhead | target | met |",
-            "|-----|------------:|----------------:|---------:|-------:|:---:|",
+            "| backend | env | raw µs/step | wrapped µs/step | overhead | target | met |",
+            "|---------|-----|------------:|----------------:|---------:|-------:|:---:|",
             *rows,
             "",
-            f"For reference, one forward on one observation: numpy (this package) "
-            f"{numpy_us:.1f} µs, torch {torch_us:.1f} µs.",
+            f"One reward forward pass: {forwards}; torch (for reference) {torch_us:.1f} µs single.",
             "",
             machine_line(results["machine"]),
             "",

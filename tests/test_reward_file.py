@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 
 import numpy as np
 import pytest
@@ -14,10 +15,28 @@ import gym_trairl
 from gym_trairl.rewards import REWARD_FORMAT_VERSION, RewardModel
 from tests.conftest import make_reward_model
 
+KERNEL_BUILT = gym_trairl.rewards._reward_kernel is not None
+
+
+@pytest.fixture(params=["c", "numpy"])
+def backend(request, monkeypatch):
+    """Run a test with the compiled kernel and with numpy (models built inside the test)."""
+    if request.param == "c" and not KERNEL_BUILT:
+        pytest.skip("the compiled reward kernel is not built (no C compiler at install)")
+    monkeypatch.setenv("GYM_TRAIRL_REWARD_BACKEND", request.param)
+    return request.param
+
+
+@pytest.mark.skipif(shutil.which("cc") is None, reason="no C compiler on this machine")
+def test_the_compiled_kernel_is_built_where_a_compiler_is():
+    model, _, _ = make_reward_model()
+    assert KERNEL_BUILT and model.backend == "c"
+
 
 @pytest.mark.parametrize("output", ["tanh", "clip", "identity"])
-def test_numpy_forward_equals_the_torch_modules(output):
+def test_numpy_forward_equals_the_torch_modules(output, backend):
     model, encoder, reward = make_reward_model(output=output)
+    assert model.backend == backend
     obs = np.random.default_rng(1).normal(scale=3.0, size=(256, 17))
     with torch.no_grad():
         mean, std = model.tensors["obs_norm.mean"], model.tensors["obs_norm.std"]
@@ -28,13 +47,15 @@ def test_numpy_forward_equals_the_torch_modules(output):
     np.testing.assert_allclose(model.abstract_state(obs), z.numpy(), atol=1e-5)
 
 
-def test_ground_state_reward_equals_the_torch_module():
+@pytest.mark.parametrize("output", ["tanh", "clip"])
+def test_ground_state_reward_equals_the_torch_module(output, backend):
     from gym_trairl.networks import RewardNet, to_reward_model
 
     torch.manual_seed(3)
-    reward = RewardNet(17, output="clip", clip=0.3)
+    reward = RewardNet(17, output=output, clip=0.3)
     mean, std = np.linspace(-1, 1, 17), np.linspace(0.5, 2, 17)
     model = to_reward_model(None, reward, mean, std, observation_size=17)
+    assert model.backend == backend
     assert not model.has_encoder and model.latent_size == 17
     obs = np.random.default_rng(2).normal(size=(64, 17))
     with torch.no_grad():
@@ -207,7 +228,7 @@ def test_observations_of_the_wrong_size_are_rejected(cheetah_reward_file):
         model(np.zeros(27))
 
 
-def test_non_finite_observations_are_rejected(cheetah_reward_file):
+def test_non_finite_observations_are_rejected(cheetah_reward_file, backend):
     model = RewardModel.load(cheetah_reward_file)
     obs = np.zeros((4, 17))
     obs[2, 5] = np.inf
@@ -220,3 +241,22 @@ def test_non_finite_observations_are_rejected(cheetah_reward_file):
     obs[2, 5] = np.nan
     with pytest.raises(ValueError, match="non-finite"):
         model(obs[2])
+
+
+def test_the_kernel_equals_numpy_on_any_input_layout(cheetah_reward_file, monkeypatch):
+    if not KERNEL_BUILT:
+        pytest.skip("the compiled reward kernel is not built")
+    compiled = RewardModel.load(cheetah_reward_file)
+    monkeypatch.setenv("GYM_TRAIRL_REWARD_BACKEND", "numpy")
+    reference = RewardModel.load(cheetah_reward_file)
+    assert (compiled.backend, reference.backend) == ("c", "numpy")
+    obs = np.random.default_rng(4).normal(scale=5.0, size=(64, 17))
+    expected = reference(obs)
+    np.testing.assert_allclose(compiled(obs), expected, atol=1e-12)
+    np.testing.assert_allclose(compiled(obs[:5]), expected[:5], atol=1e-12)  # the C path
+    np.testing.assert_allclose(compiled(obs.astype(np.float32)), reference(obs.astype(np.float32)))
+    np.testing.assert_allclose(compiled(np.asfortranarray(obs)), expected, atol=1e-12)
+    strided = np.repeat(obs, 2, axis=1)[:, ::2]
+    np.testing.assert_allclose([compiled(o) for o in strided], expected, atol=1e-12)
+    assert isinstance(compiled(obs[0]), float)
+    assert compiled(np.empty((0, 17))).shape == (0,)
