@@ -22,8 +22,8 @@ demo: venv
 	MUJOCO_GL=egl $(BIN)/python -m gym_trairl.demo
 
 lint: venv
-	$(BIN)/ruff check src tests benchmarks
-	$(BIN)/ruff format --check src tests benchmarks
+	$(BIN)/ruff check src tests benchmarks scripts
+	$(BIN)/ruff format --check src tests benchmarks scripts
 
 test: lint
 	MUJOCO_GL=egl $(BIN)/python -m pytest

@@ -1,4 +1,6 @@
-"""The registered TraIRL task family: IDs, API conformance, seeding and disabled legs."""
+"""The registered locomotion tasks: IDs, API conformance, seeding and disabled legs.
+
+The assistive tasks have their own tests (tests/test_assistive.py)."""
 
 from __future__ import annotations
 
@@ -16,15 +18,20 @@ import gym_trairl
 from gym_trairl.envs import TraIRLAntEnv, TraIRLHalfCheetahEnv
 from gym_trairl.envs.disability import DISABLED_RGBA
 
-ALL_IDS = gym_trairl.ENV_IDS
+ALL_IDS = tuple(i for i in gym_trairl.ENV_IDS if i.startswith(("TraIRLHalfCheetah", "TraIRLAnt")))
 
 
-def test_eighteen_ids_are_registered():
-    assert len(ALL_IDS) == 18
-    assert sum(i.startswith("TraIRLHalfCheetah-") for i in ALL_IDS) == 3
-    assert sum(i.startswith("TraIRLAnt-") for i in ALL_IDS) == 15
-    for env_id in ALL_IDS:
-        assert gym.spec(env_id).max_episode_steps == 1000
+def test_thirty_ids_are_registered():
+    ids = gym_trairl.ENV_IDS
+    assert len(ids) == 30
+    assert sum(i.startswith("TraIRLHalfCheetah-") for i in ids) == 3
+    assert sum(i.startswith("TraIRLAnt-") for i in ids) == 15
+    assert (
+        sum(i.startswith(("TraIRLFeeding-", "TraIRLScratchItch-", "TraIRLDrinking-")) for i in ids)
+        == 12
+    )
+    for env_id in ids:
+        assert gym.spec(env_id).max_episode_steps == (1000 if env_id in ALL_IDS else 200)
 
 
 def test_namespaced_make_works_in_a_fresh_interpreter():

@@ -11,11 +11,20 @@ from itertools import combinations
 import gymnasium as gym
 
 from gym_trairl.envs.ant import ANT_NUM_LEGS, TraIRLAntEnv
+from gym_trairl.envs.assistive import ELBOW_JOINT, EPISODE_STEPS, WRIST_JOINT, TraIRLAssistiveEnv
 from gym_trairl.envs.half_cheetah import TraIRLHalfCheetahEnv
 
-__all__ = ["ENV_IDS", "TASKS", "TraIRLAntEnv", "TraIRLHalfCheetahEnv", "register_envs"]
+__all__ = [
+    "ENV_IDS",
+    "TASKS",
+    "TraIRLAntEnv",
+    "TraIRLAssistiveEnv",
+    "TraIRLHalfCheetahEnv",
+    "register_envs",
+]
 
-#: Episode length of every registered MuJoCo task (Gymnasium's v5 default).
+#: Episode length of the locomotion tasks (Gymnasium's v5 default); the assistive tasks'
+#: is :data:`gym_trairl.envs.assistive.EPISODE_STEPS` (200).
 MAX_EPISODE_STEPS = 1000
 
 
@@ -28,6 +37,24 @@ def _ant_tasks() -> dict[str, dict]:
     return tasks
 
 
+def _assistive_tasks() -> dict[str, dict]:
+    tasks = {}
+    for prefix, task, joint, joint_name in (
+        ("Feeding", "feeding", WRIST_JOINT, "Wrist"),
+        ("ScratchItch", "scratch_itch", WRIST_JOINT, "Wrist"),
+        ("Drinking", "drinking", ELBOW_JOINT, "Elbow"),
+    ):
+        for tremor in (False, True):
+            patient = "Tremor" if tremor else "Static"
+            base = {"task": task, "tremor": tremor}
+            tasks[f"TraIRL{prefix}-{patient}-v0"] = {**base, "disabled_joints": ()}
+            disabled = {**base, "disabled_joints": (joint,)}
+            tasks[f"TraIRL{prefix}-{patient}{joint_name}Disabled-v0"] = disabled
+    return tasks
+
+
+_ASSISTIVE = _assistive_tasks()
+
 #: ID -> (entry point, keyword arguments) of every registered task.
 TASKS: dict[str, tuple[str, dict]] = {
     **{
@@ -39,6 +66,10 @@ TASKS: dict[str, tuple[str, dict]] = {
         )
     },
     **{env_id: ("gym_trairl.envs.ant:TraIRLAntEnv", kw) for env_id, kw in _ant_tasks().items()},
+    **{
+        env_id: ("gym_trairl.envs.assistive:TraIRLAssistiveEnv", kw)
+        for env_id, kw in _ASSISTIVE.items()
+    },
 }
 
 #: Every ID registered by this package.
@@ -52,6 +83,6 @@ def register_envs() -> None:
             gym.register(
                 id=env_id,
                 entry_point=entry_point,
-                max_episode_steps=MAX_EPISODE_STEPS,
+                max_episode_steps=EPISODE_STEPS if env_id in _ASSISTIVE else MAX_EPISODE_STEPS,
                 kwargs=kwargs,
             )

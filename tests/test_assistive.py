@@ -1,0 +1,192 @@
+"""The assistive robot-arm tasks: API, seeding, locked joints, scene, rewards, solvability."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import gym_trairl
+from gym_trairl.envs.assistive import OBS_SIZE, TraIRLAssistiveEnv, scripted_reach_action
+from tests.test_envs import _offscreen_rendering_available
+
+IDS = tuple(
+    i
+    for i in gym_trairl.ENV_IDS
+    if i.startswith(("TraIRLFeeding-", "TraIRLScratchItch-", "TraIRLDrinking-"))
+)
+
+
+def test_twelve_tasks_with_the_issue_names():
+    expected = {
+        f"TraIRL{task}-{patient}{disabled}-v0"
+        for task, joint in (("Feeding", "Wrist"), ("ScratchItch", "Wrist"), ("Drinking", "Elbow"))
+        for patient in ("Static", "Tremor")
+        for disabled in ("", f"{joint}Disabled")
+    }
+    assert set(IDS) == expected
+
+
+@pytest.mark.parametrize("env_id", IDS)
+def test_env_passes_gymnasium_env_checker(env_id):
+    env = gym.make(env_id)
+    check_env(env.unwrapped, skip_render_check=True)
+    assert env.observation_space.shape == (OBS_SIZE,) and env.action_space.shape == (7,)
+    env.close()
+
+
+def _rollout(env_id: str, seed: int, steps: int = 20) -> np.ndarray:
+    env = gym.make(env_id)
+    env.action_space.seed(seed)
+    trace = [env.reset(seed=seed)[0]]
+    for _ in range(steps):
+        obs, reward, *_ = env.step(env.action_space.sample())
+        trace.append(np.append(obs, reward))
+    env.close()
+    return np.concatenate(trace)
+
+
+@pytest.mark.parametrize(
+    "env_id", ["TraIRLFeeding-Tremor-v0", "TraIRLScratchItch-Static-v0", "TraIRLDrinking-Tremor-v0"]
+)
+def test_seeded_rollouts_are_reproducible(env_id):
+    np.testing.assert_array_equal(_rollout(env_id, 3), _rollout(env_id, 3))
+    assert not np.array_equal(_rollout(env_id, 3), _rollout(env_id, 4))
+
+
+@pytest.mark.parametrize(
+    "env_id, joint",
+    [
+        ("TraIRLFeeding-StaticWristDisabled-v0", 5),
+        ("TraIRLScratchItch-TremorWristDisabled-v0", 5),
+        ("TraIRLDrinking-StaticElbowDisabled-v0", 3),
+    ],
+)
+def test_a_disabled_joint_stays_locked_at_its_start(env_id, joint):
+    env = gym.make(env_id)
+    obs, _ = env.reset(seed=1)
+    start = obs[joint]
+    rng = np.random.default_rng(0)
+    moved = 0.0
+    for _ in range(60):
+        obs, *_ = env.step(rng.uniform(-1, 1, 7).astype(np.float32))
+        assert abs(obs[joint] - start) < 0.01
+        moved = max(moved, abs(obs[0] - env.unwrapped.init_qpos[0]))
+    assert moved > 0.05  # the other joints do move
+    env.close()
+
+
+def test_an_enabled_joint_follows_its_action_and_a_zero_action_holds_still():
+    def joint1_after(action: np.ndarray) -> tuple[float, float]:
+        env = TraIRLAssistiveEnv("feeding")
+        start = env.reset(seed=0)[0][0]
+        for _ in range(10):
+            obs, *_ = env.step(action)
+        env.close()
+        return start, obs[0]
+
+    turn = np.zeros(7, dtype=np.float32)
+    turn[0] = 1.0
+    start, turned = joint1_after(turn)
+    assert turned - start > 0.05
+    start, held = joint1_after(np.zeros(7, dtype=np.float32))
+    assert abs(held - start) < 0.005  # gravity-compensated servos: no sag, no drift
+
+
+@pytest.mark.parametrize("task", ["feeding", "scratch_itch", "drinking"])
+def test_the_scene_holds_the_person_and_the_task_tool(task):
+    env = TraIRLAssistiveEnv(task)
+    m = env.model
+    geoms = {m.geom(i).name for i in range(m.ngeom)}
+    assert {"head", "torso", "forearm", "upper_arm", "tool_handle", "tool_head"} <= geoms
+    tool_type = {"feeding": "ellipsoid", "scratch_itch": "sphere", "drinking": "cylinder"}[task]
+    assert m.geom_type[m.geom("tool_head").id] == getattr(
+        mujoco.mjtGeom, f"mjGEOM_{tool_type.upper()}"
+    )
+    assert m.body("tool").parentid[0] == m.body("panda0_link7").id  # in the robot's hand
+    for site in ("mouth", "itch", "tool_tip"):
+        assert m.site(site).id >= 0
+    env.close()
+
+
+def test_the_observation_is_the_documented_layout():
+    env = TraIRLAssistiveEnv("scratch_itch")
+    obs, _ = env.reset(seed=2)
+    d = env.data
+    tip = d.site_xpos[env.model.site("tool_tip").id]
+    np.testing.assert_allclose(obs[14:17], tip - d.body("robot_base").xpos)
+    np.testing.assert_allclose(obs[21:24], d.site_xpos[env.model.site("itch").id] - tip)
+    assert np.linalg.norm(obs[17:21]) == pytest.approx(1.0)
+    assert obs[24] == 0.0  # the tool touches nothing at the start
+
+
+def test_tremor_moves_the_target_and_static_does_not():
+    def target_path(tremor: bool) -> np.ndarray:
+        env = TraIRLAssistiveEnv("feeding", tremor=tremor)
+        env.reset(seed=0)
+        mouth = env.model.site("mouth").id
+        path = []
+        for _ in range(25):
+            env.step(np.zeros(7, dtype=np.float32))
+            path.append(env.data.site_xpos[mouth].copy())
+        return np.array(path)
+
+    assert np.ptp(target_path(False), axis=0).max() < 1e-9
+    assert np.ptp(target_path(True), axis=0).max() > 0.01
+
+
+def test_bad_arguments_are_rejected():
+    with pytest.raises(ValueError, match="task must be one of"):
+        TraIRLAssistiveEnv("bathing")
+    with pytest.raises(ValueError, match="distinct arm joint indices 0-6, got"):
+        TraIRLAssistiveEnv("feeding", disabled_joints=(7,))
+
+
+@pytest.mark.parametrize(
+    "env_id",
+    ["TraIRLFeeding-Static-v0", "TraIRLFeeding-TremorWristDisabled-v0", "TraIRLDrinking-Tremor-v0"],
+)
+def test_the_goal_is_reachable_and_reported(env_id):
+    env = gym.make(env_id)
+    obs, _ = env.reset(seed=0)
+    reached, total, random_total = False, 0.0, 0.0
+    for _ in range(200):
+        obs, reward, _, truncated, info = env.step(scripted_reach_action(env.unwrapped, obs))
+        reached |= info["goal_reached"]
+        total += reward
+        assert {"distance", "action_penalty", "bonus", "goal_reached"} <= set(info)
+    assert truncated and reached
+    env.action_space.seed(0)
+    env.reset(seed=0)
+    for _ in range(200):
+        random_total += env.step(env.action_space.sample())[1]
+    assert total > random_total + 50
+    env.close()
+
+
+def test_scratching_rewards_a_comfortable_moving_contact_at_the_itch():
+    env = TraIRLAssistiveEnv("scratch_itch")
+    env.reset(seed=0)
+    env._last_tip = env.data.site_xpos[env._tip] - [0.01, 0.0, 0.0]  # moving at 0.5 m/s
+    itch = env.data.site_xpos[env._target_site]
+    env.data.site_xpos[env._tip] = itch  # the reward reads positions only
+    reward, info = env._reward(np.zeros(7), force=3.0)
+    assert info["goal_reached"] and info["bonus"] == 0.5
+    env._last_tip = itch.copy()
+    _, info = env._reward(np.zeros(7), force=3.0)
+    assert not info["goal_reached"]  # not moving along the skin
+    _, info = env._reward(np.zeros(7), force=25.0)
+    assert info["force_penalty"] == 0.5 and not info["goal_reached"]
+
+
+def test_rendered_frame_shows_the_scene():
+    reason = _offscreen_rendering_available()
+    if reason:
+        pytest.skip(reason)
+    env = gym.make("TraIRLFeeding-Static-v0", render_mode="rgb_array")
+    env.reset(seed=0)
+    frame = env.render()
+    env.close()
+    assert frame.shape == (360, 480, 3) and frame.std() > 10
