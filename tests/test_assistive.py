@@ -190,3 +190,27 @@ def test_rendered_frame_shows_the_scene():
     frame = env.render()
     env.close()
     assert frame.shape == (360, 480, 3) and frame.std() > 10
+
+
+def test_evaluation_reports_the_share_of_episodes_that_reach_the_goal():
+    from gym_trairl.evaluation import Evaluation, evaluate
+    from gym_trairl.experts import _meets_bar
+
+    env = gym.make("TraIRLFeeding-Static-v0")
+    scripted = evaluate(env, lambda obs: scripted_reach_action(env.unwrapped, obs), episodes=2)
+    random = evaluate(env, None, episodes=2)
+    env.close()
+    assert scripted.goal_share == 1.0 and random.goal_share == 0.0
+    record = scripted.to_dict()
+    assert Evaluation.from_dict(record).goal_share == 1.0
+    assert _meets_bar(record, None) and not _meets_bar(random.to_dict(), None)
+    assert evaluate("TraIRLHalfCheetah-NoDisability-v0", None, episodes=1).goal_share is None
+
+
+def test_the_expert_presets_cover_the_assistive_domain():
+    from gym_trairl.experts.presets import domain_of, get_preset
+
+    assert domain_of("TraIRLScratchItch-Tremor-v0") == "Assistive"
+    assert get_preset("cpu").total_timesteps["Assistive"] > 0
+    with pytest.raises(ValueError, match="TraIRLDrinking-\\* env ID, got 'Hopper-v5'"):
+        domain_of("Hopper-v5")

@@ -17,10 +17,20 @@ EVAL_SEED_OFFSET = 1_000_000
 
 @dataclass(frozen=True)
 class Evaluation:
-    """Returns and lengths of a set of evaluation episodes, with the env's true reward."""
+    """Returns and lengths of a set of evaluation episodes, with the env's true reward.
+
+    ``goal_reached`` holds, per episode, whether ``info["goal_reached"]`` was true at any
+    step (the assistive tasks report it); ``None`` for envs that do not report it.
+    """
 
     returns: np.ndarray
     lengths: np.ndarray
+    goal_reached: np.ndarray | None = None
+
+    @property
+    def goal_share(self) -> float | None:
+        """Share of episodes that reached the goal (``None`` if the env has no goal)."""
+        return None if self.goal_reached is None else float(np.mean(self.goal_reached))
 
     @property
     def mean(self) -> float:
@@ -31,21 +41,33 @@ class Evaluation:
         return float(np.std(self.returns))
 
     def __str__(self) -> str:
-        return f"{self.mean:,.1f} ± {self.std:,.1f} over {len(self.returns)} episodes"
+        text = f"{self.mean:,.1f} ± {self.std:,.1f} over {len(self.returns)} episodes"
+        if self.goal_reached is not None:
+            text += f", goal reached in {100 * self.goal_share:.0f}%"
+        return text
 
     @classmethod
     def from_dict(cls, data: dict) -> Evaluation:
         returns = np.asarray(data["returns"], dtype=float)
-        return cls(returns, np.full(len(returns), data.get("mean_length", 0.0)))
+        goals = data.get("goal_reached")
+        return cls(
+            returns,
+            np.full(len(returns), data.get("mean_length", 0.0)),
+            None if goals is None else np.asarray(goals, dtype=bool),
+        )
 
     def to_dict(self) -> dict:
-        return {
+        out = {
             "mean": self.mean,
             "std": self.std,
             "episodes": len(self.returns),
             "returns": [float(r) for r in self.returns],
             "mean_length": float(np.mean(self.lengths)),
         }
+        if self.goal_reached is not None:
+            out["goal_reached"] = [bool(g) for g in self.goal_reached]
+            out["goal_share"] = self.goal_share
+        return out
 
 
 def evaluate(
@@ -68,20 +90,27 @@ def evaluate(
     if own_env:
         env = gym.make(env)
     env.action_space.seed(EVAL_SEED_OFFSET + seed)
-    returns, lengths = [], []
+    returns, lengths, goals = [], [], []
+    has_goal = False
     try:
         for episode in range(episodes):
             obs, _ = env.reset(seed=EVAL_SEED_OFFSET + seed + episode)
-            total, steps, done = 0.0, 0, False
+            total, steps, done, reached = 0.0, 0, False, False
             while not done:
                 action = env.action_space.sample() if policy is None else policy(obs)
                 obs, reward, terminated, truncated, info = env.step(action)
                 total += float(info.get("env_reward", reward))
+                if "goal_reached" in info:
+                    has_goal = True
+                    reached = reached or bool(info["goal_reached"])
                 steps += 1
                 done = terminated or truncated
             returns.append(total)
             lengths.append(steps)
+            goals.append(reached)
     finally:
         if own_env:
             env.close()
-    return Evaluation(np.asarray(returns), np.asarray(lengths))
+    return Evaluation(
+        np.asarray(returns), np.asarray(lengths), np.asarray(goals) if has_goal else None
+    )

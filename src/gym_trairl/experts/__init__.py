@@ -50,6 +50,8 @@ PAPER_EXPERT_RETURNS: dict[str, float] = {
 }
 #: A shipped expert must reach this share of the paper's expert return.
 QUALITY_BAR = 0.8
+#: Assistive experts: share of evaluation episodes that reach the task's goal.
+GOAL_BAR = 0.8
 
 
 def _data_dir() -> Path:
@@ -86,6 +88,14 @@ def load_expert(env_id_or_path: str | os.PathLike) -> ExpertPolicy:
     return ExpertPolicy.load(expert_path(str(env_id_or_path)))
 
 
+def _meets_bar(evaluation: dict, paper: float | None) -> bool | None:
+    """The quality bar: 80% of the paper's return (locomotion), or the goal reached in at
+    least 80% of the evaluation episodes (assistive tasks, which report a goal)."""
+    if "goal_share" in evaluation:
+        return evaluation["goal_share"] >= GOAL_BAR
+    return None if paper is None else evaluation["mean"] >= QUALITY_BAR * paper
+
+
 def ship_expert(run_dir: str | os.PathLike, data_dir: str | os.PathLike | None = None) -> dict:
     """Copy a finished run's expert into the package and record it in the manifest."""
     run_dir = Path(run_dir)
@@ -112,9 +122,11 @@ def ship_expert(run_dir: str | os.PathLike, data_dir: str | os.PathLike | None =
         "eval_episodes": evaluation["episodes"],
         "paper_return": paper,
         "share_of_paper": None if paper is None else round(evaluation["mean"] / paper, 3),
-        "meets_quality_bar": None if paper is None else evaluation["mean"] >= QUALITY_BAR * paper,
+        "meets_quality_bar": _meets_bar(evaluation, paper),
         "machine": "2-core CPU (project dev machine)",
     }
+    if "goal_share" in evaluation:
+        entry["goal_share"] = round(evaluation["goal_share"], 3)
     manifest_path = target_dir / "manifest.json"
     manifest = json.loads(manifest_path.read_text()) if manifest_path.exists() else {}
     manifest[env_id] = entry

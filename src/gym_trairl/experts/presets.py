@@ -48,7 +48,7 @@ class ExpertPreset:
     Attributes:
         name: preset name.
         algorithm: ``"PPO"`` or ``"SAC"``.
-        total_timesteps: env steps per domain (``"HalfCheetah"``, ``"Ant"``).
+        total_timesteps: env steps per domain (``"HalfCheetah"``, ``"Ant"``, ``"Assistive"``).
         n_envs: parallel environments (``DummyVecEnv``).
         normalize_observations: wrap in ``VecNormalize`` (observations only; rewards are
             normalized for PPO's value targets but the exported policy needs only the
@@ -76,7 +76,7 @@ EXPERT_PRESETS: dict[str, ExpertPreset] = {
     "paper": ExpertPreset(
         name="paper",
         algorithm="SAC",
-        total_timesteps={"HalfCheetah": 1_000_000, "Ant": 1_000_000},
+        total_timesteps={"HalfCheetah": 1_000_000, "Ant": 1_000_000, "Assistive": 1_000_000},
         hyperparameters=PAPER_SAC,
         net_arch=PAPER_SAC_NET_ARCH,
         activation="relu",
@@ -85,7 +85,8 @@ EXPERT_PRESETS: dict[str, ExpertPreset] = {
     "cpu": ExpertPreset(
         name="cpu",
         algorithm="PPO",
-        total_timesteps={"HalfCheetah": 1_000_000, "Ant": 1_000_000},
+        # Assistive: 200-step reaching episodes; a first budget, not yet measured.
+        total_timesteps={"HalfCheetah": 1_000_000, "Ant": 1_000_000, "Assistive": 300_000},
         n_envs=1,
         normalize_observations=True,
         hyperparameters=RL_ZOO_HALFCHEETAH_PPO,
@@ -96,7 +97,7 @@ EXPERT_PRESETS: dict[str, ExpertPreset] = {
     "cpu-sac": ExpertPreset(
         name="cpu-sac",
         algorithm="SAC",
-        total_timesteps={"HalfCheetah": 600_000, "Ant": 600_000},
+        total_timesteps={"HalfCheetah": 600_000, "Ant": 600_000, "Assistive": 300_000},
         hyperparameters={"learning_starts": 10_000},
         net_arch=(256, 256),
         activation="relu",
@@ -104,12 +105,23 @@ EXPERT_PRESETS: dict[str, ExpertPreset] = {
 }
 
 
+#: The env-ID prefixes of each domain.
+DOMAIN_PREFIXES = {
+    "HalfCheetah": ("TraIRLHalfCheetah-",),
+    "Ant": ("TraIRLAnt-",),
+    "Assistive": ("TraIRLFeeding-", "TraIRLScratchItch-", "TraIRLDrinking-"),
+}
+
+
 def domain_of(env_id: str) -> str:
-    """``"HalfCheetah"`` or ``"Ant"`` for a TraIRL env ID."""
-    for domain in ("HalfCheetah", "Ant"):
-        if env_id.startswith(f"TraIRL{domain}-"):
+    """``"HalfCheetah"``, ``"Ant"`` or ``"Assistive"`` for a TraIRL env ID."""
+    for domain, prefixes in DOMAIN_PREFIXES.items():
+        if env_id.startswith(prefixes):
             return domain
-    raise ValueError(f"expected a TraIRLHalfCheetah-* or TraIRLAnt-* env ID, got {env_id!r}")
+    raise ValueError(
+        "expected a TraIRLHalfCheetah-*, TraIRLAnt-*, TraIRLFeeding-*, TraIRLScratchItch-* "
+        f"or TraIRLDrinking-* env ID, got {env_id!r}"
+    )
 
 
 def get_preset(name: str) -> ExpertPreset:
