@@ -37,6 +37,16 @@
  * (truncation error below 1e-15). The absolute error of the result is about 2e-16, and
  * the loop over a layer's outputs vectorizes. |x| > 20 gives +-1 (tanh(20) = 1 - 8e-18).
  */
+/* On x86-64 Linux with GCC, each hot function also gets AVX2/FMA and AVX-512 versions and
+ * one is picked at load time (ifunc), so one build is portable and still uses the CPU's
+ * vector units. (Cloning only the caller and inlining these into it was 2x slower.) */
+#if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__) && defined(__linux__)
+#define KERNEL_CLONES \
+    __attribute__((target_clones("default", "arch=x86-64-v3", "arch=x86-64-v4")))
+#else
+#define KERNEL_CLONES
+#endif
+
 static inline double fast_tanh(double x)
 {
     const double ax = fabs(x);
@@ -70,7 +80,8 @@ static inline double fast_tanh(double x)
     return copysign(t, x);
 }
 
-static inline void tanh_inplace(double *a, int n)
+KERNEL_CLONES
+static void tanh_inplace(double *a, int n)
 {
     for (int j = 0; j < n; j++)
         a[j] = fast_tanh(a[j]);
@@ -96,7 +107,8 @@ typedef struct {
  * stay in registers over the whole input (a compile-time trip count lets the compiler keep
  * them there); any remaining columns are summed one at a time. */
 #define BLOCK 16
-static inline void affine(const double *x, int n, const double *a, int m, double *y)
+KERNEL_CLONES
+static void affine(const double *x, int n, const double *a, int m, double *y)
 {
     const double *bias = a + (Py_ssize_t)n * m;
     int j0 = 0;
@@ -120,15 +132,6 @@ static inline void affine(const double *x, int n, const double *a, int m, double
         y[j0] = acc;
     }
 }
-
-/* On x86-64 Linux with GCC, also build AVX2/FMA and AVX-512 versions of the pass and pick one at
- * load time (ifunc), so one build is portable and still uses the CPU's vector units. */
-#if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__) && defined(__linux__)
-#define KERNEL_CLONES \
-    __attribute__((target_clones("default", "arch=x86-64-v3", "arch=x86-64-v4")))
-#else
-#define KERNEL_CLONES
-#endif
 
 KERNEL_CLONES
 static double forward_one(Kernel *k, const double *obs, double *work, int *ok)

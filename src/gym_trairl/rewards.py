@@ -27,9 +27,6 @@ REWARD_FORMAT = "gym_trairl.reward"
 #: Newest reward-file format this package reads and the one it writes.
 REWARD_FORMAT_VERSION = 1
 _WHAT = "a gym_trairl reward file"
-#: Up to this batch size the C kernel is faster; above it numpy's BLAS matrix products are
-#: (measured on the dev machine: 1.9 µs per observation in C, 1.65 in numpy at 16).
-_KERNEL_MAX_BATCH = 8
 _ACTIVATIONS = ("tanh",)
 _OUTPUTS = ("tanh", "identity", "clip")
 
@@ -359,7 +356,7 @@ class RewardModel:
         self._check_shape(x)
         if x.ndim == 1:
             return self._score_one(x)
-        if self._kernel is not None and x.shape[0] <= _KERNEL_MAX_BATCH:
+        if self._kernel is not None:
             x = np.ascontiguousarray(x, dtype=np.float64)
             out = np.empty(x.shape[0])
             if self._kernel.score_batch(x, out) >= 0:

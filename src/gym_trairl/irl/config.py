@@ -170,7 +170,8 @@ CPU_DEVIATIONS: dict[str, str] = {
     "reward_output": "clip at ±10: the Tanh saturated at -1 on learner states (prototype, C)",
     "standardize_critic": "the reward's target does not grow with W1",
     "reward_variance_penalty": "1: bounds the reward (R - E[R] -> (D - E[D]) / 2) instead of "
-    "letting the covariance grow it until it saturates",
+    "letting the covariance grow it until it saturates. (Until commit da0d310 the trainer did "
+    "not pass it to the loss: runs B-H and session 1's benchmark-pair runs had none.)",
     "warmup_steps": "500 VAE and critic steps before the first reward step: without them the "
     "young critic's W1 had a random sign for ~10 iterations and the reward learned the wrong "
     "direction (runs A, B)",
