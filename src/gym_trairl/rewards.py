@@ -356,8 +356,13 @@ class RewardModel:
         self._check_shape(x)
         if x.ndim == 1:
             return self._score_one(x)
+        return self._score_batch(x)
+
+    def _score_batch(self, x: np.ndarray) -> np.ndarray:
+        """The hot path of a vector env's step: a batch ``(n, d)`` already shape-checked."""
         if self._kernel is not None:
-            x = np.ascontiguousarray(x, dtype=np.float64)
+            if x.dtype != np.float64 or not x.flags.c_contiguous:
+                x = np.ascontiguousarray(x, dtype=np.float64)
             out = np.empty(x.shape[0])
             if self._kernel.score_batch(x, out) >= 0:
                 raise self._non_finite(x)

@@ -104,6 +104,12 @@ class VectorAbstractRewardWrapper(VectorWrapper):
             env.metadata.get("autoreset_mode", AutoresetMode.NEXT_STEP)
         )
         self._resetting = np.zeros(env.num_envs, dtype=bool)
+        self._any_resetting = False
+        self._score = model._score_batch  # the observation space was checked above
+        self._same_step = self.autoreset_mode == AutoresetMode.SAME_STEP
+        self._next_step = self.autoreset_mode == AutoresetMode.NEXT_STEP
+        self._all_envs = np.ones(env.num_envs, dtype=bool)
+        self._all_envs.flags.writeable = False
 
     def reset(self, *, seed=None, options=None):
         mask = None if options is None else options.get("reset_mask")
@@ -112,23 +118,28 @@ class VectorAbstractRewardWrapper(VectorWrapper):
             self._resetting[:] = False
         else:
             self._resetting[np.asarray(mask, dtype=bool)] = False
+        self._any_resetting = bool(self._resetting.any())
         return obs, info
 
     def step(self, actions):
         obs, env_rewards, terminations, truncations, info = self.env.step(actions)
-        scored = np.asarray(obs, dtype=np.float64)
-        if self.autoreset_mode == AutoresetMode.SAME_STEP and "_final_obs" in info:
+        scored = obs
+        if self._same_step and "_final_obs" in info:
             finished = np.asarray(info["_final_obs"], dtype=bool)
             if finished.any():
-                scored = scored.copy()
+                scored = np.array(obs, dtype=np.float64)
                 scored[finished] = np.stack(list(info["final_obs"][finished]))
-        rewards = self.scale * self.reward_model(scored)
+        rewards = self._score(scored)
+        if self.scale != 1.0:
+            rewards *= self.scale
         if self.add_env_reward:
-            rewards = rewards + env_rewards
-        if self.autoreset_mode == AutoresetMode.NEXT_STEP:
+            rewards += env_rewards
+        if self._next_step:
             # These sub-envs were only reset by this call: no transition, no reward.
-            rewards[self._resetting] = 0.0
-            self._resetting = np.logical_or(terminations, truncations)
+            if self._any_resetting:
+                rewards[self._resetting] = 0.0
+            self._resetting = terminations | truncations
+            self._any_resetting = bool(self._resetting.any())
         info["env_reward"] = env_rewards
-        info["_env_reward"] = np.ones(self.num_envs, dtype=bool)
+        info["_env_reward"] = self._all_envs
         return obs, rewards, terminations, truncations, info
