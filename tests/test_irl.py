@@ -206,6 +206,19 @@ def test_ppo_rollouts_within_an_iteration_each_update_the_policy(tmp_path):
         Learner(TARGET, config.replace(learner_rollout_steps=100), 0, lambda s: s[:, 0])
 
 
+def test_background_states_replace_the_configured_share_of_learner_states(tmp_path):
+    config = get_config("smoke", iterations=1, background_share=0.25, background_scale=10.0)
+    trainer = TraIRLTrainer(fake_sources(), config, tmp_path / "run", seed=0)
+    states = torch.zeros(400, 17)
+    out = trainer._with_background(states)
+    changed = (out != 0).any(dim=1)
+    assert int(changed.sum()) == 100  # 25% of the rows, each with at least one coordinate
+    assert out.abs().max() <= 10.0 and out[changed].abs().max() > 5.0
+    assert torch.equal(states, torch.zeros(400, 17))  # the input is not modified
+    with pytest.raises(ValueError, match=r"background_share must be in \[0, 1\), got 1.5"):
+        get_config("smoke", background_share=1.5)
+
+
 def test_an_existing_run_needs_resume(tmp_path):
     config = get_config("smoke", iterations=1)
     TraIRLTrainer(fake_sources(), config, tmp_path / "run").train(progress=False)

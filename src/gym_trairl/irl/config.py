@@ -46,6 +46,11 @@ class TraIRLConfig:
             saturates; with the penalty its minimizer is the bounded
             ``R - E[R] = (D - E[D]) / (2 lambda_R)``, the critic distilled into R. 0 is the
             paper's objective.
+        background_share, background_scale: replace this share of the learner states seen
+            by the critic and the reward by background states (a learner state with about
+            two coordinates redrawn uniformly in ``±background_scale`` expert stds), so that
+            states no source policy visited are rated like the learners' instead of by
+            extrapolation. 0 is the paper (see ``TraIRLTrainer._with_background``).
 
     Optimization:
         lr, weight_decay, batch_size: Adam for VAE and critic.
@@ -97,6 +102,8 @@ class TraIRLConfig:
     use_encoder_wgan: bool = True
     standardize_critic: bool = False
     reward_variance_penalty: float = 0.0
+    background_share: float = 0.0
+    background_scale: float = 10.0
     # optimization
     lr: float = 3e-4
     reward_lr: float = 3e-4
@@ -128,6 +135,8 @@ class TraIRLConfig:
         for key, allowed in choices.items():
             if getattr(self, key) not in allowed:
                 raise ValueError(f"{key} must be one of {allowed}, got {getattr(self, key)!r}")
+        if not 0.0 <= self.background_share < 1.0:
+            raise ValueError(f"background_share must be in [0, 1), got {self.background_share}")
         for key in ("iterations", "learner_steps_per_iteration", "batch_size", "transfer_steps"):
             if getattr(self, key) < 1:
                 raise ValueError(f"{key} must be positive, got {getattr(self, key)}")

@@ -184,6 +184,30 @@ class TraIRLTrainer:
     def _sample(self, states: torch.Tensor, n: int) -> torch.Tensor:
         return states[torch.as_tensor(self.rng.integers(0, len(states), size=n))]
 
+    def _with_background(self, states: torch.Tensor) -> torch.Tensor:
+        """Replace ``background_share`` of these learner states by background states.
+
+        A background state is a learner state with one or more coordinates (two on average)
+        redrawn uniformly in ``±background_scale`` expert standard deviations: states no
+        policy in the sources visited (a HalfCheetah on its back, say), which the critic and
+        the reward then rate with the learners' rather than leaving to extrapolation.
+        """
+        cfg = self.config
+        k = int(round(cfg.background_share * len(states)))
+        if k == 0:
+            return states
+        n, d = states.shape
+        rows = self.rng.choice(n, size=k, replace=False)
+        mask = self.rng.random((k, d)) < 2.0 / d
+        mask[np.arange(k), self.rng.integers(0, d, size=k)] = True
+        values = self.rng.uniform(-cfg.background_scale, cfg.background_scale, size=(k, d))
+        out = states.clone()
+        picked = out[torch.as_tensor(rows)]
+        out[torch.as_tensor(rows)] = torch.where(
+            torch.as_tensor(mask), torch.as_tensor(values, dtype=states.dtype), picked
+        )
+        return out
+
     def _encode(self, states: torch.Tensor, sample: bool) -> torch.Tensor:
         if self.encoder is None:
             return states
@@ -234,7 +258,9 @@ class TraIRLTrainer:
             for i in range(k):
                 with torch.no_grad():
                     ze = self._encode(self._sample(self.expert[i], n), sample=True)
-                    zl = self._encode(self._sample(buffers[i], n), sample=True)
+                    zl = self._encode(
+                        self._with_background(self._sample(buffers[i], n)), sample=True
+                    )
                 loss = loss - cfg.wgan_weight * critic_value(self.critic, ze, zl)
                 loss = loss + cfg.gradient_penalty * gradient_penalty(self.critic, ze, zl)
             self.critic_opt.zero_grad()
@@ -247,7 +273,10 @@ class TraIRLTrainer:
             mixed = []
             for i in range(k):
                 states = torch.cat(
-                    [self._sample(latest[i], n // 2), self._sample(self.expert[i], n // 2)]
+                    [
+                        self._with_background(self._sample(latest[i], n // 2)),
+                        self._sample(self.expert[i], n // 2),
+                    ]
                 )
                 z = self._encode(states, sample=False)
                 mixed.append((z, self.critic(z)))
