@@ -363,6 +363,15 @@ def main() -> None:
         f"Learning curves: `{png.name}`. Stage wall-clock (s): "
         + ", ".join(f"{k} {v:.0f}" for k, v in stages.wall_clock().items()),
         "",
+        "Training wall time of each run, the trainer's own (s; a run trained outside this "
+        "script and adopted into its work dir shows only its re-evaluation as stage "
+        "wall-clock): "
+        + ", ".join(
+            f"{m} seed {s} {r['wall_time_s']:.0f}"
+            for m in METHODS
+            for s, r in zip(seeds, results["training"][m], strict=True)
+        ),
+        "",
         machine_line(data["machine"]),
         "",
     ]

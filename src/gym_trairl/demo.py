@@ -36,7 +36,9 @@ PRETRAINED_REWARD = (
 
 
 def task_table(episodes: int = 2, seed: int = 0) -> list[dict]:
-    """One row per registered ID: observation size, disabled legs, random-policy return."""
+    """One row per registered ID: observation size, what is disabled, random-policy return.
+
+    ``disabled`` holds the disabled legs (locomotion) or arm joints (assistive tasks)."""
     rows = []
     for env_id in gym_trairl.ENV_IDS:
         env = gym.make(env_id)
@@ -45,7 +47,9 @@ def task_table(episodes: int = 2, seed: int = 0) -> list[dict]:
             {
                 "env_id": env_id,
                 "obs_dim": env.observation_space.shape[0],
-                "disabled_legs": env.unwrapped.disabled_legs,
+                "disabled": getattr(
+                    env.unwrapped, "disabled_legs", getattr(env.unwrapped, "disabled_joints", ())
+                ),
                 "random_return": result.mean,
             }
         )
@@ -58,22 +62,23 @@ def print_tasks(episodes: int) -> dict[str, float]:
 
     manifest = load_manifest()
     print(f"gym_trairl {gym_trairl.__version__}: {len(gym_trairl.ENV_IDS)} registered tasks\n")
-    header = f"{'ID':38s} {'obs':>4s} {'disabled legs':>14s} {'random':>9s} {'expert':>9s}"
+    header = f"{'ID':40s} {'obs':>4s} {'disabled':>10s} {'random':>9s} {'expert':>9s}"
     print(header)
     print("-" * len(header))
     random_returns = {}
     for row in task_table(episodes):
         expert = manifest.get(row["env_id"], {}).get("return_mean")
         expert_text = f"{expert:9,.0f}" if expert is not None else f"{'-':>9s}"
-        legs = ", ".join(map(str, row["disabled_legs"])) or "none"
+        disabled = ", ".join(map(str, row["disabled"])) or "none"
         print(
-            f"{row['env_id']:38s} {row['obs_dim']:4d} {legs:>14s} "
+            f"{row['env_id']:40s} {row['obs_dim']:4d} {disabled:>10s} "
             f"{row['random_return']:9,.0f} {expert_text}"
         )
         random_returns[row["env_id"]] = row["random_return"]
     print(
         f"\nrandom: mean true return of {episodes} seeded episodes; expert: the shipped "
-        "expert's 25-episode mean (manifest.json); '-': not shipped yet.\n"
+        "expert's 25-episode mean (manifest.json); '-': not shipped yet. disabled: legs "
+        "(HalfCheetah, Ant) or arm joints (assistive tasks, action index).\n"
     )
     return random_returns
 
