@@ -297,6 +297,7 @@ class TraIRLAssistiveEnv(MujocoEnv, utils.EzPickle):
             self, task, tremor, joints, render_mode, width, height, default_camera_config
         )
         self.task, self.tremor, self.disabled_joints = task, bool(tremor), joints
+        self._disabled = list(joints)  # index list for the action hot path
         self._xml = scene_xml(task)
         observation_space = spaces.Box(-np.inf, np.inf, (OBS_SIZE,), np.float64)
         MujocoEnv.__init__(
@@ -415,7 +416,7 @@ class TraIRLAssistiveEnv(MujocoEnv, utils.EzPickle):
         # As in Assistive Gym: the new position target is the joint's current angle plus the
         # scaled action (so targets never run ahead of a slow arm).
         target = self.data.qpos[self._qpos_idx] + ACTION_SCALE * a
-        target[list(self.disabled_joints)] = self._locked[list(self.disabled_joints)]
+        target[self._disabled] = self._locked[self._disabled]
         self._target_ctrl = np.clip(target, self._ctrl_range[:, 0], self._ctrl_range[:, 1])
         ctrl = self.data.ctrl.copy()
         ctrl[: len(ARM_JOINTS)] = self._target_ctrl

@@ -215,18 +215,14 @@ class Learner:
         model = self.model
         if self.config.learner == "PPO":
             states = []
-            for _ in range(self.steps // self.rollout_steps - 1):
+            for j in range(self.steps // self.rollout_steps):
+                if j:  # train on the previous rollout before collecting the next
+                    self.update()
                 model.collect_rollouts(
                     model.env, self.callback, model.rollout_buffer, self.rollout_steps
                 )
                 self._pending = self.recorders[0].pop()
                 states.append(self._pending[0])
-                self.update()
-            model.collect_rollouts(
-                model.env, self.callback, model.rollout_buffer, self.rollout_steps
-            )
-            self._pending = self.recorders[0].pop()
-            states.append(self._pending[0])
             return np.concatenate(states)
         else:
             model.collect_rollouts(
