@@ -219,6 +219,35 @@ def test_background_states_replace_the_configured_share_of_learner_states(tmp_pa
         get_config("smoke", background_share=1.5)
 
 
+@pytest.mark.parametrize("share", [0.0, 0.5])
+def test_background_states_reach_the_vae_critic_and_reward(tmp_path, monkeypatch, share):
+    import gym_trairl.irl.trainer as trainer_module
+
+    config = get_config("smoke", iterations=1, background_share=share, background_scale=50.0)
+    trainer = TraIRLTrainer(fake_sources(), config, tmp_path / "run", seed=0)
+    seen = {"vae": [], "critic": [], "reward": []}
+    vae_loss = trainer_module.vae_loss
+
+    def spy_vae(encoder, decoder, states, kl_weight):
+        seen["vae"].append(states[len(states) // 2 :].abs().max().item())  # learner half
+        return vae_loss(encoder, decoder, states, kl_weight)
+
+    def spy_encode(states, sample):
+        seen["critic" if sample else "reward"].append(states.abs().max().item())
+        return states if trainer.encoder is None else trainer.encoder(states)[0]
+
+    monkeypatch.setattr(trainer_module, "vae_loss", spy_vae)
+    monkeypatch.setattr(trainer, "_encode", spy_encode)
+    # Learner states well inside +-3 expert stds; background coordinates reach +-50.
+    latest = [torch.zeros(512, 17) for _ in trainer.sources]
+    for buf, states in zip(trainer.learner_states, latest, strict=True):
+        buf.append(states)
+    trainer.update_reward(latest)
+    for phase, values in seen.items():
+        assert values, phase
+        assert (max(values) > 10.0) == (share > 0), (phase, max(values))
+
+
 def test_an_existing_run_needs_resume(tmp_path):
     config = get_config("smoke", iterations=1)
     TraIRLTrainer(fake_sources(), config, tmp_path / "run").train(progress=False)

@@ -85,8 +85,9 @@ EXPERT_PRESETS: dict[str, ExpertPreset] = {
     "cpu": ExpertPreset(
         name="cpu",
         algorithm="PPO",
-        # Assistive: 200-step reaching episodes; a first budget, not yet measured.
-        total_timesteps={"HalfCheetah": 1_000_000, "Ant": 1_000_000, "Assistive": 300_000},
+        # Assistive: 600k steps reached the goal in 100% of 25 episodes for Feeding-Tremor
+        # and Drinking-Static (300k: Feeding-Static 92%, ScratchItch-Static 0%).
+        total_timesteps={"HalfCheetah": 1_000_000, "Ant": 1_000_000, "Assistive": 600_000},
         n_envs=1,
         normalize_observations=True,
         hyperparameters=RL_ZOO_HALFCHEETAH_PPO,

@@ -47,10 +47,11 @@ class TraIRLConfig:
             ``R - E[R] = (D - E[D]) / (2 lambda_R)``, the critic distilled into R. 0 is the
             paper's objective.
         background_share, background_scale: replace this share of the learner states seen
-            by the critic and the reward by background states (a learner state with about
-            two coordinates redrawn uniformly in ``±background_scale`` expert stds), so that
-            states no source policy visited are rated like the learners' instead of by
-            extrapolation. 0 is the paper (see ``TraIRLTrainer._with_background``).
+            by the VAE, the critic and the reward by background states (a learner state with
+            about two coordinates redrawn uniformly in ``±background_scale`` expert stds), so
+            that states no source policy visited are encoded apart from the expert's and rated
+            like the learners' instead of by extrapolation. 0 is the paper (see
+            ``TraIRLTrainer._with_background``).
 
     Optimization:
         lr, weight_decay, batch_size: Adam for VAE and critic.

@@ -189,8 +189,11 @@ class TraIRLTrainer:
 
         A background state is a learner state with one or more coordinates (two on average)
         redrawn uniformly in ``±background_scale`` expert standard deviations: states no
-        policy in the sources visited (a HalfCheetah on its back, say), which the critic and
-        the reward then rate with the learners' rather than leaving to extrapolation.
+        policy in the sources visited (a HalfCheetah on its back, say). They reach all three
+        updates as learner states: the VAE, so the encoder maps them away from the expert's
+        abstract states (without it the latent of an upside-down HalfCheetah lay within
+        ~0.3 of the expert's, too close for a 1-Lipschitz critic to tell apart), and the
+        critic and the reward, which then rate them with the learners'.
         """
         cfg = self.config
         k = int(round(cfg.background_share * len(states)))
@@ -232,7 +235,10 @@ class TraIRLTrainer:
                 loss = torch.zeros(())
                 recon_total = kl_total = 0.0
                 for i in range(k):
-                    e, lrn = self._sample(self.expert[i], n // 2), self._sample(buffers[i], n // 2)
+                    # Background states go through the VAE too, so the encoder represents
+                    # them apart from the expert's instead of mapping them next to it.
+                    e = self._sample(self.expert[i], n // 2)
+                    lrn = self._with_background(self._sample(buffers[i], n // 2))
                     states = torch.cat([e, lrn])
                     task_loss, recon, kl, z = vae_loss(
                         self.encoder, self.decoders[i], states, cfg.kl_weight
