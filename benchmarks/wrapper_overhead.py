@@ -4,10 +4,11 @@ The wrapper wraps the very env it is compared with, and raw and wrapped steps ar
 interleaved rounds in one process (so drift in the machine's load, and the cache, hit both
 alike), for a single env and for a 16-env gymnasium vector env, with paper-sized nets
 (encoder [32, 32, 32], latent 10, reward [16, 16]), for each reward backend (the compiled
-kernel and numpy). The median over rounds is reported. Targets: at most +10% per
-single-env step, +2% per 16-env vector step.
+kernel and numpy). The median over paired rounds of wrapped / raw time is reported, with a
+95% bootstrap interval. Targets: at most +10% per single-env step, +2% per 16-env vector
+step.
 
-    python benchmarks/wrapper_overhead.py [--rounds 15] [--steps 2000]
+    python benchmarks/wrapper_overhead.py [--rounds 201] [--steps 2000]
 
 Writes benchmarks/results/wrapper_overhead.json and .md.
 """
@@ -54,6 +55,12 @@ def _time_steps(env, actions: np.ndarray) -> float:
 
 
 def measure(make_raw, wrap, action_shape, rounds: int, steps: int) -> dict:
+    """Paired rounds: each times the same actions raw and wrapped, in alternating order.
+
+    The overhead is the median over rounds of wrapped / raw time, with a 95% bootstrap
+    interval of that median: on this VM a single round's ratio scatters by several percent
+    (other tenants, frequency), far more than the 2% to be resolved.
+    """
     raw = make_raw()
     wrapped = wrap(raw)
     rng = np.random.default_rng(0)
@@ -61,18 +68,25 @@ def measure(make_raw, wrap, action_shape, rounds: int, steps: int) -> dict:
     wrapped.reset(seed=0)
     for r in range(rounds + 1):
         actions = rng.uniform(-1, 1, size=(steps, *action_shape)).astype(np.float32)
-        t_raw = _time_steps(raw, actions)
-        t_wrapped = _time_steps(wrapped, actions)
+        if r % 2:  # alternate which goes first, so order effects cancel
+            t_wrapped = _time_steps(wrapped, actions)
+            t_raw = _time_steps(raw, actions)
+        else:
+            t_raw = _time_steps(raw, actions)
+            t_wrapped = _time_steps(wrapped, actions)
         if r > 0:  # round 0 warms caches up
             raw_times.append(t_raw)
             wrapped_times.append(t_wrapped)
     raw_us, wrapped_us = np.median(raw_times) * 1e6, np.median(wrapped_times) * 1e6
     ratios = np.asarray(wrapped_times) / np.asarray(raw_times)
+    boot = np.random.default_rng(1).choice(ratios, size=(2000, len(ratios)))
+    low, high = np.percentile(np.median(boot, axis=1), [2.5, 97.5]) - 1.0
     return {
         "raw_us_per_step": float(raw_us),
         "wrapped_us_per_step": float(wrapped_us),
         "overhead_us_per_step": float(wrapped_us - raw_us),
         "overhead_fraction": float(np.median(ratios) - 1.0),
+        "overhead_fraction_95ci": [float(low), float(high)],
         "rounds": rounds,
         "steps_per_round": steps,
     }
@@ -136,7 +150,7 @@ def backend_results(backend: str, rounds: int, steps: int) -> dict:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument("--rounds", type=int, default=15)
+    parser.add_argument("--rounds", type=int, default=201)
     parser.add_argument("--steps", type=int, default=2000, help="single-env steps per round")
     args = parser.parse_args()
 
@@ -165,7 +179,10 @@ def main() -> None:
             r = results["backends"][b][key]
             rows.append(
                 f"| {b} | {label} | {r['raw_us_per_step']:.1f} | {r['wrapped_us_per_step']:.1f} | "
-                f"{100 * r['overhead_fraction']:+.1f}% | ≤ {100 * r['target_fraction']:.0f}% | "
+                f"{100 * r['overhead_fraction']:+.1f}% | "
+                f"{100 * r['overhead_fraction_95ci'][0]:+.1f}% … "
+                f"{100 * r['overhead_fraction_95ci'][1]:+.1f}% | "
+                f"≤ {100 * r['target_fraction']:.0f}% | "
                 f"{'yes' if r['meets_target'] else '**no**'} |"
             )
     forwards = ", ".join(
@@ -178,12 +195,17 @@ def main() -> None:
             "# AbstractRewardWrapper overhead",
             "",
             f"`python benchmarks/wrapper_overhead.py --rounds {args.rounds} --steps {args.steps}`"
-            f" on `{ENV_ID}`, paper-sized nets, median of interleaved rounds. The default "
+            f" on `{ENV_ID}`, paper-sized nets: the median over paired rounds (raw and wrapped "
+            "on the same actions, in alternating order) of wrapped / raw time, with a 95% "
+            "bootstrap interval of that median; a vector-env round is `steps / 16` steps. The "
+            f"default "
             f"backend is `{backends[0]}` (`RewardModel.backend`; `numpy` is the fallback when "
             "the C kernel is not built, or with `GYM_TRAIRL_REWARD_BACKEND=numpy`).",
             "",
-            "| backend | env | raw µs/step | wrapped µs/step | overhead | target | met |",
-            "|---------|-----|------------:|----------------:|---------:|-------:|:---:|",
+            "| backend | env | raw µs/step | wrapped µs/step | overhead | 95% interval | target "
+            "| met |",
+            "|---------|-----|------------:|----------------:|---------:|-------------:|-------:"
+            "|:---:|",
             *rows,
             "",
             f"One reward forward pass: {forwards}; torch (for reference) {torch_us:.1f} µs single.",

@@ -244,6 +244,7 @@ def test_non_finite_observations_are_rejected(cheetah_reward_file, backend):
 
 
 def test_the_kernel_equals_numpy_on_any_input_layout(cheetah_reward_file, monkeypatch):
+    """The kernel computes in float32 (as the torch modules did), numpy in float64."""
     if not KERNEL_BUILT:
         pytest.skip("the compiled reward kernel is not built")
     compiled = RewardModel.load(cheetah_reward_file)
@@ -252,10 +253,32 @@ def test_the_kernel_equals_numpy_on_any_input_layout(cheetah_reward_file, monkey
     assert (compiled.backend, reference.backend) == ("c", "numpy")
     obs = np.random.default_rng(4).normal(scale=5.0, size=(64, 17))
     expected = reference(obs)
-    np.testing.assert_allclose(compiled(obs), expected, atol=1e-12)
-    np.testing.assert_allclose(compiled(obs.astype(np.float32)), reference(obs.astype(np.float32)))
-    np.testing.assert_allclose(compiled(np.asfortranarray(obs)), expected, atol=1e-12)
+    np.testing.assert_allclose(compiled(obs), expected, atol=1e-6)
+    np.testing.assert_allclose(
+        compiled(obs.astype(np.float32)), reference(obs.astype(np.float32)), atol=1e-6
+    )
+    np.testing.assert_allclose(compiled(np.asfortranarray(obs)), expected, atol=1e-6)
     strided = np.repeat(obs, 2, axis=1)[:, ::2]
-    np.testing.assert_allclose([compiled(o) for o in strided], expected, atol=1e-12)
+    np.testing.assert_allclose([compiled(o) for o in strided], expected, atol=1e-6)
     assert isinstance(compiled(obs[0]), float)
     assert compiled(np.empty((0, 17))).shape == (0,)
+
+
+def test_the_kernel_batches_of_every_size_match_numpy(cheetah_reward_file, monkeypatch):
+    """The kernel scores batches in tiles of 16 (a partial tile of 8+ is padded): every size
+    up to three tiles, and a non-finite row in any position of a tile, give numpy's result."""
+    if not KERNEL_BUILT:
+        pytest.skip("the compiled reward kernel is not built")
+    compiled = RewardModel.load(cheetah_reward_file)
+    monkeypatch.setenv("GYM_TRAIRL_REWARD_BACKEND", "numpy")
+    reference = RewardModel.load(cheetah_reward_file)
+    obs = np.random.default_rng(5).normal(scale=3.0, size=(48, 17))
+    single = np.array([compiled(o) for o in obs])
+    for n in range(1, 49):
+        np.testing.assert_allclose(compiled(obs[:n]), reference(obs[:n]), atol=1e-6)
+        np.testing.assert_allclose(compiled(obs[:n]), single[:n], atol=1e-6)
+    for row in (0, 5, 16, 29, 40, 47):
+        bad = obs.copy()
+        bad[row, 3] = np.inf
+        with pytest.raises(ValueError, match=rf"\[batch, feature\] = \[{row}, 3\]"):
+            compiled(bad)

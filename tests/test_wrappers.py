@@ -120,9 +120,30 @@ def _vec(mode: AutoresetMode, reward_file, steps=3):
     return VectorAbstractRewardWrapper(vec, reward_file)
 
 
-def test_vector_next_step_mode_does_not_score_the_reset_step(cheetah_reward_file):
+class _IntFlags(gym.vector.VectorWrapper):
+    """Terminations and truncations as int8: the wrapper's numpy bookkeeping handles them."""
+
+    def step(self, actions):
+        obs, rewards, terms, truncs, info = self.env.step(actions)
+        return obs, rewards, terms.astype(np.int8), truncs.astype(np.int8), info
+
+
+@pytest.mark.parametrize("variant", ["c", "numpy", "int-flags"])
+def test_vector_next_step_mode_does_not_score_the_reset_step(
+    cheetah_reward_file, monkeypatch, variant
+):
+    if variant == "numpy":
+        monkeypatch.setenv("GYM_TRAIRL_REWARD_BACKEND", "numpy")
     model = RewardModel.load(cheetah_reward_file)
-    env = _vec(AutoresetMode.NEXT_STEP, cheetah_reward_file, steps=3)
+    if variant == "c" and model.backend != "c":
+        pytest.skip("the compiled reward kernel is not built")
+    vec = gym.vector.SyncVectorEnv(
+        [lambda: short_cheetah(3), lambda: short_cheetah(4)],
+        autoreset_mode=AutoresetMode.NEXT_STEP,
+    )
+    if variant == "int-flags":
+        vec = _IntFlags(vec)
+    env = VectorAbstractRewardWrapper(vec, model)
     env.reset(seed=0)
     actions = np.zeros((2, 6), dtype=np.float32)
     for t in range(1, 7):

@@ -1,21 +1,26 @@
 /*
  * The compiled forward pass of a TraIRL reward file (optional; numpy is the fallback).
  *
- * gym_trairl.rewards.RewardModel folds the reward file into a chain of row-major matrices
- * (observation normalization, biases and the linear mean head included, see its _compile)
- * and hands them here packed into one float64 buffer:
+ * It computes in float32, the precision of the torch modules that produced the file (their
+ * weights are float32), and agrees with the float64 numpy path to about 1e-6.
+ * gym_trairl.rewards.RewardModel hands it the observation normalization as float64
+ * (mean, 1 / std: the normalization is done in float64, then the normalized observation is
+ * rounded to float32) and the layers as a chain of row-major float32 matrices, packed:
  *
  *   input   (d + 1, m)       m = 2g for a GLU encoder (gate columns, pre-scaled by 1/2,
  *                            then linear columns), m = w for a ground-state reward
  *   layer k (in_k + 1, out_k) Tanh layers: the encoder's hidden layers, then the reward's
+ *                            (the linear mean head folded into the first of them)
  *   out     (in + 1,)        the reward's output unit, before its output function
  *
  * The last row of each matrix is its bias. GLU: h = (tanh(u) + 1) * v, which is
  * sigmoid(2u) * v. Ground state: h = tanh(u). Then h <- tanh([h, 1] A_k) for each layer,
  * and r = [h, 1] out, then identity, tanh or clip.
  *
- * A non-finite observation makes score() return None and score_batch() return the index
- * of the first bad row; the Python side raises the error with its message.
+ * score() runs one observation; score_batch() runs TILE observations at a time, each
+ * activation held as TILE contiguous values (see forward_tile). A non-finite observation
+ * makes score() return None and score_batch() return the index of the first bad row; the
+ * Python side raises the error with its message.
  *
  * Only the CPython C API is used (buffer protocol, no numpy headers), so the module
  * builds with any C compiler; when it cannot be built, gym_trairl uses numpy instead.
@@ -30,58 +35,53 @@
 #define MAX_LAYERS 32
 #define EXPONENT_MASK 0x7ff0000000000000ULL
 
-/*
- * tanh without libm (whose scalar tanh costs ~15 ns and dominated the pass): for x >= 0,
- * tanh(x) = (e - 1) / (e + 1) with e = exp(2x); exp by range reduction,
- * exp(y) = 2^k exp(r) with |r| <= ln(2) / 2 and exp(r) by its Taylor series to degree 12
- * (truncation error below 1e-15). The absolute error of the result is about 2e-16, and
- * the loop over a layer's outputs vectorizes. |x| > 20 gives +-1 (tanh(20) = 1 - 8e-18).
- */
 /* On x86-64 Linux with GCC, each hot function also gets AVX2/FMA and AVX-512 versions and
  * one is picked at load time (ifunc), so one build is portable and still uses the CPU's
  * vector units. (Cloning only the caller and inlining these into it was 2x slower.) */
 #if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__) && defined(__linux__)
+#define KERNEL_DISPATCH 1
 #define KERNEL_CLONES \
     __attribute__((target_clones("default", "arch=x86-64-v3", "arch=x86-64-v4")))
 #else
 #define KERNEL_CLONES
 #endif
 
-static inline double fast_tanh(double x)
+/*
+ * tanh without libm, in float32: for x >= 0, tanh(x) = 1 - 2 / (e + 1) with e = exp(2x);
+ * exp by range reduction, exp(y) = 2^k exp(r) with |r| <= ln(2) / 2 and exp(r) by its
+ * Taylor series to degree 7 (truncation error 5e-9). The absolute error of the result is
+ * about 1e-7 (float32's resolution near 1), and the loop over a tile vectorizes.
+ * |x| > 9 gives +-1 (tanh(9) = 1 - 3e-8, which rounds to 1 in float32).
+ */
+static inline float fast_tanh(float x)
 {
-    const double ax = fabs(x);
-    const double y = 2.0 * (ax < 20.0 ? ax : 20.0); /* NaN never gets here */
-    /* k = round(y / ln 2) through the 1.5 * 2^52 trick: its low bits are k, in integer
-     * arithmetic that vectorizes (no double -> int64 conversion). */
-    const double shift = 6755399441055744.0;
-    const double kd = y * 1.4426950408889634 + shift;
-    uint64_t kbits;
-    memcpy(&kbits, &kd, sizeof kbits);
-    const double k = kd - shift;
-    const double r = (y - k * 6.93147180369123816490e-01) - k * 1.90821492927058770002e-10;
-    double p = 1.0 / 479001600.0;
-    p = p * r + 1.0 / 39916800.0;
-    p = p * r + 1.0 / 3628800.0;
-    p = p * r + 1.0 / 362880.0;
-    p = p * r + 1.0 / 40320.0;
-    p = p * r + 1.0 / 5040.0;
-    p = p * r + 1.0 / 720.0;
-    p = p * r + 1.0 / 120.0;
-    p = p * r + 1.0 / 24.0;
-    p = p * r + 1.0 / 6.0;
-    p = p * r + 0.5;
-    p = p * r + 1.0;
-    p = p * r + 1.0;
-    const uint64_t sbits = (kbits + 1023) << 52; /* 2^k: k in [0, 58] */
-    double scale;
+    const float ax = fabsf(x);
+    const float y = 2.0f * (ax < 9.0f ? ax : 9.0f); /* NaN never gets here */
+    /* k = round(y / ln 2) through the 1.5 * 2^23 trick: its low bits are k, in integer
+     * arithmetic that vectorizes (no float -> int conversion). */
+    const float shift = 12582912.0f;
+    const float kf = y * 1.44269504f + shift;
+    uint32_t kbits;
+    memcpy(&kbits, &kf, sizeof kbits);
+    const float k = kf - shift;
+    const float r = (y - k * 0.693359375f) - k * -2.12194440e-4f;
+    float p = 1.0f / 5040.0f;
+    p = p * r + 1.0f / 720.0f;
+    p = p * r + 1.0f / 120.0f;
+    p = p * r + 1.0f / 24.0f;
+    p = p * r + 1.0f / 6.0f;
+    p = p * r + 0.5f;
+    p = p * r + 1.0f;
+    p = p * r + 1.0f;
+    const uint32_t sbits = (kbits + 127u) << 23; /* 2^k: k in [0, 26] */
+    float scale;
     memcpy(&scale, &sbits, sizeof scale);
-    const double e = p * scale;
-    const double t = (e - 1.0) / (e + 1.0);
-    return copysign(t, x);
+    const float t = 1.0f - 2.0f / (p * scale + 1.0f);
+    return copysignf(t, x);
 }
 
 KERNEL_CLONES
-static void tanh_inplace(double *a, int n)
+static void tanh_inplace(float *a, int n)
 {
     for (int j = 0; j < n; j++)
         a[j] = fast_tanh(a[j]);
@@ -89,8 +89,8 @@ static void tanh_inplace(double *a, int n)
 
 typedef struct {
     PyObject_HEAD
-    double *params;      /* all matrices, packed */
-    Py_ssize_t n_params;
+    float *params;       /* all matrices, packed */
+    double *norm;        /* mean (d), then 1 / std (d) */
     int d;               /* observation size */
     int glu;             /* 1: GLU input layer of width g; 0: Tanh input layer of width g */
     int g;
@@ -98,27 +98,51 @@ typedef struct {
     int in_size[MAX_LAYERS];
     int out_size[MAX_LAYERS];
     int out_mode;        /* 0 identity, 1 tanh, 2 clip */
-    double clip;
+    float clip;
     int max_width;
-    double *work;        /* two work vectors of max_width each */
+    float *work;         /* the normalized observation, then two vectors of max_width */
+    float *tile_work;    /* the same for a tile: (d + 2 max_width) x TILE, 64-byte aligned */
 } Kernel;
+
+/* 1 if any of the n values is NaN or infinite, by its exponent bits: the module is
+ * compiled with -ffinite-math-only (so that fast_tanh's clamp vectorizes), under which
+ * isnan and x != x cannot be trusted. */
+static int any_special(const double *x, Py_ssize_t n)
+{
+    uint64_t special = 0;
+    for (Py_ssize_t i = 0; i < n; i++) {
+        uint64_t bits;
+        memcpy(&bits, x + i, sizeof bits);
+        special |= (bits & EXPONENT_MASK) == EXPONENT_MASK;
+    }
+    return special != 0;
+}
+
+static float output_of(const Kernel *k, float r)
+{
+    if (k->out_mode == 1)
+        return fast_tanh(r);
+    if (k->out_mode == 2)
+        return r > k->clip ? k->clip : (r < -k->clip ? -k->clip : r);
+    return r;
+}
 
 /* y[0:m] = [x, 1] @ A, A row-major (n + 1, m). Columns go in blocks of BLOCK whose sums
  * stay in registers over the whole input (a compile-time trip count lets the compiler keep
  * them there); any remaining columns are summed one at a time. */
 #define BLOCK 16
 KERNEL_CLONES
-static void affine(const double *x, int n, const double *a, int m, double *y)
+static void affine(const float *x, int n, const float *a, int m, float *y)
 {
-    const double *bias = a + (Py_ssize_t)n * m;
+    const float *bias = a + (Py_ssize_t)n * m;
     int j0 = 0;
     for (; j0 + BLOCK <= m; j0 += BLOCK) {
-        double acc[BLOCK];
+        float acc[BLOCK];
         for (int jj = 0; jj < BLOCK; jj++)
             acc[jj] = bias[j0 + jj];
         for (int i = 0; i < n; i++) {
-            const double xi = x[i];
-            const double *row = a + (Py_ssize_t)i * m + j0;
+            const float xi = x[i];
+            const float *row = a + (Py_ssize_t)i * m + j0;
             for (int jj = 0; jj < BLOCK; jj++)
                 acc[jj] += xi * row[jj];
         }
@@ -126,42 +150,32 @@ static void affine(const double *x, int n, const double *a, int m, double *y)
             y[j0 + jj] = acc[jj];
     }
     for (; j0 < m; j0++) {
-        double acc = bias[j0];
+        float acc = bias[j0];
         for (int i = 0; i < n; i++)
             acc += x[i] * a[(Py_ssize_t)i * m + j0];
         y[j0] = acc;
     }
 }
 
+/* The reward of one finite observation. */
 KERNEL_CLONES
-static double forward_one(Kernel *k, const double *obs, double *work, int *ok)
+static float forward_one(Kernel *k, const double *obs)
 {
-    double *a = work, *b = work + k->max_width;
     const int d = k->d, g = k->g;
-    /* Non-finite observations, by their exponent bits: the module is compiled with
-     * -ffinite-math-only (so that fast_tanh's clamp vectorizes), under which isnan and
-     * x != x cannot be trusted. */
-    uint64_t special = 0;
-    for (int i = 0; i < d; i++) {
-        uint64_t bits;
-        memcpy(&bits, obs + i, sizeof bits);
-        special |= (bits & EXPONENT_MASK) == EXPONENT_MASK;
-    }
-    if (special) {
-        *ok = 0;
-        return 0.0;
-    }
-    *ok = 1;
-    const double *p = k->params;
+    float *x = k->work, *a = x + d, *b = a + k->max_width;
+    const double *mean = k->norm, *inv_std = k->norm + d;
+    for (int i = 0; i < d; i++)
+        x[i] = (float)((obs[i] - mean[i]) * inv_std[i]);
+    const float *p = k->params;
     if (k->glu) {
-        /* a[0:2g] = [obs, 1] @ input; gate in a[0:g], linear in a[g:2g]. */
-        affine(obs, d, p, 2 * g, a);
+        /* a[0:2g] = [x, 1] @ input; gate in a[0:g], linear in a[g:2g]. */
+        affine(x, d, p, 2 * g, a);
         tanh_inplace(a, g);
         for (int j = 0; j < g; j++)
-            b[j] = (a[j] + 1.0) * a[g + j];
+            b[j] = (a[j] + 1.0f) * a[g + j];
         p += (Py_ssize_t)(d + 1) * 2 * g;
     } else {
-        affine(obs, d, p, g, b);
+        affine(x, d, p, g, b);
         tanh_inplace(b, g);
         p += (Py_ssize_t)(d + 1) * g;
     }
@@ -171,29 +185,169 @@ static double forward_one(Kernel *k, const double *obs, double *work, int *ok)
         affine(b, n, p, m, a);
         tanh_inplace(a, m);
         p += (Py_ssize_t)(n + 1) * m;
-        double *t = a;
+        float *t = a;
         a = b;
         b = t;
     }
     const int n = k->n_layers ? k->out_size[k->n_layers - 1] : g;
-    double r = p[n];
+    float r = p[n];
     for (int i = 0; i < n; i++)
         r += b[i] * p[i];
-    if (k->out_mode == 1)
-        return fast_tanh(r);
-    if (k->out_mode == 2)
-        return r > k->clip ? k->clip : (r < -k->clip ? -k->clip : r);
-    return r;
+    return output_of(k, r);
 }
 
-static int
-get_float64_buffer(PyObject *obj, Py_buffer *view, int writable, const char *what)
+/*
+ * The batch path: TILE observations at a time, each activation stored as TILE contiguous
+ * values (one per observation; a[j * TILE + t] is unit j of observation t). A weight is then
+ * read once per TILE observations instead of once per observation, the sums of a block of
+ * outputs stay in vector registers, and Tanh runs over whole tiles. Same matrices and the
+ * same order of operations as forward_one: the two agree to float32 rounding.
+ * score_batch takes whole tiles, and a last partial one of at least TILE / 2 rows padded
+ * with zeros; fewer rows go through forward_one.
+ */
+#define TILE 16
+
+/* y[j * TILE + t] = bias[j] + sum_i x[i * TILE + t] a[i, j] for j < m; a row-major
+ * (n + 1, m). Plain loops with compile-time trip counts, which the vectorizer turns into
+ * the clone's own vector width. */
+KERNEL_CLONES
+static void affine_tile_generic(const float *restrict x, int n, const float *restrict a,
+                                int m, float *restrict y)
+{
+    const float *bias = a + (Py_ssize_t)n * m;
+    int j0 = 0;
+    for (; j0 + 4 <= m; j0 += 4) {
+        float acc[4][TILE];
+        for (int jj = 0; jj < 4; jj++)
+            for (int t = 0; t < TILE; t++)
+                acc[jj][t] = bias[j0 + jj];
+        const float *row = a + j0;
+        for (int i = 0; i < n; i++, row += m) {
+            const float *xi = x + (Py_ssize_t)i * TILE;
+            for (int jj = 0; jj < 4; jj++)
+                for (int t = 0; t < TILE; t++)
+                    acc[jj][t] += xi[t] * row[jj];
+        }
+        memcpy(y + (Py_ssize_t)j0 * TILE, acc, sizeof acc);
+    }
+    for (; j0 < m; j0++) {
+        float acc[TILE];
+        for (int t = 0; t < TILE; t++)
+            acc[t] = bias[j0];
+        for (int i = 0; i < n; i++)
+            for (int t = 0; t < TILE; t++)
+                acc[t] += x[(Py_ssize_t)i * TILE + t] * a[(Py_ssize_t)i * m + j0];
+        memcpy(y + (Py_ssize_t)j0 * TILE, acc, sizeof acc);
+    }
+}
+
+#if defined(KERNEL_DISPATCH)
+/* The same for AVX-512, where a tile is one register: GCC's vectorizer does not find that
+ * layout by itself from the loops above, and its generic vectors are slow on 256-bit
+ * targets, so each target gets its own. The tiles are 64-byte aligned. */
+typedef float vtile __attribute__((vector_size(TILE * sizeof(float))));
+
+__attribute__((target("arch=x86-64-v4"))) static void
+affine_tile_avx512(const float *x, int n, const float *a, int m, float *y)
+{
+    const vtile *xv = (const vtile *)x;
+    vtile *yv = (vtile *)y;
+    const float *bias = a + (Py_ssize_t)n * m;
+    const vtile zero = {0};
+    int j0 = 0;
+    for (; j0 + 4 <= m; j0 += 4) {
+        vtile s0 = zero + bias[j0], s1 = zero + bias[j0 + 1];
+        vtile s2 = zero + bias[j0 + 2], s3 = zero + bias[j0 + 3];
+        const float *row = a + j0;
+        for (int i = 0; i < n; i++, row += m) {
+            const vtile xi = xv[i];
+            s0 += xi * row[0];
+            s1 += xi * row[1];
+            s2 += xi * row[2];
+            s3 += xi * row[3];
+        }
+        yv[j0] = s0;
+        yv[j0 + 1] = s1;
+        yv[j0 + 2] = s2;
+        yv[j0 + 3] = s3;
+    }
+    for (; j0 < m; j0++) {
+        vtile acc = zero + bias[j0];
+        for (int i = 0; i < n; i++)
+            acc += xv[i] * a[(Py_ssize_t)i * m + j0];
+        yv[j0] = acc;
+    }
+}
+
+static int have_avx512; /* set once by the module's init */
+
+static void affine_tile(const float *x, int n, const float *a, int m, float *y)
+{
+    if (have_avx512)
+        affine_tile_avx512(x, n, a, m, y);
+    else
+        affine_tile_generic(x, n, a, m, y);
+}
+#else
+#define affine_tile affine_tile_generic
+#endif
+
+/* Rewards of rows [0, count) of obs (count <= TILE; the tile is padded with zeros) into
+ * out. The rows must be finite (checked by the caller). */
+KERNEL_CLONES
+static void forward_tile(Kernel *k, const double *obs, int count, double *out)
+{
+    const int d = k->d, g = k->g;
+    float *x = k->tile_work;
+    float *a = x + (Py_ssize_t)d * TILE, *b = a + (Py_ssize_t)k->max_width * TILE;
+    const double *mean = k->norm, *inv_std = k->norm + d;
+    memset(x, 0, (size_t)d * TILE * sizeof(float));
+    for (int t = 0; t < count; t++)
+        for (int i = 0; i < d; i++)
+            x[i * TILE + t] = (float)((obs[(Py_ssize_t)t * d + i] - mean[i]) * inv_std[i]);
+    const float *p = k->params;
+    if (k->glu) {
+        affine_tile(x, d, p, 2 * g, a);
+        tanh_inplace(a, g * TILE);
+        for (int j = 0; j < g * TILE; j++)
+            b[j] = (a[j] + 1.0f) * a[g * TILE + j];
+        p += (Py_ssize_t)(d + 1) * 2 * g;
+    } else {
+        affine_tile(x, d, p, g, b);
+        tanh_inplace(b, g * TILE);
+        p += (Py_ssize_t)(d + 1) * g;
+    }
+    for (int l = 0; l < k->n_layers; l++) {
+        const int n = k->in_size[l], m = k->out_size[l];
+        affine_tile(b, n, p, m, a);
+        tanh_inplace(a, m * TILE);
+        p += (Py_ssize_t)(n + 1) * m;
+        float *swap = a;
+        a = b;
+        b = swap;
+    }
+    const int n = k->n_layers ? k->out_size[k->n_layers - 1] : g;
+    float r[TILE];
+    for (int t = 0; t < TILE; t++)
+        r[t] = p[n];
+    for (int i = 0; i < n; i++)
+        for (int t = 0; t < TILE; t++)
+            r[t] += b[i * TILE + t] * p[i];
+    for (int t = 0; t < count; t++)
+        out[t] = output_of(k, r[t]);
+}
+
+static int get_buffer(PyObject *obj, Py_buffer *view, int writable, const char *format,
+                      const char *what)
 {
     int flags = PyBUF_C_CONTIGUOUS | PyBUF_FORMAT | (writable ? PyBUF_WRITABLE : 0);
     if (PyObject_GetBuffer(obj, view, flags) < 0)
         return -1;
-    if (view->format == NULL || strcmp(view->format, "d") != 0) {
-        PyErr_Format(PyExc_TypeError, "%s must hold float64 values, found format '%s'", what,
+    if (view->format == NULL || strcmp(view->format, format) != 0) {
+        PyErr_Format(PyExc_TypeError, "%s must hold %s values, found format '%s'", what,
+                     strcmp(format, "d") == 0   ? "float64"
+                     : strcmp(format, "f") == 0 ? "float32"
+                                                : "bool",
                      view->format ? view->format : "B");
         PyBuffer_Release(view);
         return -1;
@@ -204,18 +358,22 @@ get_float64_buffer(PyObject *obj, Py_buffer *view, int writable, const char *wha
 static void Kernel_dealloc(Kernel *self)
 {
     free(self->params);
+    free(self->norm);
     free(self->work);
+    free(self->tile_work);
     Py_TYPE(self)->tp_free((PyObject *)self);
 }
 
-/* Kernel(params, d, glu, g, layers, out_mode, clip); layers: tuple of (in, out) pairs. */
+/* Kernel(params, norm, d, glu, g, layers, out_mode, clip); params float32, norm float64
+ * (2d: mean, then 1 / std); layers: tuple of (in, out) pairs. */
 static int Kernel_init(Kernel *self, PyObject *args, PyObject *kwds)
 {
-    PyObject *params_obj, *layers;
+    (void)kwds;
+    PyObject *params_obj, *norm_obj, *layers;
     int d, glu, g, out_mode;
     double clip;
-    if (!PyArg_ParseTuple(args, "OiiiO!id", &params_obj, &d, &glu, &g, &PyTuple_Type, &layers,
-                          &out_mode, &clip))
+    if (!PyArg_ParseTuple(args, "OOiiiO!id", &params_obj, &norm_obj, &d, &glu, &g,
+                          &PyTuple_Type, &layers, &out_mode, &clip))
         return -1;
     Py_ssize_t n_layers = PyTuple_GET_SIZE(layers);
     if (d < 1 || g < 1 || n_layers > MAX_LAYERS || out_mode < 0 || out_mode > 2) {
@@ -227,7 +385,7 @@ static int Kernel_init(Kernel *self, PyObject *args, PyObject *kwds)
     self->g = g;
     self->n_layers = (int)n_layers;
     self->out_mode = out_mode;
-    self->clip = clip;
+    self->clip = (float)clip;
     Py_ssize_t expected = (Py_ssize_t)(d + 1) * (glu ? 2 * g : g);
     int width = g, max_width = 2 * g;
     for (Py_ssize_t l = 0; l < n_layers; l++) {
@@ -246,29 +404,50 @@ static int Kernel_init(Kernel *self, PyObject *args, PyObject *kwds)
             max_width = m;
     }
     expected += width + 1;
-    Py_buffer view;
-    if (get_float64_buffer(params_obj, &view, 0, "params") < 0)
+    Py_buffer view, norm;
+    if (get_buffer(params_obj, &view, 0, "f", "params") < 0)
         return -1;
-    Py_ssize_t n_params = view.len / (Py_ssize_t)sizeof(double);
-    if (n_params != expected) {
+    if (get_buffer(norm_obj, &norm, 0, "d", "norm") < 0) {
         PyBuffer_Release(&view);
-        PyErr_Format(PyExc_ValueError, "reward kernel expected %zd parameters, found %zd",
-                     expected, n_params);
+        return -1;
+    }
+    Py_ssize_t n_params = view.len / (Py_ssize_t)sizeof(float);
+    if (n_params != expected || norm.len != 2 * (Py_ssize_t)d * (Py_ssize_t)sizeof(double)) {
+        PyErr_Format(PyExc_ValueError,
+                     "reward kernel expected %zd parameters and %d normalization values, "
+                     "found %zd and %zd",
+                     expected, 2 * d, n_params, norm.len / (Py_ssize_t)sizeof(double));
+        PyBuffer_Release(&view);
+        PyBuffer_Release(&norm);
         return -1;
     }
     free(self->params);
+    free(self->norm);
     free(self->work);
+    free(self->tile_work);
     self->params = malloc(view.len);
+    self->norm = malloc(norm.len);
     self->max_width = max_width;
-    self->work = malloc(2 * (size_t)max_width * sizeof(double));
-    if (self->params == NULL || self->work == NULL) {
+    self->work = malloc((size_t)(d + 2 * max_width) * sizeof(float));
+    size_t tile_bytes = (size_t)(d + 2 * max_width) * TILE * sizeof(float);
+#if defined(KERNEL_DISPATCH)
+    /* 64-byte aligned for the AVX-512 tiles (a multiple of 64 bytes, as aligned_alloc
+     * requires: TILE floats are 64 bytes). */
+    self->tile_work = aligned_alloc(64, tile_bytes);
+#else
+    self->tile_work = malloc(tile_bytes);
+#endif
+    if (self->params == NULL || self->norm == NULL || self->work == NULL ||
+        self->tile_work == NULL) {
         PyBuffer_Release(&view);
+        PyBuffer_Release(&norm);
         PyErr_NoMemory();
         return -1;
     }
     memcpy(self->params, view.buf, view.len);
-    self->n_params = n_params;
+    memcpy(self->norm, norm.buf, norm.len);
     PyBuffer_Release(&view);
+    PyBuffer_Release(&norm);
     return 0;
 }
 
@@ -277,19 +456,21 @@ static int Kernel_init(Kernel *self, PyObject *args, PyObject *kwds)
 static PyObject *Kernel_score(Kernel *self, PyObject *obs)
 {
     Py_buffer view;
-    if (get_float64_buffer(obs, &view, 0, "observation") < 0)
+    if (get_buffer(obs, &view, 0, "d", "observation") < 0)
         return NULL;
     if (view.len != (Py_ssize_t)self->d * (Py_ssize_t)sizeof(double)) {
         PyBuffer_Release(&view);
         PyErr_Format(PyExc_ValueError, "expected an observation of %d values", self->d);
         return NULL;
     }
-    int ok;
-    double r = forward_one(self, (const double *)view.buf, self->work, &ok);
-    PyBuffer_Release(&view);
-    if (!ok)
+    const double *x = (const double *)view.buf;
+    if (any_special(x, self->d)) {
+        PyBuffer_Release(&view);
         Py_RETURN_NONE;
-    return PyFloat_FromDouble(r);
+    }
+    float r = forward_one(self, x);
+    PyBuffer_Release(&view);
+    return PyFloat_FromDouble((double)r);
 }
 
 /* score_batch(obs, out) -> int: obs (n, d) float64, out (n,) float64; returns the index of
@@ -301,14 +482,15 @@ static PyObject *Kernel_score_batch(Kernel *self, PyObject *const *args, Py_ssiz
         return NULL;
     }
     Py_buffer in, out;
-    if (get_float64_buffer(args[0], &in, 0, "observations") < 0)
+    if (get_buffer(args[0], &in, 0, "d", "observations") < 0)
         return NULL;
-    if (get_float64_buffer(args[1], &out, 1, "out") < 0) {
+    if (get_buffer(args[1], &out, 1, "d", "out") < 0) {
         PyBuffer_Release(&in);
         return NULL;
     }
+    const Py_ssize_t d = self->d;
     Py_ssize_t n = out.len / (Py_ssize_t)sizeof(double);
-    if (in.len != n * self->d * (Py_ssize_t)sizeof(double)) {
+    if (in.len != n * d * (Py_ssize_t)sizeof(double)) {
         PyBuffer_Release(&in);
         PyBuffer_Release(&out);
         PyErr_Format(PyExc_ValueError, "expected %zd observations of %d values", n, self->d);
@@ -316,17 +498,78 @@ static PyObject *Kernel_score_batch(Kernel *self, PyObject *const *args, Py_ssiz
     }
     const double *x = (const double *)in.buf;
     double *y = (double *)out.buf;
-    Py_ssize_t bad = -1;
-    for (Py_ssize_t i = 0; i < n; i++) {
-        int ok;
-        y[i] = forward_one(self, x + i * self->d, self->work, &ok);
-        if (bad < 0 && !ok)
-            bad = i;
+    Py_ssize_t bad = -1, i = 0;
+    /* Whole tiles, and a last partial one of at least half a tile; a tile holding a
+     * non-finite row goes row by row, which finds it. */
+    for (; n - i >= TILE / 2; i += TILE) {
+        const int count = n - i < TILE ? (int)(n - i) : TILE;
+        if (any_special(x + i * d, count * d))
+            break;
+        forward_tile(self, x + i * d, count, y + i);
+    }
+    for (; i < n; i++) {
+        if (any_special(x + i * d, d)) {
+            if (bad < 0)
+                bad = i;
+            y[i] = 0.0;
+            continue;
+        }
+        y[i] = (double)forward_one(self, x + i * d);
     }
     PyBuffer_Release(&in);
     PyBuffer_Release(&out);
     return PyLong_FromSsize_t(bad);
 }
+
+/* next_step_mask(rewards, resetting, terminations, truncations) -> bool: the bookkeeping
+ * of VectorAbstractRewardWrapper under NEXT_STEP autoreset in one call (four numpy calls
+ * cost it a few microseconds a step): rewards[i] = 0 where resetting[i] (that sub-env was
+ * only reset by this step), then resetting = terminations | truncations; returns whether
+ * any sub-env is now resetting. rewards float64, the others bool, all of one length. */
+static PyObject *next_step_mask(PyObject *module, PyObject *const *args, Py_ssize_t nargs)
+{
+    (void)module;
+    if (nargs != 4) {
+        PyErr_SetString(PyExc_TypeError,
+                        "next_step_mask(rewards, resetting, terminations, truncations)");
+        return NULL;
+    }
+    Py_buffer b[4];
+    const char *formats[4] = {"d", "?", "?", "?"};
+    int got = 0;
+    for (; got < 4; got++)
+        if (get_buffer(args[got], &b[got], got < 2, formats[got], "next_step_mask argument") < 0)
+            break;
+    int ok = got == 4;
+    Py_ssize_t n = ok ? b[0].len / (Py_ssize_t)sizeof(double) : 0;
+    if (ok && (b[1].len != n || b[2].len != n || b[3].len != n)) {
+        PyErr_SetString(PyExc_ValueError, "next_step_mask: arguments of different lengths");
+        ok = 0;
+    }
+    int any = 0;
+    if (ok) {
+        double *rewards = (double *)b[0].buf;
+        char *resetting = (char *)b[1].buf;
+        const char *term = (const char *)b[2].buf, *trunc = (const char *)b[3].buf;
+        for (Py_ssize_t i = 0; i < n; i++) {
+            if (resetting[i])
+                rewards[i] = 0.0;
+            resetting[i] = (char)(term[i] || trunc[i]);
+            any |= resetting[i];
+        }
+    }
+    for (int i = 0; i < got; i++)
+        PyBuffer_Release(&b[i]);
+    if (!ok)
+        return NULL;
+    return PyBool_FromLong(any);
+}
+
+static PyMethodDef module_methods[] = {
+    {"next_step_mask", (PyCFunction)(void (*)(void))next_step_mask, METH_FASTCALL,
+     "NEXT_STEP autoreset bookkeeping of the vector wrapper (see the source)."},
+    {NULL, NULL, 0, NULL},
+};
 
 static PyMethodDef Kernel_methods[] = {
     {"score", (PyCFunction)Kernel_score, METH_O,
@@ -349,11 +592,17 @@ static PyTypeObject KernelType = {
 };
 
 static struct PyModuleDef module = {
-    PyModuleDef_HEAD_INIT, "_reward_kernel", "Compiled TraIRL reward forward pass.", -1, NULL,
+    PyModuleDef_HEAD_INIT, "_reward_kernel", "Compiled TraIRL reward forward pass.", -1,
+    module_methods,
 };
 
 PyMODINIT_FUNC PyInit__reward_kernel(void)
 {
+#if defined(KERNEL_DISPATCH)
+    __builtin_cpu_init();
+    have_avx512 = __builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512vl") &&
+                  __builtin_cpu_supports("avx512bw") && __builtin_cpu_supports("avx512dq");
+#endif
     if (PyType_Ready(&KernelType) < 0)
         return NULL;
     PyObject *m = PyModule_Create(&module);

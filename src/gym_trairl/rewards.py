@@ -253,14 +253,35 @@ class RewardModel:
             self._kernel = self._make_kernel()
 
     def _make_kernel(self):
-        """The same folded matrices, handed to the compiled kernel (see its header)."""
-        packed = [self._input[:, :-1], *self._tanh_layers, self._reward_out]
-        params = np.concatenate([np.ascontiguousarray(a, dtype=np.float64).ravel() for a in packed])
+        """The compiled kernel's float32 matrices (see its header).
+
+        The same chain as numpy's, except that the observation normalization is not folded
+        into the input layer: the kernel normalizes in float64 and then rounds, so a large
+        mean / std ratio cannot cost it float32 digits.
+        """
+        t, n = self.tensors, self.observation_size
+        mean = t.get("obs_norm.mean", np.zeros(n))
+        inv_std = 1.0 / t.get("obs_norm.std", np.ones(n))
+
+        def augmented(prefix: str, scale: float = 1.0) -> np.ndarray:
+            return scale * np.vstack([t[f"{prefix}.weight"].T, t[f"{prefix}.bias"][None, :]])
+
+        if self.has_encoder:
+            # sigmoid(u) v = (tanh(u / 2) + 1) (v / 2): both halves scaled, as in _compile.
+            first = np.hstack(
+                [augmented("encoder.glu.gate", 0.5), augmented("encoder.glu.linear", 0.5)]
+            )
+            width = self._glu_size
+        else:
+            first = augmented("reward.hidden.0")
+            width = first.shape[1]
+        packed = [first, *self._tanh_layers, self._reward_out]
+        params = np.concatenate([np.asarray(a, dtype=np.float32).ravel() for a in packed])
+        norm = np.ascontiguousarray(np.concatenate([mean, inv_std]), dtype=np.float64)
         layers = tuple((a.shape[0] - 1, a.shape[1]) for a in self._tanh_layers)
         mode = {"identity": 0, "tanh": 1, "clip": 2}[self._output]
-        first = self._glu_size or self._input_width
         return _reward_kernel.Kernel(
-            params, self.observation_size, int(self.has_encoder), first, layers, mode, self._clip
+            params, norm, n, int(self.has_encoder), width, layers, mode, self._clip
         )
 
     @property

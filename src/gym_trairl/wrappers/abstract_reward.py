@@ -8,7 +8,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv, VectorWrapper
 
-from gym_trairl.rewards import RewardModel, as_reward_model
+from gym_trairl.rewards import RewardModel, _reward_kernel, as_reward_model
 
 
 def prepare_reward(
@@ -110,6 +110,8 @@ class VectorAbstractRewardWrapper(VectorWrapper):
         self._next_step = self.autoreset_mode == AutoresetMode.NEXT_STEP
         self._all_envs = np.ones(env.num_envs, dtype=bool)
         self._all_envs.flags.writeable = False
+        # With the compiled kernel, the NEXT_STEP bookkeeping is one compiled call too.
+        self._mask_step = _reward_kernel.next_step_mask if model.backend == "c" else None
 
     def reset(self, *, seed=None, options=None):
         mask = None if options is None else options.get("reset_mask")
@@ -118,8 +120,14 @@ class VectorAbstractRewardWrapper(VectorWrapper):
             self._resetting[:] = False
         else:
             self._resetting[np.asarray(mask, dtype=bool)] = False
-        self._any_resetting = bool(self._resetting.any())
+        self._any_resetting = np.count_nonzero(self._resetting) > 0
         return obs, info
+
+    def _mask_numpy(self, rewards, terminations, truncations) -> None:
+        if self._any_resetting:
+            rewards[self._resetting] = 0.0
+        np.logical_or(terminations, truncations, out=self._resetting)
+        self._any_resetting = np.count_nonzero(self._resetting) > 0
 
     def step(self, actions):
         obs, env_rewards, terminations, truncations, info = self.env.step(actions)
@@ -135,11 +143,17 @@ class VectorAbstractRewardWrapper(VectorWrapper):
         if self.add_env_reward:
             rewards += env_rewards
         if self._next_step:
-            # These sub-envs were only reset by this call: no transition, no reward.
-            if self._any_resetting:
-                rewards[self._resetting] = 0.0
-            self._resetting = terminations | truncations
-            self._any_resetting = bool(self._resetting.any())
+            # The sub-envs resetting were only reset by this call: no transition, no
+            # reward. Then the ones that finished now reset on the next step.
+            if self._mask_step is not None:
+                try:
+                    self._any_resetting = self._mask_step(
+                        rewards, self._resetting, terminations, truncations
+                    )
+                except TypeError:  # not float64 rewards and bool flags: numpy does it
+                    self._mask_numpy(rewards, terminations, truncations)
+            else:
+                self._mask_numpy(rewards, terminations, truncations)
         info["env_reward"] = env_rewards
         info["_env_reward"] = self._all_envs
         return obs, rewards, terminations, truncations, info
