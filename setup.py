@@ -4,9 +4,7 @@ On x86-64 with a Unix compiler (GCC or clang), the kernel is tuned for the build
 (``-mtune=native``): tuning changes instruction scheduling only, never the instruction set,
 so the result still runs on any x86-64 CPU (the kernel picks its AVX2 / AVX-512 variant at
 load time). Measured on the dev machine: one forward pass 1.9 µs and a batch of 16 29 µs
-with generic tuning; 0.6 µs and 8.4 µs tuned. ``-mprefer-vector-width=512`` lets the
-AVX-512 variant use 512-bit vectors (GCC's Intel tuning prefers 256): a batch of 16 on the
-tiled path took 5.4 µs without it, 4.4 µs with it.
+with generic tuning; 0.6 µs and 8.4 µs tuned (the kernel's first, float64 version).
 """
 
 import platform
@@ -22,11 +20,7 @@ class TunedBuildExt(build_ext):
             "amd64",
         ):
             for ext in self.extensions:
-                ext.extra_compile_args = [
-                    *ext.extra_compile_args,
-                    "-mtune=native",
-                    "-mprefer-vector-width=512",
-                ]
+                ext.extra_compile_args = [*ext.extra_compile_args, "-mtune=native"]
         super().build_extensions()
 
 

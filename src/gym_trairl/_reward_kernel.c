@@ -39,7 +39,6 @@
  * one is picked at load time (ifunc), so one build is portable and still uses the CPU's
  * vector units. (Cloning only the caller and inlining these into it was 2x slower.) */
 #if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__) && defined(__linux__)
-#define KERNEL_DISPATCH 1
 #define KERNEL_CLONES \
     __attribute__((target_clones("default", "arch=x86-64-v3", "arch=x86-64-v4")))
 #else
@@ -101,7 +100,7 @@ typedef struct {
     float clip;
     int max_width;
     float *work;         /* the normalized observation, then two vectors of max_width */
-    float *tile_work;    /* the same for a tile: (d + 2 max_width) x TILE, 64-byte aligned */
+    float *tile_work;    /* the same for a tile: (d + 2 max_width) x TILE */
 } Kernel;
 
 /* 1 if any of the n values is NaN or infinite, by its exponent bits: the module is
@@ -207,90 +206,84 @@ static float forward_one(Kernel *k, const double *obs)
  */
 #define TILE 16
 
+/* Vector loads and stores through memcpy: unaligned moves, so no buffer needs aligning. */
+#define LOADV(v, p) memcpy(&(v), (p), sizeof(v))
+#define STOREV(p, v) memcpy((p), &(v), sizeof(v))
+
+#if defined(__GNUC__) /* GCC and clang: vector extensions */
 /* y[j * TILE + t] = bias[j] + sum_i x[i * TILE + t] a[i, j] for j < m; a row-major
- * (n + 1, m). Plain loops with compile-time trip counts, which the vectorizer turns into
- * the clone's own vector width. */
+ * (n + 1, m). A tile is two vectors of 8 floats, the width of AVX2 (GCC's vectorizer did
+ * not find this layout from plain loops: they ran a batch of 16 in 34 µs on AVX2, this in
+ * about 3.3); four outputs at a time, their eight sums in registers. The AVX-512 clone
+ * uses the same 256-bit vectors: with 512-bit ones (one register a tile) a batch took
+ * 2.8 µs in a tight loop but 7 µs between MuJoCo steps, against 6 µs for 256-bit ones
+ * (the wide units wake up slowly after the simulator's scalar code). */
+typedef float vhalf __attribute__((vector_size(TILE / 2 * sizeof(float))));
+
 KERNEL_CLONES
-static void affine_tile_generic(const float *restrict x, int n, const float *restrict a,
-                                int m, float *restrict y)
-{
-    const float *bias = a + (Py_ssize_t)n * m;
-    int j0 = 0;
-    for (; j0 + 4 <= m; j0 += 4) {
-        float acc[4][TILE];
-        for (int jj = 0; jj < 4; jj++)
-            for (int t = 0; t < TILE; t++)
-                acc[jj][t] = bias[j0 + jj];
-        const float *row = a + j0;
-        for (int i = 0; i < n; i++, row += m) {
-            const float *xi = x + (Py_ssize_t)i * TILE;
-            for (int jj = 0; jj < 4; jj++)
-                for (int t = 0; t < TILE; t++)
-                    acc[jj][t] += xi[t] * row[jj];
-        }
-        memcpy(y + (Py_ssize_t)j0 * TILE, acc, sizeof acc);
-    }
-    for (; j0 < m; j0++) {
-        float acc[TILE];
-        for (int t = 0; t < TILE; t++)
-            acc[t] = bias[j0];
-        for (int i = 0; i < n; i++)
-            for (int t = 0; t < TILE; t++)
-                acc[t] += x[(Py_ssize_t)i * TILE + t] * a[(Py_ssize_t)i * m + j0];
-        memcpy(y + (Py_ssize_t)j0 * TILE, acc, sizeof acc);
-    }
-}
-
-#if defined(KERNEL_DISPATCH)
-/* The same for AVX-512, where a tile is one register: GCC's vectorizer does not find that
- * layout by itself from the loops above, and its generic vectors are slow on 256-bit
- * targets, so each target gets its own. The tiles are 64-byte aligned. */
-typedef float vtile __attribute__((vector_size(TILE * sizeof(float))));
-
-__attribute__((target("arch=x86-64-v4"))) static void
-affine_tile_avx512(const float *x, int n, const float *a, int m, float *y)
-{
-    const vtile *xv = (const vtile *)x;
-    vtile *yv = (vtile *)y;
-    const float *bias = a + (Py_ssize_t)n * m;
-    const vtile zero = {0};
-    int j0 = 0;
-    for (; j0 + 4 <= m; j0 += 4) {
-        vtile s0 = zero + bias[j0], s1 = zero + bias[j0 + 1];
-        vtile s2 = zero + bias[j0 + 2], s3 = zero + bias[j0 + 3];
-        const float *row = a + j0;
-        for (int i = 0; i < n; i++, row += m) {
-            const vtile xi = xv[i];
-            s0 += xi * row[0];
-            s1 += xi * row[1];
-            s2 += xi * row[2];
-            s3 += xi * row[3];
-        }
-        yv[j0] = s0;
-        yv[j0 + 1] = s1;
-        yv[j0 + 2] = s2;
-        yv[j0 + 3] = s3;
-    }
-    for (; j0 < m; j0++) {
-        vtile acc = zero + bias[j0];
-        for (int i = 0; i < n; i++)
-            acc += xv[i] * a[(Py_ssize_t)i * m + j0];
-        yv[j0] = acc;
-    }
-}
-
-static int have_avx512; /* set once by the module's init */
-
 static void affine_tile(const float *x, int n, const float *a, int m, float *y)
 {
-    if (have_avx512)
-        affine_tile_avx512(x, n, a, m, y);
-    else
-        affine_tile_generic(x, n, a, m, y);
+    const float *bias = a + (Py_ssize_t)n * m;
+    const vhalf zero = {0};
+    int j0 = 0;
+    for (; j0 + 4 <= m; j0 += 4) {
+        vhalf l0 = zero + bias[j0], l1 = zero + bias[j0 + 1];
+        vhalf l2 = zero + bias[j0 + 2], l3 = zero + bias[j0 + 3];
+        vhalf h0 = l0, h1 = l1, h2 = l2, h3 = l3;
+        const float *row = a + j0;
+        for (int i = 0; i < n; i++, row += m) {
+            vhalf xl, xh;
+            LOADV(xl, x + (Py_ssize_t)i * TILE);
+            LOADV(xh, x + (Py_ssize_t)i * TILE + TILE / 2);
+            l0 += xl * row[0];
+            h0 += xh * row[0];
+            l1 += xl * row[1];
+            h1 += xh * row[1];
+            l2 += xl * row[2];
+            h2 += xh * row[2];
+            l3 += xl * row[3];
+            h3 += xh * row[3];
+        }
+        float *out = y + (Py_ssize_t)j0 * TILE;
+        STOREV(out, l0);
+        STOREV(out + TILE / 2, h0);
+        STOREV(out + TILE, l1);
+        STOREV(out + TILE + TILE / 2, h1);
+        STOREV(out + 2 * TILE, l2);
+        STOREV(out + 2 * TILE + TILE / 2, h2);
+        STOREV(out + 3 * TILE, l3);
+        STOREV(out + 3 * TILE + TILE / 2, h3);
+    }
+    for (; j0 < m; j0++) {
+        vhalf l = zero + bias[j0], h = l;
+        for (int i = 0; i < n; i++) {
+            vhalf xl, xh;
+            LOADV(xl, x + (Py_ssize_t)i * TILE);
+            LOADV(xh, x + (Py_ssize_t)i * TILE + TILE / 2);
+            const float w = a[(Py_ssize_t)i * m + j0];
+            l += xl * w;
+            h += xh * w;
+        }
+        STOREV(y + (Py_ssize_t)j0 * TILE, l);
+        STOREV(y + (Py_ssize_t)j0 * TILE + TILE / 2, h);
+    }
 }
-#else
-#define affine_tile affine_tile_generic
+#else /* other compilers: plain loops */
+static void affine_tile(const float *x, int n, const float *a, int m, float *y)
+{
+    const float *bias = a + (Py_ssize_t)n * m;
+    for (int j = 0; j < m; j++) {
+        float acc[TILE];
+        for (int t = 0; t < TILE; t++)
+            acc[t] = bias[j];
+        for (int i = 0; i < n; i++)
+            for (int t = 0; t < TILE; t++)
+                acc[t] += x[(Py_ssize_t)i * TILE + t] * a[(Py_ssize_t)i * m + j];
+        memcpy(y + (Py_ssize_t)j * TILE, acc, sizeof acc);
+    }
+}
 #endif
+
 
 /* Rewards of rows [0, count) of obs (count <= TILE; the tile is padded with zeros) into
  * out. The rows must be finite (checked by the caller). */
@@ -429,14 +422,7 @@ static int Kernel_init(Kernel *self, PyObject *args, PyObject *kwds)
     self->norm = malloc(norm.len);
     self->max_width = max_width;
     self->work = malloc((size_t)(d + 2 * max_width) * sizeof(float));
-    size_t tile_bytes = (size_t)(d + 2 * max_width) * TILE * sizeof(float);
-#if defined(KERNEL_DISPATCH)
-    /* 64-byte aligned for the AVX-512 tiles (a multiple of 64 bytes, as aligned_alloc
-     * requires: TILE floats are 64 bytes). */
-    self->tile_work = aligned_alloc(64, tile_bytes);
-#else
-    self->tile_work = malloc(tile_bytes);
-#endif
+    self->tile_work = malloc((size_t)(d + 2 * max_width) * TILE * sizeof(float));
     if (self->params == NULL || self->norm == NULL || self->work == NULL ||
         self->tile_work == NULL) {
         PyBuffer_Release(&view);
@@ -598,11 +584,6 @@ static struct PyModuleDef module = {
 
 PyMODINIT_FUNC PyInit__reward_kernel(void)
 {
-#if defined(KERNEL_DISPATCH)
-    __builtin_cpu_init();
-    have_avx512 = __builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512vl") &&
-                  __builtin_cpu_supports("avx512bw") && __builtin_cpu_supports("avx512dq");
-#endif
     if (PyType_Ready(&KernelType) < 0)
         return NULL;
     PyObject *m = PyModule_Create(&module);
