@@ -182,6 +182,11 @@ CPU_DEVIATIONS: dict[str, str] = {
     "reward_variance_penalty": "1: bounds the reward (R - E[R] -> (D - E[D]) / 2) instead of "
     "letting the covariance grow it until it saturates. (Until commit da0d310 the trainer did "
     "not pass it to the loss: runs B-H and session 1's benchmark-pair runs had none.)",
+    "background_share": "0.2 (scale 10 expert stds): a share of the learner states seen by "
+    "the VAE, the critic and the reward are background states. Without them TraIRL seed 1's "
+    "transfer learned to lie on its back, a state no source policy visits, which its reward "
+    "rated like the expert's (target 384); with them in the critic and reward only, still "
+    "(163); with them in the VAE too, the encoder maps such states apart: 3,160 ± 86, upright",
     "warmup_steps": "500 VAE and critic steps before the first reward step: without them the "
     "young critic's W1 had a random sign for ~10 iterations and the reward learned the wrong "
     "direction (runs A, B)",
@@ -199,6 +204,7 @@ CPU = PAPER.replace(
     reward_output="clip",
     standardize_critic=True,
     reward_variance_penalty=1.0,
+    background_share=0.2,
     warmup_steps=500,
 )
 
