@@ -166,6 +166,17 @@ def test_the_goal_is_reachable_and_reported(env_id):
     env.close()
 
 
+@pytest.mark.parametrize("task", ["feeding", "scratch_itch", "drinking"])
+def test_every_task_starts_with_the_tool_near_its_target(task):
+    """Each task's home pose puts the tool tip 0.15-0.4 m from its target (scratch itch has
+    its own: from the feeding home its tip started 0.56 m from the itch)."""
+    for seed in range(5):
+        env = TraIRLAssistiveEnv(task)
+        obs, _ = env.reset(seed=seed)
+        assert 0.15 < np.linalg.norm(obs[21:24]) < 0.4, (task, seed)
+        env.close()
+
+
 def test_scratching_rewards_a_comfortable_moving_contact_at_the_itch():
     env = TraIRLAssistiveEnv("scratch_itch")
     env.reset(seed=0)

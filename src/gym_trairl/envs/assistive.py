@@ -29,7 +29,11 @@ TASK_KINDS = ("feeding", "scratch_itch", "drinking")
 
 #: Start pose of the arm: the hand points forward (+x), towards the person.
 HOME_QPOS = np.array([0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785])
-HOME_NOISE = 0.1  # each joint starts at HOME_QPOS + U(-0.1, 0.1) rad
+#: Scratch itch starts with the hand over the forearm (the tool tip about 0.25 m from the
+#: itch, as the spoon starts from the mouth); from HOME_QPOS the tip starts 0.56 m away and
+#: PPO (``cpu`` preset, 300k steps) only got to an average of 0.25 m, never scratching.
+TASK_HOME_QPOS = {"scratch_itch": np.array([0.15, -0.2, 0.2, -2.05, 0.0, 1.6, 0.8])}
+HOME_NOISE = 0.1  # each joint starts at its home + U(-0.1, 0.1) rad
 ACTION_SCALE = 0.05  # rad of position-target change per step at |action| = 1
 FRAME_SKIP = 10  # 10 x 2 ms: 50 control steps per second
 EPISODE_STEPS = 200
@@ -259,8 +263,8 @@ class TraIRLAssistiveEnv(MujocoEnv, utils.EzPickle):
     success condition of the task (the paper's goal-state indicator for reward shaping).
 
     ## Starting State
-    Each arm joint at ``HOME_QPOS + U(-0.1, 0.1)`` rad (the hand pointing at the person),
-    at rest. The head (feeding, drinking) or the forearm (scratch itch) is offset by
+    Each arm joint at ``HOME_QPOS + U(-0.1, 0.1)`` rad (the hand pointing at the person;
+    for scratch itch ``TASK_HOME_QPOS["scratch_itch"]``, the hand over the forearm), at rest. The head (feeding, drinking) or the forearm (scratch itch) is offset by
     ``U(-0.03, 0.03)`` m per axis; tremor phases are drawn uniformly in ``[0, 2 pi)``.
 
     ## Episode End
@@ -388,7 +392,8 @@ class TraIRLAssistiveEnv(MujocoEnv, utils.EzPickle):
     def reset_model(self) -> np.ndarray:
         rng = self.np_random
         qpos, qvel = self.init_qpos.copy(), self.init_qvel.copy()
-        start = HOME_QPOS + rng.uniform(-HOME_NOISE, HOME_NOISE, len(ARM_JOINTS))
+        home = TASK_HOME_QPOS.get(self.task, HOME_QPOS)
+        start = home + rng.uniform(-HOME_NOISE, HOME_NOISE, len(ARM_JOINTS))
         start = np.clip(start, self._default_range[:, 0], self._default_range[:, 1])
         qpos[self._qpos_idx] = start
         qvel[:] = 0.0
