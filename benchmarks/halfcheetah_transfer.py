@@ -329,7 +329,8 @@ def main() -> None:
     lines = [
         f"# HalfCheetah transfer (paper Table 1a), preset `{args.preset}`, {args.seeds} seeds",
         "",
-        f"`python benchmarks/halfcheetah_transfer.py --preset {args.preset} --seeds {args.seeds}`",
+        f"`python benchmarks/halfcheetah_transfer.py --preset {args.preset} --seeds {args.seeds}"
+        + (f" --work-dir {args.work_dir}`" if args.work_dir else "`"),
         "",
         "Mean ± std of the true return over seeds × evaluation episodes (25 per seed in the cpu "
         "and paper presets). Sources: the IRL "
