@@ -182,6 +182,11 @@ class RewardModel:
         return list(self.config.get("source_env_ids", []))
 
     # -- evaluation ------------------------------------------------------------------------
+    def _augmented(self, prefix: str, scale: float = 1.0) -> np.ndarray:
+        """Layer ``prefix`` as one ``[x, 1] @ A`` matrix: weights transposed, bias last."""
+        t = self.tensors
+        return scale * np.vstack([t[f"{prefix}.weight"].T, t[f"{prefix}.bias"][None, :]])
+
     def _compile(self) -> None:
         """Fold normalization, biases and the linear mean head into few matrices.
 
@@ -195,9 +200,8 @@ class RewardModel:
         t, n = self.tensors, self.observation_size
         mean = t.get("obs_norm.mean", np.zeros(n))
         inv_std = 1.0 / t.get("obs_norm.std", np.ones(n))
-
-        def augmented(prefix: str) -> np.ndarray:
-            return np.vstack([t[f"{prefix}.weight"].T, t[f"{prefix}.bias"][None, :]])
+        self._norm = (mean, inv_std)
+        augmented = self._augmented
 
         def input_layer(prefixes: list[str], scale: float) -> np.ndarray:
             cols = []
@@ -234,7 +238,6 @@ class RewardModel:
             )
             self._encoder_layers = []
             self._mean_head = None
-            self._norm = (mean, inv_std)
             self._input_width = self._input.shape[1] - 1
             if not reward_layers:  # no hidden layer: the input layer is the output
                 raise ValueError("a ground-state reward needs at least one hidden layer")
@@ -259,13 +262,7 @@ class RewardModel:
         into the input layer: the kernel normalizes in float64 and then rounds, so a large
         mean / std ratio cannot cost it float32 digits.
         """
-        t, n = self.tensors, self.observation_size
-        mean = t.get("obs_norm.mean", np.zeros(n))
-        inv_std = 1.0 / t.get("obs_norm.std", np.ones(n))
-
-        def augmented(prefix: str, scale: float = 1.0) -> np.ndarray:
-            return scale * np.vstack([t[f"{prefix}.weight"].T, t[f"{prefix}.bias"][None, :]])
-
+        augmented = self._augmented
         if self.has_encoder:
             # sigmoid(u) v = (tanh(u / 2) + 1) (v / 2): both halves scaled, as in _compile.
             first = np.hstack(
@@ -277,11 +274,18 @@ class RewardModel:
             width = first.shape[1]
         packed = [first, *self._tanh_layers, self._reward_out]
         params = np.concatenate([np.asarray(a, dtype=np.float32).ravel() for a in packed])
-        norm = np.ascontiguousarray(np.concatenate([mean, inv_std]), dtype=np.float64)
+        norm = np.ascontiguousarray(np.concatenate(self._norm), dtype=np.float64)
         layers = tuple((a.shape[0] - 1, a.shape[1]) for a in self._tanh_layers)
         mode = {"identity": 0, "tanh": 1, "clip": 2}[self._output]
         return _reward_kernel.Kernel(
-            params, norm, n, int(self.has_encoder), width, layers, mode, self._clip
+            params,
+            norm,
+            self.observation_size,
+            int(self.has_encoder),
+            width,
+            layers,
+            mode,
+            self._clip,
         )
 
     @property

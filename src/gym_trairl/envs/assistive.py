@@ -264,7 +264,8 @@ class TraIRLAssistiveEnv(MujocoEnv, utils.EzPickle):
 
     ## Starting State
     Each arm joint at ``HOME_QPOS + U(-0.1, 0.1)`` rad (the hand pointing at the person;
-    for scratch itch ``TASK_HOME_QPOS["scratch_itch"]``, the hand over the forearm), at rest. The head (feeding, drinking) or the forearm (scratch itch) is offset by
+    for scratch itch ``TASK_HOME_QPOS["scratch_itch"]``, the hand over the forearm), at
+    rest. The head (feeding, drinking) or the forearm (scratch itch) is offset by
     ``U(-0.03, 0.03)`` m per axis; tremor phases are drawn uniformly in ``[0, 2 pi)``.
 
     ## Episode End

@@ -111,7 +111,9 @@ class VectorAbstractRewardWrapper(VectorWrapper):
         self._all_envs = np.ones(env.num_envs, dtype=bool)
         self._all_envs.flags.writeable = False
         # With the compiled kernel, the NEXT_STEP bookkeeping is one compiled call too.
-        self._mask_step = _reward_kernel.next_step_mask if model.backend == "c" else None
+        self._mask_step = (
+            _reward_kernel.next_step_mask if model.backend == "c" else self._mask_numpy
+        )
 
     def reset(self, *, seed=None, options=None):
         mask = None if options is None else options.get("reset_mask")
@@ -123,11 +125,12 @@ class VectorAbstractRewardWrapper(VectorWrapper):
         self._any_resetting = np.count_nonzero(self._resetting) > 0
         return obs, info
 
-    def _mask_numpy(self, rewards, terminations, truncations) -> None:
+    def _mask_numpy(self, rewards, resetting, terminations, truncations) -> bool:
+        """``next_step_mask`` of the kernel, in numpy (also for non-bool flags)."""
         if self._any_resetting:
-            rewards[self._resetting] = 0.0
-        np.logical_or(terminations, truncations, out=self._resetting)
-        self._any_resetting = np.count_nonzero(self._resetting) > 0
+            rewards[resetting] = 0.0
+        np.logical_or(terminations, truncations, out=resetting)
+        return np.count_nonzero(resetting) > 0
 
     def step(self, actions):
         obs, env_rewards, terminations, truncations, info = self.env.step(actions)
@@ -145,15 +148,11 @@ class VectorAbstractRewardWrapper(VectorWrapper):
         if self._next_step:
             # The sub-envs resetting were only reset by this call: no transition, no
             # reward. Then the ones that finished now reset on the next step.
-            if self._mask_step is not None:
-                try:
-                    self._any_resetting = self._mask_step(
-                        rewards, self._resetting, terminations, truncations
-                    )
-                except TypeError:  # not float64 rewards and bool flags: numpy does it
-                    self._mask_numpy(rewards, terminations, truncations)
-            else:
-                self._mask_numpy(rewards, terminations, truncations)
+            args = (rewards, self._resetting, terminations, truncations)
+            try:
+                self._any_resetting = self._mask_step(*args)
+            except TypeError:  # the kernel's, on non-float64 rewards or non-bool flags
+                self._any_resetting = self._mask_numpy(*args)
         info["env_reward"] = env_rewards
         info["_env_reward"] = self._all_envs
         return obs, rewards, terminations, truncations, info
