@@ -93,8 +93,28 @@ def test_sac_experts_export_with_a_tanh_squash(tmp_path):
     np.testing.assert_allclose(policy(obs), expected, atol=1e-5)
 
 
+def test_shipping_refuses_an_expert_below_its_bar(tiny_run, tmp_path):
+    with pytest.raises(ValueError, match="misses its quality bar .mean return .* at least 80%"):
+        ship_expert(tiny_run[0], data_dir=tmp_path)
+    assert not list(tmp_path.iterdir())  # refused before anything was copied
+    with pytest.raises(FileNotFoundError, match="not a finished expert run: expected state.json"):
+        ship_expert(tmp_path, data_dir=tmp_path)
+
+
+def test_shipping_can_reevaluate_on_the_current_env(tiny_run, tmp_path):
+    import shutil
+
+    run = tmp_path / "run"
+    shutil.copytree(tiny_run[0], run)
+    (run / "evaluation.json").write_text(json.dumps({"mean": 1.0, "std": 0.0, "episodes": 25}))
+    entry = ship_expert(run, data_dir=tmp_path / "data", allow_below_bar=True, reevaluate=True)
+    assert entry["return_mean"] != 1.0 and entry["evaluation"].startswith("re-evaluated")
+    rewritten = json.loads((run / "evaluation.json").read_text())
+    assert round(rewritten["mean"], 2) == entry["return_mean"] and rewritten["episodes"] == 25
+
+
 def test_shipping_records_the_expert_in_the_manifest(tiny_run, tmp_path):
-    entry = ship_expert(tiny_run[0], data_dir=tmp_path)
+    entry = ship_expert(tiny_run[0], data_dir=tmp_path, allow_below_bar=True)
     manifest = json.loads((tmp_path / "manifest.json").read_text())
     assert manifest[CHEETAH] == entry
     assert entry["algorithm"] == "PPO" and entry["env_steps"] == 1024

@@ -33,7 +33,7 @@ def _expert_train(args) -> int:
         from gym_trairl.experts.train import default_run_dir
 
         run_dir = args.run_dir or default_run_dir(args.env_id, args.preset, args.seed)
-        print("shipped:", ship_expert(run_dir))
+        print("shipped:", ship_expert(run_dir, allow_below_bar=args.force))
     return 0
 
 
@@ -49,7 +49,7 @@ def _expert_eval(args) -> int:
 def _expert_ship(args) -> int:
     from gym_trairl.experts import ship_expert
 
-    print(ship_expert(args.run_dir))
+    print(ship_expert(args.run_dir, allow_below_bar=args.force, reevaluate=args.reevaluate))
     return 0
 
 
@@ -141,7 +141,10 @@ def build_parser() -> argparse.ArgumentParser:
     train.add_argument("--run-dir", default=None)
     train.add_argument("--resume", action="store_true", help="continue the run's checkpoint")
     train.add_argument("--checkpoint-every", type=int, default=25_000)
-    train.add_argument("--ship", action="store_true", help="copy the result into the package")
+    train.add_argument(
+        "--ship", action="store_true", help="copy the result into the package if it meets its bar"
+    )
+    train.add_argument("--force", action="store_true", help="with --ship: also below the bar")
     train.add_argument("--no-progress", action="store_true")
     train.set_defaults(func=_expert_train)
 
@@ -154,6 +157,12 @@ def build_parser() -> argparse.ArgumentParser:
 
     ship = esub.add_parser("ship", help="copy a finished run's expert into the package")
     ship.add_argument("run_dir")
+    ship.add_argument("--force", action="store_true", help="ship even below the quality bar")
+    ship.add_argument(
+        "--reevaluate",
+        action="store_true",
+        help="evaluate the expert again on the current env first (25 episodes, the run's seed)",
+    )
     ship.set_defaults(func=_expert_ship)
 
     collect = esub.add_parser("collect", help="roll out an expert into a Minari dataset")
