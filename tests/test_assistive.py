@@ -146,7 +146,15 @@ def test_bad_arguments_are_rejected():
 
 @pytest.mark.parametrize(
     "env_id",
-    ["TraIRLFeeding-Static-v0", "TraIRLFeeding-TremorWristDisabled-v0", "TraIRLDrinking-Tremor-v0"],
+    [
+        "TraIRLFeeding-Static-v0",
+        "TraIRLFeeding-TremorWristDisabled-v0",
+        "TraIRLDrinking-Tremor-v0",
+        # From the old drinking home (elbow -2.356) the locked elbow kept the cup >= 0.085 m
+        # from the mouth: these two were unsolvable.
+        "TraIRLDrinking-StaticElbowDisabled-v0",
+        "TraIRLDrinking-TremorElbowDisabled-v0",
+    ],
 )
 def test_the_goal_is_reachable_and_reported(env_id):
     env = gym.make(env_id)

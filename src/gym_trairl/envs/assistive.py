@@ -32,7 +32,16 @@ HOME_QPOS = np.array([0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785])
 #: Scratch itch starts with the hand over the forearm (the tool tip about 0.25 m from the
 #: itch, as the spoon starts from the mouth); from HOME_QPOS the tip starts 0.56 m away and
 #: PPO (``cpu`` preset, 300k steps) only got to an average of 0.25 m, never scratching.
-TASK_HOME_QPOS = {"scratch_itch": np.array([0.15, -0.2, 0.2, -2.05, 0.0, 1.6, 0.8])}
+#: Drinking starts with the cup upright, about 0.11 m in front of and 0.18 m below the mouth,
+#: and the elbow (joint 4) at -2.0 rad: locked at HOME_QPOS's -2.356 (+- 0.1), as the
+#: ``ElbowDisabled`` tasks lock it, the cup cannot come within 0.1 m of the mouth even
+#: kinematically, so those tasks were unsolvable; around -2.0 the other six joints reach the
+#: mouth for every start and head offset (checked by damped least squares with the elbow's
+#: column removed). Measured with HOME_QPOS: PPO (600k steps) stopped 0.09 m from the mouth.
+TASK_HOME_QPOS = {
+    "scratch_itch": np.array([0.15, -0.2, 0.2, -2.05, 0.0, 1.6, 0.8]),
+    "drinking": np.array([0.0, -0.4, 0.0, -2.0, 0.0, 1.6, 0.785]),
+}
 HOME_NOISE = 0.1  # each joint starts at its home + U(-0.1, 0.1) rad
 ACTION_SCALE = 0.05  # rad of position-target change per step at |action| = 1
 FRAME_SKIP = 10  # 10 x 2 ms: 50 control steps per second
@@ -264,7 +273,9 @@ class TraIRLAssistiveEnv(MujocoEnv, utils.EzPickle):
 
     ## Starting State
     Each arm joint at ``HOME_QPOS + U(-0.1, 0.1)`` rad (the hand pointing at the person;
-    for scratch itch ``TASK_HOME_QPOS["scratch_itch"]``, the hand over the forearm), at
+    for scratch itch ``TASK_HOME_QPOS["scratch_itch"]``, the hand over the forearm; for
+    drinking ``TASK_HOME_QPOS["drinking"]``, the cup upright below and in front of the mouth,
+    with the elbow at an angle from which the mouth is reachable when it is locked), at
     rest. The head (feeding, drinking) or the forearm (scratch itch) is offset by
     ``U(-0.03, 0.03)`` m per axis; tremor phases are drawn uniformly in ``[0, 2 pi)``.
 
@@ -470,17 +481,20 @@ def scripted_reach_action(env: TraIRLAssistiveEnv, obs: np.ndarray) -> np.ndarra
     """A scripted controller: move the tool tip straight to the target (and keep the cup
     upright when drinking), by damped least squares on the tip's Jacobian.
 
-    It is not an expert (it never scratches, and ignores the disabled joint's lock) and is
-    not used for training; the tests use it to show each task's goal is reachable, and the
-    contact sheet (``scripts/assistive_contact_sheet.py``) to pose the arm.
+    It moves only the joints that respond (a disabled joint's Jacobian column is dropped).
+    It is not an expert (it never scratches) and is not used for training; the tests use it
+    to show each task's goal is reachable, and the contact sheet
+    (``scripts/assistive_contact_sheet.py``) to pose the arm.
     """
     m, d = env.model, env.data
     jacp, jacr = np.zeros((3, m.nv)), np.zeros((3, m.nv))
     mujoco.mj_jacSite(m, d, jacp, jacr, env._tip)
-    rows, goal = [jacp[:, env._qvel_idx]], [obs[21:24]]
+    jacp, jacr = jacp[:, env._qvel_idx], jacr[:, env._qvel_idx]
+    jacp[:, env._disabled] = jacr[:, env._disabled] = 0.0
+    rows, goal = [jacp], [obs[21:24]]
     if env.task == "drinking":
         axis = d.site_xmat[env._cup_axis].reshape(3, 3)[:, 2]
-        rows.append(0.3 * jacr[:, env._qvel_idx])
+        rows.append(0.3 * jacr)
         goal.append(0.3 * np.cross(axis, [0.0, 0.0, 1.0]))
     a, b = np.vstack(rows), np.concatenate(goal)
     dq = a.T @ np.linalg.solve(a @ a.T + 0.05**2 * np.eye(len(b)), b)
