@@ -137,6 +137,25 @@ def test_tremor_moves_the_target_and_static_does_not():
     assert np.ptp(target_path(True), axis=0).max() > 0.01
 
 
+def test_tremor_noise_is_smooth_with_the_documented_spread():
+    """The noise is an Ornstein-Uhlenbeck process (3 mm, 0.2 s), not a fresh draw per step."""
+    from gym_trairl.envs.assistive import TREMOR_NOISE, TREMOR_NOISE_TIME
+
+    env = TraIRLAssistiveEnv("scratch_itch", tremor=True)
+    noise = []
+    for seed in range(20):
+        env.reset(seed=seed)
+        for _ in range(100):
+            env.step(np.zeros(7, dtype=np.float32))
+            noise.append(env._noise.copy())
+    env.close()
+    noise = np.array(noise).reshape(20, 100, 3)
+    assert abs(noise.std() / TREMOR_NOISE - 1.0) < 0.15
+    steps = np.diff(noise, axis=1).std()  # white noise would step by sqrt(2) * 3 mm
+    c = np.exp(-env.dt / TREMOR_NOISE_TIME)
+    assert abs(steps / (TREMOR_NOISE * np.sqrt(2 * (1 - c))) - 1.0) < 0.15
+
+
 def test_bad_arguments_are_rejected():
     with pytest.raises(ValueError, match="task must be one of"):
         TraIRLAssistiveEnv("bathing")

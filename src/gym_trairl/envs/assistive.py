@@ -49,11 +49,17 @@ EPISODE_STEPS = 200
 
 #: Tremor (the ``Tremor`` tasks): the mouth (feeding, drinking) or the forearm (scratch
 #: itch) moves by ``amplitude * (0, sin(2 pi f t + phi_y), sin(2 pi 1.3 f t + phi_z))``
-#: plus N(0, noise^2) per axis and step; t is the episode time in seconds and the phases
-#: are drawn uniformly at reset.
+#: plus noise ``n_t``; t is the episode time in seconds and the phases are drawn uniformly
+#: at reset. The noise is an Ornstein-Uhlenbeck process per axis, stationary N(0, noise^2)
+#: with correlation time ``TREMOR_NOISE_TIME``: ``n_{t+dt} = c n_t + sqrt(1 - c^2) noise
+#: eps`` with ``c = exp(-dt / TREMOR_NOISE_TIME)``, ``eps ~ N(0, 1)``, and ``n_0`` drawn from
+#: the stationary law. (Until session 4 it was white, a fresh 3 mm draw every 20 ms step:
+#: the person's body then jerked at ~0.2 m/s, and a scripted controller at the itch pushed
+#: above the 10 N force limit in 13% of its steps, against 6% now and 2% without noise.)
 TREMOR_AMPLITUDE = {"feeding": 0.03, "drinking": 0.03, "scratch_itch": 0.02}
 TREMOR_FREQUENCY = 1.0  # Hz
-TREMOR_NOISE = 0.003  # m
+TREMOR_NOISE = 0.003  # m, stationary standard deviation per axis
+TREMOR_NOISE_TIME = 0.2  # s
 
 #: Reward constants (see the class docstring for the formulas).
 ACTION_WEIGHT = 0.01
@@ -286,7 +292,8 @@ class TraIRLAssistiveEnv(MujocoEnv, utils.EzPickle):
     ``task`` (``"feeding"``, ``"scratch_itch"``, ``"drinking"``), ``tremor`` (bool),
     ``disabled_joints`` (arm joint indices 0-6), and MujocoEnv's ``render_mode``,
     ``width``, ``height``, ``default_camera_config``. Tremor: ``TREMOR_AMPLITUDE`` (0.03 m head, 0.02 m forearm),
-    ``TREMOR_FREQUENCY`` 1 Hz, ``TREMOR_NOISE`` 0.003 m (see the module constants).
+    ``TREMOR_FREQUENCY`` 1 Hz, ``TREMOR_NOISE`` 0.003 m with ``TREMOR_NOISE_TIME`` 0.2 s (an
+    Ornstein-Uhlenbeck process; see the module constants).
     """
 
     metadata = {"render_modes": ["human", "rgb_array", "depth_array"], "render_fps": 50}
@@ -348,6 +355,7 @@ class TraIRLAssistiveEnv(MujocoEnv, utils.EzPickle):
         self._time = 0.0
         self._phases = np.zeros(2)
         self._offset = np.zeros(3)
+        self._noise = np.zeros(3)
         self._last_tip = np.zeros(3)
 
     def _initialize_simulation(self):
@@ -364,8 +372,13 @@ class TraIRLAssistiveEnv(MujocoEnv, utils.EzPickle):
             pos = pos + amp * np.array(
                 [0.0, np.sin(w + self._phases[0]), np.sin(1.3 * w + self._phases[1])]
             )
-            pos = pos + self.np_random.normal(0.0, TREMOR_NOISE, 3)
+            pos = pos + self._noise
         return pos
+
+    def _advance_noise(self) -> None:
+        c = np.exp(-self.dt / TREMOR_NOISE_TIME)
+        eps = self.np_random.normal(0.0, 1.0, 3)
+        self._noise = c * self._noise + np.sqrt(1.0 - c * c) * TREMOR_NOISE * eps
 
     def _move_target(self) -> None:
         self.data.mocap_pos[self._mocap] = self._target_position()
@@ -411,6 +424,7 @@ class TraIRLAssistiveEnv(MujocoEnv, utils.EzPickle):
         qvel[:] = 0.0
         self._offset = rng.uniform(-TARGET_NOISE, TARGET_NOISE, 3)
         self._phases = rng.uniform(0.0, 2 * np.pi, 2)
+        self._noise = rng.normal(0.0, TREMOR_NOISE, 3) if self.tremor else np.zeros(3)
         self._time = 0.0
         self._target_ctrl = start.copy()
         self._locked = start.copy()
@@ -438,6 +452,8 @@ class TraIRLAssistiveEnv(MujocoEnv, utils.EzPickle):
         ctrl = self.data.ctrl.copy()
         ctrl[: len(ARM_JOINTS)] = self._target_ctrl
         self._time += self.dt
+        if self.tremor:
+            self._advance_noise()
         self._move_target()
         self._step_mujoco_simulation(ctrl, self.frame_skip)
         force = self._contact_force()
