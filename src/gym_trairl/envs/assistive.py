@@ -33,11 +33,12 @@ HOME_QPOS = np.array([0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785])
 #: itch, as the spoon starts from the mouth); from HOME_QPOS the tip starts 0.56 m away and
 #: PPO (``cpu`` preset, 300k steps) only got to an average of 0.25 m, never scratching.
 #: Drinking starts with the cup upright, about 0.11 m in front of and 0.18 m below the mouth,
-#: and the elbow (joint 4) at -2.0 rad: locked at HOME_QPOS's -2.356 (+- 0.1), as the
-#: ``ElbowDisabled`` tasks lock it, the cup cannot come within 0.1 m of the mouth even
-#: kinematically, so those tasks were unsolvable; around -2.0 the other six joints reach the
-#: mouth for every start and head offset (checked by damped least squares with the elbow's
-#: column removed). Measured with HOME_QPOS: PPO (600k steps) stopped 0.09 m from the mouth.
+#: and the elbow (joint 4) at -2.0 rad. With the elbow locked at HOME_QPOS's -2.356 (+- 0.1),
+#: as the ``ElbowDisabled`` tasks lock it, the other six joints could not bring the upright
+#: cup closer than 0.081 m to the mouth (median of 12 seeded starts, worst 0.129 m; goal
+#: radius 0.04 m), even kinematically: those tasks were unsolvable, and PPO (600k steps)
+#: stopped 0.09 m away. From this pose: median 0.007 m, worst 0.029 m
+#: (``scripts/assistive_diagnostics.py``).
 TASK_HOME_QPOS = {
     "scratch_itch": np.array([0.15, -0.2, 0.2, -2.05, 0.0, 1.6, 0.8]),
     "drinking": np.array([0.0, -0.4, 0.0, -2.0, 0.0, 1.6, 0.785]),
@@ -54,8 +55,9 @@ EPISODE_STEPS = 200
 #: with correlation time ``TREMOR_NOISE_TIME``: ``n_{t+dt} = c n_t + sqrt(1 - c^2) noise
 #: eps`` with ``c = exp(-dt / TREMOR_NOISE_TIME)``, ``eps ~ N(0, 1)``, and ``n_0`` drawn from
 #: the stationary law. (Until session 4 it was white, a fresh 3 mm draw every 20 ms step:
-#: the person's body then jerked at ~0.2 m/s, and a scripted controller at the itch pushed
-#: above the 10 N force limit in 13% of its steps, against 6% now and 2% without noise.)
+#: the person's body then jerked at ~0.2 m/s, and the scripted controller at the itch pushed
+#: above the 10 N force limit in 12.6% of its steps, against 7.0% now and 2.2% without
+#: noise; ``scripts/assistive_diagnostics.py``, 12 seeds.)
 TREMOR_AMPLITUDE = {"feeding": 0.03, "drinking": 0.03, "scratch_itch": 0.02}
 TREMOR_FREQUENCY = 1.0  # Hz
 TREMOR_NOISE = 0.003  # m, stationary standard deviation per axis

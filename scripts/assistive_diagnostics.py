@@ -1,0 +1,150 @@
+"""Two checks of the assistive task design, with the figures quoted in the env's comments.
+
+    python scripts/assistive_diagnostics.py [--seeds 12] [--out FILE.json]
+
+1. Reachability with a locked joint: for each task with a disabled joint, and for
+   drinking also from the old start pose (``HOME_QPOS``, elbow -2.356), the smallest
+   tool-to-target distance the *other six* joints can reach kinematically (damped least
+   squares from several restarts, collisions ignored, the cup kept upright for drinking),
+   over seeded starts. A task is solvable only if that distance is well inside the goal
+   radius (feeding 0.03 m, scratch itch and drinking 0.04 m).
+2. Scratching under tremor: ``scripted_reach_action`` (which pushes straight at the itch)
+   in ``TraIRLScratchItch-Tremor-v0``, the share of its steps near the itch (< 0.04 m)
+   with the contact force above the 10 N limit, for the tremor noise as it is
+   (Ornstein-Uhlenbeck), as white noise (a fresh draw per step, the env before session 4)
+   and without noise.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+
+import gym_trairl  # noqa: F401  (registers the IDs)
+from gym_trairl.envs import assistive
+from gym_trairl.envs.assistive import TraIRLAssistiveEnv, scripted_reach_action
+
+
+def _ik_distance(env: TraIRLAssistiveEnv, start: np.ndarray, rng, restarts: int = 6) -> float:
+    """Smallest kinematic tool-to-target distance with ``env``'s disabled joints held at
+    their values in ``start`` (drinking: among poses with the cup within 0.2 rad of upright)."""
+    m, d = env.model, env.data
+    lo, hi = env._default_range[:, 0], env._default_range[:, 1]
+    target = d.site_xpos[env._target_site].copy()
+    locked = list(env.disabled_joints)
+    best = np.inf
+    for restart in range(restarts):
+        q = start.copy() if restart == 0 else np.clip(start + rng.uniform(-0.4, 0.4, 7), lo, hi)
+        q[locked] = start[locked]
+        for _ in range(150):
+            d.qpos[env._qpos_idx] = q
+            mujoco.mj_kinematics(m, d)
+            mujoco.mj_comPos(m, d)
+            jacp, jacr = np.zeros((3, m.nv)), np.zeros((3, m.nv))
+            mujoco.mj_jacSite(m, d, jacp, jacr, env._tip)
+            rows, err = [jacp[:, env._qvel_idx]], [target - d.site_xpos[env._tip]]
+            if env.task == "drinking":
+                axis = d.site_xmat[env._cup_axis].reshape(3, 3)[:, 2]
+                rows.append(0.3 * jacr[:, env._qvel_idx])
+                err.append(0.3 * np.cross(axis, [0.0, 0.0, 1.0]))
+            jac, e = np.vstack(rows), np.concatenate(err)
+            jac[:, locked] = 0.0
+            q = np.clip(
+                q + 0.5 * jac.T @ np.linalg.solve(jac @ jac.T + 0.01 * np.eye(len(e)), e), lo, hi
+            )
+        upright = env.task != "drinking" or np.arccos(min(1.0, abs(axis[2]))) < 0.2
+        if upright:
+            best = min(best, float(np.linalg.norm(target - d.site_xpos[env._tip])))
+    return best
+
+
+def reachability(seeds: int) -> list[dict]:
+    cases = [
+        ("TraIRLFeeding-StaticWristDisabled-v0", None),
+        ("TraIRLScratchItch-StaticWristDisabled-v0", None),
+        ("TraIRLDrinking-StaticElbowDisabled-v0", None),
+        ("TraIRLDrinking-StaticElbowDisabled-v0", "HOME_QPOS (before session 4)"),
+    ]
+    rows = []
+    for env_id, old_home in cases:
+        saved = assistive.TASK_HOME_QPOS.copy()
+        if old_home:
+            assistive.TASK_HOME_QPOS.pop("drinking")
+        try:
+            env = gym.make(env_id).unwrapped
+            rng = np.random.default_rng(0)
+            dists = []
+            for seed in range(seeds):
+                env.reset(seed=seed)
+                start = env.data.qpos[env._qpos_idx].copy()
+                dists.append(_ik_distance(env, start, rng))
+            env.close()
+        finally:
+            assistive.TASK_HOME_QPOS.clear()
+            assistive.TASK_HOME_QPOS.update(saved)
+        rows.append(
+            {
+                "env_id": env_id,
+                "start": old_home or "current",
+                "median_m": float(np.median(dists)),
+                "worst_m": float(np.max(dists)),
+            }
+        )
+    return rows
+
+
+def tremor_forces(seeds: int) -> list[dict]:
+    rows = []
+    for noise in ("ornstein-uhlenbeck", "white", "none"):
+        env = gym.make("TraIRLScratchItch-Tremor-v0")
+        base = env.unwrapped
+        if noise == "white":
+            base._advance_noise = lambda b=base: setattr(
+                b, "_noise", b.np_random.normal(0.0, assistive.TREMOR_NOISE, 3)
+            )
+        elif noise == "none":
+            base._advance_noise = lambda b=base: setattr(b, "_noise", np.zeros(3))
+        near = over = 0
+        for seed in range(seeds):
+            obs, _ = env.reset(seed=100 + seed)
+            if noise == "none":
+                base._noise = np.zeros(3)
+            for _ in range(200):
+                obs, _, _, _, info = env.step(scripted_reach_action(base, obs))
+                if info["distance"] < assistive.ITCH_RADIUS:
+                    near += 1
+                    over += info["force"] > assistive.SCRATCH_FORCE_RANGE[1]
+        env.close()
+        rows.append(
+            {"noise": noise, "steps_near_itch": near, "share_above_10N": over / max(near, 1)}
+        )
+    return rows
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument("--seeds", type=int, default=12)
+    parser.add_argument("--out", type=Path, default=None, help="also write the results as JSON")
+    args = parser.parse_args()
+    reach, forces = reachability(args.seeds), tremor_forces(args.seeds)
+    print("| task | start | median distance (m) | worst (m) |\n|---|---|---:|---:|")
+    for r in reach:
+        print(f"| {r['env_id']} | {r['start']} | {r['median_m']:.3f} | {r['worst_m']:.3f} |")
+    print("\n| tremor noise | steps near the itch | share above 10 N |\n|---|---:|---:|")
+    for r in forces:
+        print(f"| {r['noise']} | {r['steps_near_itch']} | {r['share_above_10N']:.1%} |")
+    if args.out:
+        tmp = args.out.with_suffix(args.out.suffix + ".tmp")
+        tmp.write_text(json.dumps({"reachability": reach, "tremor_forces": forces}, indent=2))
+        tmp.replace(args.out)
+
+
+if __name__ == "__main__":
+    main()
