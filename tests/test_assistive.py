@@ -252,3 +252,23 @@ def test_the_expert_presets_cover_the_assistive_domain():
     assert get_preset("cpu").total_timesteps["Assistive"] > 0
     with pytest.raises(ValueError, match="TraIRLDrinking-\\* env ID, got 'Hopper-v5'"):
         domain_of("Hopper-v5")
+
+
+def test_the_locked_elbow_can_reach_the_mouth_from_the_drinking_start():
+    """scripts/assistive_diagnostics.py: from the old home the locked elbow kept the cup out
+    of reach; from the drinking start the other six joints reach the mouth."""
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).parents[1] / "scripts" / "assistive_diagnostics.py"
+    spec = importlib.util.spec_from_file_location("assistive_diagnostics", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    rows = {(r["env_id"], r["start"]): r for r in module.reachability(seeds=2)}
+    drinking = "TraIRLDrinking-StaticElbowDisabled-v0"
+    assert rows[(drinking, "current")]["worst_m"] < 0.04
+    assert rows[(drinking, "HOME_QPOS (before session 4)")]["median_m"] > 0.06
+    assert rows[("TraIRLScratchItch-StaticWristDisabled-v0", "current")]["worst_m"] < 0.01
+    from gym_trairl.envs.assistive import TASK_HOME_QPOS
+
+    assert "drinking" in TASK_HOME_QPOS  # the check restored the start poses
