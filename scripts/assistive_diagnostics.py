@@ -1,6 +1,6 @@
 """Two checks of the assistive task design, with the figures quoted in the env's comments.
 
-    python scripts/assistive_diagnostics.py [--seeds 12] [--out FILE.json]
+    python scripts/assistive_diagnostics.py [--seeds 12] [--episodes 25] [--out FILE.json]
 
 1. Reachability with a locked joint: for each task with a disabled joint, and for
    drinking also from the old start pose (``HOME_QPOS``, elbow -2.356), the smallest
@@ -13,6 +13,9 @@
    with the contact force above the 10 N limit, for the tremor noise as it is
    (Ornstein-Uhlenbeck), as white noise (a fresh draw per step, the env before session 4)
    and without noise.
+3. Drinking by the scripted controller: the share of episodes (seed 0 on) that reach the
+   goal, for each drinking task, with ``scripted_reach_action`` aiming 3 cm in front of the
+   mouth (as it does) and aiming at the mouth itself.
 """
 
 from __future__ import annotations
@@ -25,7 +28,7 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 
-import gym_trairl  # noqa: F401  (registers the IDs)
+import gym_trairl
 from gym_trairl.envs import assistive
 from gym_trairl.envs.assistive import TraIRLAssistiveEnv, scripted_reach_action
 
@@ -126,23 +129,57 @@ def tremor_forces(seeds: int) -> list[dict]:
     return rows
 
 
+def scripted_drinking(episodes: int) -> list[dict]:
+    from gym_trairl.evaluation import evaluate
+
+    rows, saved = [], assistive.DRINK_APPROACH
+    for env_id in [i for i in gym_trairl.ENV_IDS if i.startswith("TraIRLDrinking-")]:
+        row = {"env_id": env_id}
+        for name, approach in (("in_front", saved), ("at_mouth", np.zeros(3))):
+            assistive.DRINK_APPROACH = approach
+            try:
+                env = gym.make(env_id)
+                result = evaluate(
+                    env, lambda obs, e=env: scripted_reach_action(e.unwrapped, obs), episodes
+                )
+                env.close()
+            finally:
+                assistive.DRINK_APPROACH = saved
+            row[name] = result.goal_share
+        rows.append(row)
+    return rows
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
     parser.add_argument("--seeds", type=int, default=12)
+    parser.add_argument("--episodes", type=int, default=25, help="per scripted drinking task")
     parser.add_argument("--out", type=Path, default=None, help="also write the results as JSON")
     args = parser.parse_args()
     reach, forces = reachability(args.seeds), tremor_forces(args.seeds)
+    drinking = scripted_drinking(args.episodes)
     print("| task | start | median distance (m) | worst (m) |\n|---|---|---:|---:|")
     for r in reach:
         print(f"| {r['env_id']} | {r['start']} | {r['median_m']:.3f} | {r['worst_m']:.3f} |")
     print("\n| tremor noise | steps near the itch | share above 10 N |\n|---|---:|---:|")
     for r in forces:
         print(f"| {r['noise']} | {r['steps_near_itch']} | {r['share_above_10N']:.1%} |")
+    print(
+        f"\n| drinking task | goal share, aimed in front ({args.episodes} episodes) | aimed at "
+        "the mouth |\n|---|---:|---:|"
+    )
+    for r in drinking:
+        print(f"| {r['env_id']} | {r['in_front']:.0%} | {r['at_mouth']:.0%} |")
     if args.out:
         tmp = args.out.with_suffix(args.out.suffix + ".tmp")
-        tmp.write_text(json.dumps({"reachability": reach, "tremor_forces": forces}, indent=2))
+        tmp.write_text(
+            json.dumps(
+                {"reachability": reach, "tremor_forces": forces, "scripted_drinking": drinking},
+                indent=2,
+            )
+        )
         tmp.replace(args.out)
 
 

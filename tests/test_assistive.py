@@ -272,3 +272,16 @@ def test_the_locked_elbow_can_reach_the_mouth_from_the_drinking_start():
     from gym_trairl.envs.assistive import TASK_HOME_QPOS
 
     assert "drinking" in TASK_HOME_QPOS  # the check restored the start poses
+
+
+@pytest.mark.parametrize(
+    "env_id", ["TraIRLDrinking-StaticElbowDisabled-v0", "TraIRLDrinking-TremorElbowDisabled-v0"]
+)
+def test_the_scripted_controller_drinks_with_the_elbow_locked(env_id):
+    """Solvable, not just reachable: the goal in most seeded episodes with the elbow locked."""
+    from gym_trairl.evaluation import evaluate
+
+    env = gym.make(env_id)
+    result = evaluate(env, lambda obs: scripted_reach_action(env.unwrapped, obs), episodes=8)
+    env.close()
+    assert result.goal_share >= 0.75, result.goal_share

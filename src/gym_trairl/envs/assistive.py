@@ -71,6 +71,8 @@ DRINK_RADIUS = 0.04
 DRINK_MAX_TILT = 0.3  # rad
 DRINK_TILT_WEIGHT = 0.5
 DRINK_BONUS = 1.0
+#: ``scripted_reach_action`` aims the cup this far from the mouth (in front of the face).
+DRINK_APPROACH = np.array([-0.03, 0.0, 0.0])
 ITCH_RADIUS = 0.04
 SCRATCH_FORCE_RANGE = (0.5, 10.0)  # N: comfortable
 SCRATCH_MIN_SPEED = 0.05  # m/s along the skin
@@ -500,6 +502,10 @@ def scripted_reach_action(env: TraIRLAssistiveEnv, obs: np.ndarray) -> np.ndarra
     upright when drinking), by damped least squares on the tip's Jacobian.
 
     It moves only the joints that respond (a disabled joint's Jacobian column is dropped).
+    When drinking it aims 3 cm in front of the mouth (the person faces -x), still inside the
+    0.04 m goal radius: aimed at the mouth itself the cup's side meets the face first and
+    it stalls (goal in 44% of 25 seeded ``Drinking-StaticElbowDisabled`` episodes, 96%
+    aimed in front; ``Drinking-Static``: 48% and 100%; ``scripts/assistive_diagnostics.py``).
     It is not an expert (it never scratches) and is not used for training; the tests use it
     to show each task's goal is reachable, and the contact sheet
     (``scripts/assistive_contact_sheet.py``) to pose the arm.
@@ -511,6 +517,7 @@ def scripted_reach_action(env: TraIRLAssistiveEnv, obs: np.ndarray) -> np.ndarra
     jacp[:, env._disabled] = jacr[:, env._disabled] = 0.0
     rows, goal = [jacp], [obs[21:24]]
     if env.task == "drinking":
+        goal[0] = goal[0] + DRINK_APPROACH
         axis = d.site_xmat[env._cup_axis].reshape(3, 3)[:, 2]
         rows.append(0.3 * jacr)
         goal.append(0.3 * np.cross(axis, [0.0, 0.0, 1.0]))
