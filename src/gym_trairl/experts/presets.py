@@ -86,7 +86,9 @@ EXPERT_PRESETS: dict[str, ExpertPreset] = {
         name="cpu",
         algorithm="PPO",
         # Assistive: 600k steps reached the goal in 100% of 25 episodes for Feeding-Tremor
-        # and Drinking-Static (300k: Feeding-Static 92%, ScratchItch-Static 0%).
+        # and Drinking-Static (300k: Feeding-Static 92%, ScratchItch-Static 0%). Some
+        # scratch-itch and drinking tasks need more (ScratchItch-StaticWristDisabled: 20% at
+        # 600k, 92% at 1.2M with --timesteps 1200000); docs/assistive_experts.md lists each.
         total_timesteps={"HalfCheetah": 1_000_000, "Ant": 1_000_000, "Assistive": 600_000},
         n_envs=1,
         normalize_observations=True,
