@@ -30,7 +30,7 @@ import numpy as np
 
 import gym_trairl
 from gym_trairl.envs import assistive
-from gym_trairl.envs.assistive import TraIRLAssistiveEnv, scripted_reach_action
+from gym_trairl.envs.assistive import TraIRLAssistiveEnv, dls_joint_step, scripted_reach_action
 
 
 def _ik_distance(env: TraIRLAssistiveEnv, start: np.ndarray, rng, restarts: int = 6) -> float:
@@ -48,20 +48,9 @@ def _ik_distance(env: TraIRLAssistiveEnv, start: np.ndarray, rng, restarts: int 
             d.qpos[env._qpos_idx] = q
             mujoco.mj_kinematics(m, d)
             mujoco.mj_comPos(m, d)
-            jacp, jacr = np.zeros((3, m.nv)), np.zeros((3, m.nv))
-            mujoco.mj_jacSite(m, d, jacp, jacr, env._tip)
-            rows, err = [jacp[:, env._qvel_idx]], [target - d.site_xpos[env._tip]]
-            if env.task == "drinking":
-                axis = d.site_xmat[env._cup_axis].reshape(3, 3)[:, 2]
-                rows.append(0.3 * jacr[:, env._qvel_idx])
-                err.append(0.3 * np.cross(axis, [0.0, 0.0, 1.0]))
-            jac, e = np.vstack(rows), np.concatenate(err)
-            jac[:, locked] = 0.0
-            q = np.clip(
-                q + 0.5 * jac.T @ np.linalg.solve(jac @ jac.T + 0.01 * np.eye(len(e)), e), lo, hi
-            )
-        upright = env.task != "drinking" or np.arccos(min(1.0, abs(axis[2]))) < 0.2
-        if upright:
+            dq = dls_joint_step(env, target - d.site_xpos[env._tip], damping=0.1)
+            q = np.clip(q + 0.5 * dq, lo, hi)
+        if env.task != "drinking" or env._tilt() < 0.2:
             best = min(best, float(np.linalg.norm(target - d.site_xpos[env._tip])))
     return best
 

@@ -510,17 +510,26 @@ def scripted_reach_action(env: TraIRLAssistiveEnv, obs: np.ndarray) -> np.ndarra
     to show each task's goal is reachable, and the contact sheet
     (``scripts/assistive_contact_sheet.py``) to pose the arm.
     """
+    position_error = obs[21:24] + (DRINK_APPROACH if env.task == "drinking" else 0.0)
+    dq = dls_joint_step(env, position_error, damping=0.05)
+    return np.clip(0.5 * dq / ACTION_SCALE, -1.0, 1.0).astype(np.float32)
+
+
+def dls_joint_step(env: TraIRLAssistiveEnv, position_error: np.ndarray, damping: float):
+    """Joint-angle change (7,) that moves the tool tip by ``position_error`` (and, when
+    drinking, turns the cup towards upright), by damped least squares on the tip's Jacobian
+    at ``env.data``'s current positions; disabled joints get no share (their columns are
+    dropped). Shared by ``scripted_reach_action`` and ``scripts/assistive_diagnostics.py``.
+    """
     m, d = env.model, env.data
     jacp, jacr = np.zeros((3, m.nv)), np.zeros((3, m.nv))
     mujoco.mj_jacSite(m, d, jacp, jacr, env._tip)
     jacp, jacr = jacp[:, env._qvel_idx], jacr[:, env._qvel_idx]
     jacp[:, env._disabled] = jacr[:, env._disabled] = 0.0
-    rows, goal = [jacp], [obs[21:24]]
+    rows, goal = [jacp], [position_error]
     if env.task == "drinking":
-        goal[0] = goal[0] + DRINK_APPROACH
         axis = d.site_xmat[env._cup_axis].reshape(3, 3)[:, 2]
         rows.append(0.3 * jacr)
         goal.append(0.3 * np.cross(axis, [0.0, 0.0, 1.0]))
     a, b = np.vstack(rows), np.concatenate(goal)
-    dq = a.T @ np.linalg.solve(a @ a.T + 0.05**2 * np.eye(len(b)), b)
-    return np.clip(0.5 * dq / ACTION_SCALE, -1.0, 1.0).astype(np.float32)
+    return a.T @ np.linalg.solve(a @ a.T + damping**2 * np.eye(len(b)), b)
