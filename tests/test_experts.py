@@ -184,3 +184,57 @@ def test_a_relative_datasets_path_works(tiny_run, tmp_path, monkeypatch):
     collect_demonstrations(CHEETAH, episodes=1, expert=tiny_run[0] / "expert.safetensors")
     assert load_demonstrations(CHEETAH).total_episodes == 1
     assert (tmp_path / "relative" / "datasets").is_dir()
+
+
+def test_hyperparameter_overrides_are_parsed_and_checked():
+    from gym_trairl.experts.presets import get_preset, parse_overrides, with_overrides
+
+    assert parse_overrides(["learning_rate=1e-4", "n_epochs=10", "ent_coef=auto"]) == {
+        "learning_rate": 1e-4,
+        "n_epochs": 10,
+        "ent_coef": "auto",
+    }
+    with pytest.raises(ValueError, match="KEY=VALUE .* got 'learning_rate'"):
+        parse_overrides(["learning_rate"])
+    cpu = get_preset("cpu")
+    changed = with_overrides(cpu, {"learning_rate": 1e-4})
+    assert changed.hyperparameters["learning_rate"] == 1e-4
+    assert changed.hyperparameters["n_steps"] == cpu.hyperparameters["n_steps"]
+    assert cpu.hyperparameters["learning_rate"] != 1e-4  # the preset itself is unchanged
+    with pytest.raises(ValueError, match=r"cannot override \['buffer_size'\]; expected .*PPO"):
+        with_overrides(cpu, {"buffer_size": 10})  # a SAC argument, not PPO's
+    with pytest.raises(ValueError, match=r"cannot override \['seed'\]"):
+        with_overrides(cpu, {"seed": 3})
+
+
+def test_a_run_with_overrides_records_them_everywhere(tmp_path):
+    from stable_baselines3 import PPO
+
+    from gym_trairl.experts.train import default_run_dir
+
+    assert default_run_dir(CHEETAH, "cpu", 1, {"learning_rate": 1e-4}).name == (
+        "cpu+learning_rate=0.0001-seed1"
+    )
+    run_dir = tmp_path / "run"
+    overrides = {"learning_rate": 1e-4, "n_steps": 256}
+    _, _, state = train_expert(
+        CHEETAH, "cpu", total_timesteps=512, run_dir=run_dir, progress=False,
+        hyperparameters=overrides,
+    )  # fmt: skip
+    assert state.hyperparameter_overrides == overrides
+    assert json.loads((run_dir / "state.json").read_text())["hyperparameter_overrides"] == overrides
+    model = PPO.load(run_dir / "checkpoint" / "model.zip")
+    assert model.learning_rate == 1e-4 and model.n_steps == 256
+    meta = ExpertPolicy.load(run_dir / "expert.safetensors").metadata
+    assert json.loads(meta["hyperparameter_overrides"]) == overrides
+    entry = ship_expert(run_dir, data_dir=tmp_path / "data", allow_below_bar=True)
+    assert entry["hyperparameter_overrides"] == overrides
+    with pytest.raises(ValueError, match="started with hyperparameter overrides"):
+        train_expert(
+            CHEETAH, "cpu", total_timesteps=1024, run_dir=run_dir, resume=True, progress=False,
+            hyperparameters={"learning_rate": 3e-4},
+        )  # fmt: skip
+    _, _, state = train_expert(
+        CHEETAH, "cpu", total_timesteps=768, run_dir=run_dir, resume=True, progress=False
+    )
+    assert state.timesteps_done >= 768 and state.hyperparameter_overrides == overrides

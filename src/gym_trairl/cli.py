@@ -13,8 +13,10 @@ import sys
 
 def _expert_train(args) -> int:
     from gym_trairl.experts import ship_expert
+    from gym_trairl.experts.presets import parse_overrides
     from gym_trairl.experts.train import train_expert
 
+    overrides = parse_overrides(args.hyperparams) if args.hyperparams else None
     _, evaluation, state = train_expert(
         args.env_id,
         preset=args.preset,
@@ -24,6 +26,7 @@ def _expert_train(args) -> int:
         resume=args.resume,
         checkpoint_every=args.checkpoint_every,
         progress=not args.no_progress,
+        hyperparameters=overrides,
     )
     print(
         f"{args.env_id}: {state.timesteps_done} steps, {state.wall_clock_s:.0f} s, "
@@ -32,7 +35,9 @@ def _expert_train(args) -> int:
     if args.ship:
         from gym_trairl.experts.train import default_run_dir
 
-        run_dir = args.run_dir or default_run_dir(args.env_id, args.preset, args.seed)
+        run_dir = args.run_dir or default_run_dir(
+            args.env_id, args.preset, args.seed, state.hyperparameter_overrides
+        )
         print("shipped:", ship_expert(run_dir, allow_below_bar=args.force))
     return 0
 
@@ -146,6 +151,14 @@ def build_parser() -> argparse.ArgumentParser:
     )
     train.add_argument("--force", action="store_true", help="with --ship: also below the bar")
     train.add_argument("--no-progress", action="store_true")
+    train.add_argument(
+        "--hyperparams",
+        nargs="+",
+        metavar="KEY=VALUE",
+        default=None,
+        help="replace some of the preset's SB3 arguments (e.g. learning_rate=1e-4); "
+        "recorded in the run, the expert file and the manifest",
+    )
     train.set_defaults(func=_expert_train)
 
     ev = esub.add_parser("eval", help="mean ± std of an expert's true return")

@@ -174,6 +174,8 @@ def ship_expert(
     }
     if "goal_share" in evaluation:
         entry["goal_share"] = round(evaluation["goal_share"], 3)
+    if state.get("hyperparameter_overrides"):
+        entry["hyperparameter_overrides"] = state["hyperparameter_overrides"]
     if reevaluate:
         entry["evaluation"] = "re-evaluated on the current env after training"
     manifest_path = target_dir / "manifest.json"

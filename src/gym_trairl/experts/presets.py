@@ -13,6 +13,10 @@
 
 from __future__ import annotations
 
+import ast
+import dataclasses
+import inspect
+import re
 from dataclasses import dataclass, field
 
 #: The paper's SAC (appendix table "Hyperparameter setting of SAC"); TraIRL's learners use
@@ -132,3 +136,66 @@ def get_preset(name: str) -> ExpertPreset:
     if name not in EXPERT_PRESETS:
         raise ValueError(f"unknown expert preset {name!r}; expected one of {list(EXPERT_PRESETS)}")
     return EXPERT_PRESETS[name]
+
+
+#: Keyword arguments of the SB3 algorithms that a preset sets itself or that are not
+#: hyperparameters; an override may not name them.
+_NOT_OVERRIDABLE = {"policy", "env", "seed", "policy_kwargs", "action_noise", "device", "verbose"}
+
+
+def _algorithm_keywords(algorithm: str) -> set[str]:
+    from stable_baselines3 import PPO, SAC
+
+    cls = {"PPO": PPO, "SAC": SAC}[algorithm]
+    params = inspect.signature(cls.__init__).parameters
+    return {k for k in params if k != "self" and not k.startswith("_")} - _NOT_OVERRIDABLE
+
+
+def with_overrides(preset: ExpertPreset, overrides: dict | None) -> ExpertPreset:
+    """``preset`` with some SB3 keyword arguments replaced (a documented deviation).
+
+    Args:
+        preset: the preset to start from.
+        overrides: SB3 keyword arguments of the preset's algorithm, e.g.
+            ``{"learning_rate": 1e-4}``; ``None`` or ``{}`` returns ``preset`` itself.
+
+    Raises:
+        ValueError: for a name that is not a hyperparameter of the preset's algorithm.
+    """
+    if not overrides:
+        return preset
+    allowed = _algorithm_keywords(preset.algorithm)
+    unknown = sorted(set(overrides) - allowed)
+    if unknown:
+        raise ValueError(
+            f"preset {preset.name!r} ({preset.algorithm}): cannot override {unknown}; "
+            f"expected hyperparameters of {preset.algorithm}: {sorted(allowed)}"
+        )
+    merged = {**preset.hyperparameters, **overrides}
+    return dataclasses.replace(preset, hyperparameters=merged)
+
+
+def parse_overrides(items: list[str] | None) -> dict:
+    """``["learning_rate=1e-4", "n_epochs=10"]`` -> ``{"learning_rate": 0.0001, "n_epochs": 10}``.
+
+    Values are Python literals (numbers, booleans, quoted strings, tuples); a value that is not
+    one is kept as a string (``ent_coef=auto``).
+    """
+    out: dict = {}
+    for item in items or []:
+        key, sep, raw = item.partition("=")
+        if not sep or not key or not raw:
+            raise ValueError(
+                f"expected a hyperparameter as KEY=VALUE (learning_rate=1e-4), got {item!r}"
+            )
+        try:
+            out[key] = ast.literal_eval(raw)
+        except (ValueError, SyntaxError):
+            out[key] = raw
+    return out
+
+
+def overrides_slug(overrides: dict | None) -> str:
+    """A folder-name fragment for a run with overrides: ``"+learning_rate=0.0001"``."""
+    text = "".join(f"+{k}={overrides[k]}" for k in sorted(overrides or {}))
+    return re.sub(r"[^A-Za-z0-9._=+-]", "_", text)

@@ -2,7 +2,7 @@
 
 A run lives in one folder::
 
-    runs/experts/<ENV_ID>/<preset>-seed<k>/
+    runs/experts/<ENV_ID>/<preset>[+key=value...]-seed<k>/
         checkpoint/model.zip, vecnormalize.pkl, replay_buffer.pkl   # resumable state (SB3's own)
         state.json                                                  # steps done, wall-clock
         logs/segment<n>/progress.csv + TensorBoard events           # one segment per sitting
@@ -18,7 +18,7 @@ from __future__ import annotations
 import json
 import os
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import gymnasium as gym
@@ -27,7 +27,13 @@ import numpy as np
 import gym_trairl  # noqa: F401  (registers the tasks)
 from gym_trairl.evaluation import Evaluation, evaluate
 from gym_trairl.experts.policy import ExpertPolicy, export_sb3_policy
-from gym_trairl.experts.presets import ExpertPreset, domain_of, get_preset
+from gym_trairl.experts.presets import (
+    ExpertPreset,
+    domain_of,
+    get_preset,
+    overrides_slug,
+    with_overrides,
+)
 from gym_trairl.safetensors_io import write_json_atomic
 
 DEFAULT_RUNS_DIR = Path("runs") / "experts"
@@ -45,10 +51,13 @@ class ExpertRunState:
     wall_clock_s: float = 0.0
     segments: int = 0
     completed: bool = False
+    #: SB3 keyword arguments that replace the preset's (``--hyperparams``); empty for none.
+    hyperparameter_overrides: dict = field(default_factory=dict)
 
 
-def default_run_dir(env_id: str, preset: str, seed: int) -> Path:
-    return DEFAULT_RUNS_DIR / env_id / f"{preset}-seed{seed}"
+def default_run_dir(env_id: str, preset: str, seed: int, overrides: dict | None = None) -> Path:
+    """``runs/experts/<ENV_ID>/<preset>[+key=value...]-seed<seed>``."""
+    return DEFAULT_RUNS_DIR / env_id / f"{preset}{overrides_slug(overrides)}-seed{seed}"
 
 
 def _make_vec_env(env_id: str, preset: ExpertPreset, seed: int, monitor_dir: Path):
@@ -158,6 +167,7 @@ def train_expert(
     checkpoint_every: int = 25_000,
     progress: bool = True,
     threads: int | None = 1,
+    hyperparameters: dict | None = None,
 ) -> tuple[ExpertPolicy, Evaluation, ExpertRunState]:
     """Train (or resume) an expert for ``env_id``, export it and evaluate it.
 
@@ -173,6 +183,10 @@ def train_expert(
         checkpoint_every: env steps between checkpoints.
         progress: show a progress bar.
         threads: torch CPU threads (``None``: torch's default).
+        hyperparameters: SB3 keyword arguments that replace the preset's (for example
+            ``{"learning_rate": 1e-4}``): a deviation from the preset, recorded in
+            ``state.json``, the exported expert's metadata and the manifest. A resumed run
+            keeps the overrides it was started with; ``None`` means "the run's own".
 
     Returns:
         ``(policy, evaluation, state)``; the policy is also written to
@@ -187,9 +201,11 @@ def train_expert(
         torch.set_num_threads(threads)
     if env_id not in gym.registry:
         raise ValueError(f"unknown env ID {env_id!r}; expected one of gym_trairl.ENV_IDS")
-    spec = get_preset(preset)
+    spec = with_overrides(get_preset(preset), hyperparameters)
     budget = total_timesteps or spec.total_timesteps[domain_of(env_id)]
-    run_dir = Path(run_dir) if run_dir is not None else default_run_dir(env_id, preset, seed)
+    if run_dir is None:
+        run_dir = default_run_dir(env_id, preset, seed, hyperparameters)
+    run_dir = Path(run_dir)
     state_path = run_dir / "state.json"
     ckpt = run_dir / "checkpoint"
 
@@ -205,10 +221,23 @@ def train_expert(
                 f"{run_dir} holds a run of {state.env_id} / {state.preset} / seed {state.seed}, "
                 f"not {env_id} / {preset} / seed {seed}"
             )
+        if hyperparameters is not None and hyperparameters != state.hyperparameter_overrides:
+            raise ValueError(
+                f"{run_dir} was started with hyperparameter overrides "
+                f"{state.hyperparameter_overrides}, not {hyperparameters}; resume it with the "
+                "same ones (or none), or start a new run"
+            )
+        spec = with_overrides(get_preset(preset), state.hyperparameter_overrides)
         state.total_timesteps = budget
         state.completed = False
     else:
-        state = ExpertRunState(env_id=env_id, preset=preset, seed=seed, total_timesteps=budget)
+        state = ExpertRunState(
+            env_id=env_id,
+            preset=preset,
+            seed=seed,
+            total_timesteps=budget,
+            hyperparameter_overrides=dict(hyperparameters or {}),
+        )
     state.segments += 1
     segment = run_dir / "logs" / f"segment{state.segments}"
     venv = _make_vec_env(env_id, spec, seed + 1000 * state.segments, segment / "monitor")
@@ -241,6 +270,11 @@ def train_expert(
             "preset": preset,
             "seed": str(seed),
             "env_steps": str(state.timesteps_done),
+            **(
+                {"hyperparameter_overrides": json.dumps(state.hyperparameter_overrides)}
+                if state.hyperparameter_overrides
+                else {}
+            ),
         },
     )
     venv.close()
