@@ -238,3 +238,16 @@ def test_a_run_with_overrides_records_them_everywhere(tmp_path):
         CHEETAH, "cpu", total_timesteps=768, run_dir=run_dir, resume=True, progress=False
     )
     assert state.timesteps_done >= 768 and state.hyperparameter_overrides == overrides
+
+
+def test_shipping_refuses_a_run_resumed_but_not_finished(tiny_run, tmp_path):
+    import shutil
+
+    run = tmp_path / "run"
+    shutil.copytree(tiny_run[0], run)
+    state = json.loads((run / "state.json").read_text())
+    state.update(timesteps_done=1536, completed=False)  # a checkpoint past the exported expert
+    (run / "state.json").write_text(json.dumps(state))
+    with pytest.raises(ValueError, match="expert file is from 1,024 steps .* at 1,536"):
+        ship_expert(run, data_dir=tmp_path / "data", allow_below_bar=True)
+    assert not (tmp_path / "data").exists()

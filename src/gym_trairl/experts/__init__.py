@@ -128,6 +128,13 @@ def ship_expert(
             )
     state = json.loads((run_dir / "state.json").read_text())
     env_id = state["env_id"]
+    exported_steps = ExpertPolicy.load(run_dir / "expert.safetensors").metadata.get("env_steps")
+    if exported_steps is not None and int(exported_steps) != state["timesteps_done"]:
+        raise ValueError(
+            f"{run_dir}: the expert file is from {int(exported_steps):,} steps but the run's "
+            f"checkpoint is at {state['timesteps_done']:,} (a resumed run stopped before its "
+            "end); finish it with `trairl expert train ... --resume` before shipping"
+        )
     if reevaluate:
         from gym_trairl.evaluation import evaluate
 
