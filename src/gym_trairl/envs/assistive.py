@@ -32,8 +32,8 @@ HOME_QPOS = np.array([0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785])
 #: Scratch itch starts with the hand over the forearm (the tool tip about 0.25 m from the
 #: itch, as the spoon starts from the mouth); from HOME_QPOS the tip starts 0.56 m away and
 #: PPO (``cpu`` preset, 300k steps) only got to an average of 0.25 m, never scratching.
-#: Drinking starts with the cup upright, about 0.11 m in front of and 0.18 m below the mouth,
-#: and the elbow (joint 4) at -2.0 rad. With the elbow locked at HOME_QPOS's -2.356 (+- 0.1),
+#: Drinking starts with the cup upright, its rim about 0.10 m in front of and 0.14 m above the
+#: mouth (mean of 20 seeded starts; 0.02-0.26 m above), and the elbow (joint 4) at -2.0 rad. With the elbow locked at HOME_QPOS's -2.356 (+- 0.1),
 #: as the ``ElbowDisabled`` tasks lock it, the other six joints could not bring the upright
 #: cup closer than 0.081 m to the mouth (median of 12 seeded starts, worst 0.129 m; goal
 #: radius 0.04 m), even kinematically: those tasks were unsolvable, and PPO (600k steps)
@@ -284,7 +284,7 @@ class TraIRLAssistiveEnv(MujocoEnv, utils.EzPickle):
     ## Starting State
     Each arm joint at ``HOME_QPOS + U(-0.1, 0.1)`` rad (the hand pointing at the person;
     for scratch itch ``TASK_HOME_QPOS["scratch_itch"]``, the hand over the forearm; for
-    drinking ``TASK_HOME_QPOS["drinking"]``, the cup upright below and in front of the mouth,
+    drinking ``TASK_HOME_QPOS["drinking"]``, the cup upright above and in front of the mouth,
     with the elbow at an angle from which the mouth is reachable when it is locked), at
     rest. The head (feeding, drinking) or the forearm (scratch itch) is offset by
     ``U(-0.03, 0.03)`` m per axis; tremor phases are drawn uniformly in ``[0, 2 pi)``.

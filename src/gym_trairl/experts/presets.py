@@ -5,7 +5,9 @@
   SB3's defaults). The paper trains "until convergence"; we name 1M steps. About 19 env
   steps/s on a 2-core CPU, so about 15 hours per expert.
 * ``cpu``: PPO with rl-zoo's tuned HalfCheetah settings and VecNormalize (about 600 env
-  steps/s on 2 cores). A deviation from the paper, chosen for CPU budgets.
+  steps/s on 2 cores). A deviation from the paper, chosen for CPU budgets. The same settings
+  serve every domain; on Ant they are hit or miss (1M steps: legs 1, 2 disabled 3,041, 92%
+  of the paper's expert; legs 0, 3 disabled 1,744, falling over; docs/locomotion_experts.md).
 * ``cpu-sac``: SB3's default SAC (256x256, batch 256) with rl-zoo's 10k warm-up steps,
   about 70 env steps/s on 2 cores: slower than PPO but it reaches higher returns on the
   disabled-leg HalfCheetah tasks, where PPO plateaus.
