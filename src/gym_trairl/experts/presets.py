@@ -143,7 +143,16 @@ def get_preset(name: str) -> ExpertPreset:
 
 #: Keyword arguments of the SB3 algorithms that a preset sets itself or that are not
 #: hyperparameters; an override may not name them.
-_NOT_OVERRIDABLE = {"policy", "env", "seed", "policy_kwargs", "action_noise", "device", "verbose"}
+_NOT_OVERRIDABLE = {
+    "policy",
+    "env",
+    "seed",
+    "policy_kwargs",
+    "action_noise",
+    "device",
+    "verbose",
+    "tensorboard_log",  # the trainer configures its own CSV and TensorBoard logger
+}
 
 
 def _algorithm_keywords(algorithm: str) -> set[str]:
