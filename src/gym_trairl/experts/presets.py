@@ -7,8 +7,8 @@
 * ``cpu``: PPO with rl-zoo's tuned HalfCheetah settings and VecNormalize (about 600 env
   steps/s on 2 cores). A deviation from the paper, chosen for CPU budgets. The same settings
   serve every domain; on Ant they are hit or miss (1M steps: legs 1, 2 disabled 3,041, 92%
-  of the paper's expert; legs 0, 3 and legs 1, 3 disabled 1,744 and 1,882, falling over;
-  docs/locomotion_experts.md).
+  of the paper's expert; legs 0, 3 / legs 1, 3 disabled / no disability 1,744 / 1,882 /
+  2,184, falling over; docs/locomotion_experts.md).
 * ``cpu-sac``: SB3's default SAC (256x256, batch 256) with rl-zoo's 10k warm-up steps,
   about 70 env steps/s on 2 cores: slower than PPO but it reaches higher returns on the
   disabled-leg HalfCheetah tasks, where PPO plateaus.
