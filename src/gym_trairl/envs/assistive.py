@@ -37,8 +37,8 @@ HOME_QPOS = np.array([0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785])
 #: With the elbow locked at HOME_QPOS's -2.356 (+- 0.1), as the ``ElbowDisabled`` tasks lock
 #: it, the other six joints could not bring the upright cup closer than 0.081 m to the mouth
 #: (median of 12 seeded starts, worst 0.129 m; goal radius 0.04 m), even kinematically: those
-#: tasks were unsolvable, and PPO (600k steps) stopped 0.09 m away. From this pose: median 0.007 m, worst 0.029 m
-#: (``scripts/assistive_diagnostics.py``).
+#: tasks were unsolvable, and PPO (600k steps) stopped 0.09 m away. From this pose: median
+#: 0.007 m, worst 0.029 m (``scripts/assistive_diagnostics.py``).
 TASK_HOME_QPOS = {
     "scratch_itch": np.array([0.15, -0.2, 0.2, -2.05, 0.0, 1.6, 0.8]),
     "drinking": np.array([0.0, -0.4, 0.0, -2.0, 0.0, 1.6, 0.785]),

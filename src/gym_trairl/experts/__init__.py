@@ -128,7 +128,8 @@ def ship_expert(
             )
     state = json.loads((run_dir / "state.json").read_text())
     env_id = state["env_id"]
-    exported_steps = ExpertPolicy.load(run_dir / "expert.safetensors").metadata.get("env_steps")
+    policy = ExpertPolicy.load(run_dir / "expert.safetensors")
+    exported_steps = policy.metadata.get("env_steps")
     if exported_steps is not None and int(exported_steps) != state["timesteps_done"]:
         raise ValueError(
             f"{run_dir}: the expert file is from {int(exported_steps):,} steps but the run's "
@@ -138,7 +139,6 @@ def ship_expert(
     if reevaluate:
         from gym_trairl.evaluation import evaluate
 
-        policy = ExpertPolicy.load(run_dir / "expert.safetensors")
         write_json_atomic(
             run_dir / "evaluation.json", evaluate(env_id, policy, seed=state["seed"]).to_dict()
         )

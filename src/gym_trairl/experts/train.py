@@ -201,8 +201,9 @@ def train_expert(
         torch.set_num_threads(threads)
     if env_id not in gym.registry:
         raise ValueError(f"unknown env ID {env_id!r}; expected one of gym_trairl.ENV_IDS")
-    spec = with_overrides(get_preset(preset), hyperparameters)
-    budget = total_timesteps or spec.total_timesteps[domain_of(env_id)]
+    base = get_preset(preset)
+    with_overrides(base, hyperparameters)  # an unknown name fails here, before any file I/O
+    budget = total_timesteps or base.total_timesteps[domain_of(env_id)]
     if run_dir is None:
         run_dir = default_run_dir(env_id, preset, seed, hyperparameters)
     run_dir = Path(run_dir)
@@ -227,7 +228,6 @@ def train_expert(
                 f"{state.hyperparameter_overrides}, not {hyperparameters}; resume it with the "
                 "same ones (or none), or start a new run"
             )
-        spec = with_overrides(get_preset(preset), state.hyperparameter_overrides)
         state.total_timesteps = budget
         state.completed = False
     else:
@@ -238,6 +238,7 @@ def train_expert(
             total_timesteps=budget,
             hyperparameter_overrides=dict(hyperparameters or {}),
         )
+    spec = with_overrides(base, state.hyperparameter_overrides)
     state.segments += 1
     segment = run_dir / "logs" / f"segment{state.segments}"
     venv = _make_vec_env(env_id, spec, seed + 1000 * state.segments, segment / "monitor")
