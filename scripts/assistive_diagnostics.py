@@ -1,4 +1,4 @@
-"""Two checks of the assistive task design, with the figures quoted in the env's comments.
+"""Four checks of the assistive task design, with the figures quoted in the env's comments.
 
     python scripts/assistive_diagnostics.py [--seeds 12] [--episodes 25] [--out FILE.json]
 
@@ -16,6 +16,9 @@
 3. Drinking by the scripted controller: the share of episodes (seed 0 on) that reach the
    goal, for each drinking task, with ``scripted_reach_action`` aiming 3 cm in front of the
    mouth (as it does) and aiming at the mouth itself.
+4. The drinking start: the mouth's position minus the cup rim's (observation 21-23) over
+   20 seeded resets of ``TraIRLDrinking-Static-v0``, mean and range per axis (the person
+   faces -x; negative z: the rim starts above the mouth).
 """
 
 from __future__ import annotations
@@ -139,6 +142,14 @@ def scripted_drinking(episodes: int) -> list[dict]:
     return rows
 
 
+def drinking_start(starts: int = 20) -> dict:
+    env = gym.make("TraIRLDrinking-Static-v0")
+    rel = np.array([env.reset(seed=seed)[0][21:24] for seed in range(starts)])
+    env.close()
+    return {"starts": starts, "mean_m": rel.mean(0).tolist(), "min_m": rel.min(0).tolist(),
+            "max_m": rel.max(0).tolist()}  # fmt: skip
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
@@ -148,7 +159,7 @@ def main() -> None:
     parser.add_argument("--out", type=Path, default=None, help="also write the results as JSON")
     args = parser.parse_args()
     reach, forces = reachability(args.seeds), tremor_forces(args.seeds)
-    drinking = scripted_drinking(args.episodes)
+    drinking, start = scripted_drinking(args.episodes), drinking_start()
     print("| task | start | median distance (m) | worst (m) |\n|---|---|---:|---:|")
     for r in reach:
         print(f"| {r['env_id']} | {r['start']} | {r['median_m']:.3f} | {r['worst_m']:.3f} |")
@@ -161,11 +172,19 @@ def main() -> None:
     )
     for r in drinking:
         print(f"| {r['env_id']} | {r['in_front']:.0%} | {r['at_mouth']:.0%} |")
+    print(f"\nDrinking start, mouth minus cup rim over {start['starts']} seeded resets (m):")
+    for key in ("mean_m", "min_m", "max_m"):
+        print(f"  {key[:-2]:>4}: " + " ".join(f"{v:+.3f}" for v in start[key]))
     if args.out:
         tmp = args.out.with_suffix(args.out.suffix + ".tmp")
         tmp.write_text(
             json.dumps(
-                {"reachability": reach, "tremor_forces": forces, "scripted_drinking": drinking},
+                {
+                    "reachability": reach,
+                    "tremor_forces": forces,
+                    "scripted_drinking": drinking,
+                    "drinking_start": start,
+                },
                 indent=2,
             )
         )
