@@ -14,15 +14,17 @@ import sys
 def _expert_train(args) -> int:
     from gym_trairl.experts import ship_expert
     from gym_trairl.experts.presets import parse_overrides
-    from gym_trairl.experts.train import train_expert
+    from gym_trairl.experts.train import default_run_dir, train_expert
 
     overrides = parse_overrides(args.hyperparams) if args.hyperparams else None
+    # The same default as train_expert's, computed here so that --ship knows the folder.
+    run_dir = args.run_dir or default_run_dir(args.env_id, args.preset, args.seed, overrides)
     _, evaluation, state = train_expert(
         args.env_id,
         preset=args.preset,
         seed=args.seed,
         total_timesteps=args.timesteps,
-        run_dir=args.run_dir,
+        run_dir=run_dir,
         resume=args.resume,
         checkpoint_every=args.checkpoint_every,
         progress=not args.no_progress,
@@ -33,11 +35,6 @@ def _expert_train(args) -> int:
         f"true return {evaluation}"
     )
     if args.ship:
-        from gym_trairl.experts.train import default_run_dir
-
-        run_dir = args.run_dir or default_run_dir(
-            args.env_id, args.preset, args.seed, state.hyperparameter_overrides
-        )
         print("shipped:", ship_expert(run_dir, allow_below_bar=args.force))
     return 0
 

@@ -172,7 +172,7 @@ def train_expert(
     """Train (or resume) an expert for ``env_id``, export it and evaluate it.
 
     Args:
-        env_id: a registered TraIRL HalfCheetah or Ant ID.
+        env_id: a registered TraIRL ID (HalfCheetah, Ant or assistive).
         preset: ``"paper"``, ``"cpu"`` or ``"cpu-sac"`` (see :mod:`gym_trairl.experts.presets`).
         seed: seed of the algorithm and environments.
         total_timesteps: overrides the preset's step budget.
