@@ -205,6 +205,13 @@ def test_hyperparameter_overrides_are_parsed_and_checked():
         with_overrides(cpu, {"buffer_size": 10})  # a SAC argument, not PPO's
     with pytest.raises(ValueError, match=r"cannot override \['seed'\]"):
         with_overrides(cpu, {"seed": 3})
+    sac = with_overrides(get_preset("cpu-sac"), {"normalize_observations": True, "n_envs": 2})
+    assert sac.normalize_observations and sac.n_envs == 2 and "n_envs" not in sac.hyperparameters
+    assert with_overrides(cpu, {"net_arch": [64, 64]}).net_arch == (64, 64)
+    with pytest.raises(ValueError, match="override n_envs: expected an int >= 1, got 0"):
+        with_overrides(cpu, {"n_envs": 0})
+    with pytest.raises(ValueError, match="override normalize_observations: expected True or F"):
+        with_overrides(cpu, {"normalize_observations": "yes"})
 
 
 def test_a_run_with_overrides_records_them_everywhere(tmp_path):
@@ -216,7 +223,7 @@ def test_a_run_with_overrides_records_them_everywhere(tmp_path):
         "cpu+learning_rate=0.0001-seed1"
     )
     run_dir = tmp_path / "run"
-    overrides = {"learning_rate": 1e-4, "n_steps": 256}
+    overrides = {"learning_rate": 1e-4, "n_steps": 256, "net_arch": [64, 64]}  # a field too
     _, _, state = train_expert(
         CHEETAH, "cpu", total_timesteps=512, run_dir=run_dir, progress=False,
         hyperparameters=overrides,
@@ -225,6 +232,7 @@ def test_a_run_with_overrides_records_them_everywhere(tmp_path):
     assert json.loads((run_dir / "state.json").read_text())["hyperparameter_overrides"] == overrides
     model = PPO.load(run_dir / "checkpoint" / "model.zip")
     assert model.learning_rate == 1e-4 and model.n_steps == 256
+    assert model.policy_kwargs["net_arch"] == {"pi": [64, 64], "vf": [64, 64]}
     meta = ExpertPolicy.load(run_dir / "expert.safetensors").metadata
     assert json.loads(meta["hyperparameter_overrides"]) == overrides
     entry = ship_expert(run_dir, data_dir=tmp_path / "data", allow_below_bar=True)
@@ -235,8 +243,9 @@ def test_a_run_with_overrides_records_them_everywhere(tmp_path):
             hyperparameters={"learning_rate": 3e-4},
         )  # fmt: skip
     _, _, state = train_expert(
-        CHEETAH, "cpu", total_timesteps=768, run_dir=run_dir, resume=True, progress=False
-    )
+        CHEETAH, "cpu", total_timesteps=768, run_dir=run_dir, resume=True, progress=False,
+        hyperparameters={**overrides, "net_arch": (64, 64)},  # the same, as the CLI parses it
+    )  # fmt: skip
     assert state.timesteps_done >= 768 and state.hyperparameter_overrides == overrides
 
 

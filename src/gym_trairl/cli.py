@@ -153,8 +153,9 @@ def build_parser() -> argparse.ArgumentParser:
         nargs="+",
         metavar="KEY=VALUE",
         default=None,
-        help="replace some of the preset's SB3 arguments (e.g. learning_rate=1e-4); "
-        "recorded in the run, the expert file and the manifest",
+        help="replace some of the preset's SB3 arguments (e.g. learning_rate=1e-4) or fields "
+        "(n_envs, normalize_observations, net_arch, activation); recorded in the run, the "
+        "expert file and the manifest",
     )
     train.set_defaults(func=_expert_train)
 

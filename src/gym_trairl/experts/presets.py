@@ -163,28 +163,53 @@ def _algorithm_keywords(algorithm: str) -> set[str]:
     return {k for k in params if k != "self" and not k.startswith("_")} - _NOT_OVERRIDABLE
 
 
+#: Preset fields that an override may replace besides the SB3 arguments, each with a check
+#: of its value and what that check expects.
+_FIELD_CHECKS = {
+    "n_envs": (lambda v: isinstance(v, int) and not isinstance(v, bool) and v >= 1, "an int >= 1"),
+    "normalize_observations": (lambda v: isinstance(v, bool), "True or False"),
+    "net_arch": (
+        lambda v: (
+            isinstance(v, (tuple, list))
+            and len(v) > 0
+            and all(isinstance(n, int) and not isinstance(n, bool) and n >= 1 for n in v)
+        ),
+        "a tuple of layer sizes such as (256, 256)",
+    ),
+    "activation": (lambda v: v in ("tanh", "relu"), "'tanh' or 'relu'"),
+}
+
+
 def with_overrides(preset: ExpertPreset, overrides: dict | None) -> ExpertPreset:
-    """``preset`` with some SB3 keyword arguments replaced (a documented deviation).
+    """``preset`` with some settings replaced (a documented deviation).
 
     Args:
         preset: the preset to start from.
-        overrides: SB3 keyword arguments of the preset's algorithm, e.g.
-            ``{"learning_rate": 1e-4}``; ``None`` or ``{}`` returns ``preset`` itself.
+        overrides: SB3 keyword arguments of the preset's algorithm (``{"learning_rate":
+            1e-4}``) or preset fields (``n_envs``, ``normalize_observations``, ``net_arch``,
+            ``activation``); ``None`` or ``{}`` returns ``preset`` itself.
 
     Raises:
-        ValueError: for a name that is not a hyperparameter of the preset's algorithm.
+        ValueError: for a name that is neither, or a preset field given a wrong value.
     """
     if not overrides:
         return preset
     allowed = _algorithm_keywords(preset.algorithm)
-    unknown = sorted(set(overrides) - allowed)
+    unknown = sorted(set(overrides) - allowed - set(_FIELD_CHECKS))
     if unknown:
         raise ValueError(
             f"preset {preset.name!r} ({preset.algorithm}): cannot override {unknown}; "
-            f"expected hyperparameters of {preset.algorithm}: {sorted(allowed)}"
+            f"expected preset fields {sorted(_FIELD_CHECKS)} or hyperparameters of "
+            f"{preset.algorithm}: {sorted(allowed)}"
         )
-    merged = {**preset.hyperparameters, **overrides}
-    return dataclasses.replace(preset, hyperparameters=merged)
+    fields = {}
+    for key in sorted(set(overrides) & set(_FIELD_CHECKS)):
+        check, expected = _FIELD_CHECKS[key]
+        if not check(overrides[key]):
+            raise ValueError(f"override {key}: expected {expected}, got {overrides[key]!r}")
+        fields[key] = tuple(overrides[key]) if key == "net_arch" else overrides[key]
+    sb3 = {k: v for k, v in overrides.items() if k not in _FIELD_CHECKS}
+    return dataclasses.replace(preset, hyperparameters={**preset.hyperparameters, **sb3}, **fields)
 
 
 def parse_overrides(items: list[str] | None) -> dict:

@@ -183,8 +183,9 @@ def train_expert(
         checkpoint_every: env steps between checkpoints.
         progress: show a progress bar.
         threads: torch CPU threads (``None``: torch's default).
-        hyperparameters: SB3 keyword arguments that replace the preset's (for example
-            ``{"learning_rate": 1e-4}``): a deviation from the preset, recorded in
+        hyperparameters: SB3 keyword arguments or preset fields that replace the preset's
+            (for example ``{"learning_rate": 1e-4}`` or ``{"normalize_observations": True}``,
+            see :func:`~gym_trairl.experts.presets.with_overrides`): a deviation, recorded in
             ``state.json``, the exported expert's metadata and the manifest. A resumed run
             keeps the overrides it was started with; ``None`` means "the run's own".
 
@@ -222,7 +223,9 @@ def train_expert(
                 f"{run_dir} holds a run of {state.env_id} / {state.preset} / seed {state.seed}, "
                 f"not {env_id} / {preset} / seed {seed}"
             )
-        if hyperparameters is not None and hyperparameters != state.hyperparameter_overrides:
+        # Compared as JSON, as state.json holds them (a tuple there is a list).
+        asked = json.loads(json.dumps(hyperparameters))
+        if hyperparameters is not None and asked != state.hyperparameter_overrides:
             raise ValueError(
                 f"{run_dir} was started with hyperparameter overrides "
                 f"{state.hyperparameter_overrides}, not {hyperparameters}; resume it with the "
