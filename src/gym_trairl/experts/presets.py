@@ -10,8 +10,11 @@
   of the paper's expert; legs 0, 3 / legs 1, 3 disabled / no disability 1,744 / 1,882 /
   2,184, falling over; docs/locomotion_experts.md).
 * ``cpu-sac``: SB3's default SAC (256x256, batch 256) with rl-zoo's 10k warm-up steps,
-  about 70 env steps/s on 2 cores: slower than PPO but it reaches higher returns on the
-  disabled-leg HalfCheetah tasks, where PPO plateaus.
+  about 60-70 env steps/s on 2 cores: slower than PPO but it reaches higher returns on the
+  disabled-leg HalfCheetah tasks, where PPO plateaus, and it solved Drinking-
+  StaticElbowDisabled in 300k steps where PPO stalled near 50%. Its observations are not
+  normalized; with ``normalize_observations=True`` (an override) it learned that task three
+  times as fast (docs/assistive_experts.md).
 """
 
 from __future__ import annotations
