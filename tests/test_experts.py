@@ -172,6 +172,24 @@ def test_cli_evaluates_an_expert_file(tiny_run, capsys):
     assert "true return" in capsys.readouterr().out
 
 
+def test_a_checkpoint_exports_and_evaluates_without_touching_the_run(tiny_run, capsys):
+    from gym_trairl.experts.train import export_checkpoint
+
+    run_dir, policy, _, _ = tiny_run
+    before = sorted((p.name, p.stat().st_mtime_ns) for p in run_dir.rglob("*"))
+    exported = export_checkpoint(run_dir)
+    obs = np.random.default_rng(1).normal(size=(8, 17))
+    np.testing.assert_allclose(exported(obs), policy(obs), atol=1e-6)  # finished: the same
+    assert exported.metadata["env_steps"] == "1024"
+    assert cli(["expert", "eval", CHEETAH, "--expert", str(run_dir), "--episodes", "1"]) == 0
+    assert "checkpoint at 1,024 steps" in capsys.readouterr().out
+    assert sorted((p.name, p.stat().st_mtime_ns) for p in run_dir.rglob("*")) == before
+    assert cli(["expert", "eval", "TraIRLAnt-NoDisability-v0", "--expert", str(run_dir)]) == 2
+    assert "is a run of " + CHEETAH in capsys.readouterr().err
+    with pytest.raises(FileNotFoundError, match="expected state.json and checkpoint/model.zip"):
+        export_checkpoint(run_dir / "logs")
+
+
 def test_cli_reports_bad_input_in_one_line(capsys):
     assert cli(["expert", "eval", "TraIRLAnt-Leg0Disabled-v0", "--episodes", "1"]) == 2
     err = capsys.readouterr().err

@@ -40,10 +40,21 @@ def _expert_train(args) -> int:
 
 
 def _expert_eval(args) -> int:
+    from pathlib import Path
+
     from gym_trairl.evaluation import evaluate
     from gym_trairl.experts import load_expert
+    from gym_trairl.experts.train import export_checkpoint
 
-    policy = load_expert(args.expert or args.env_id)
+    if args.expert and Path(args.expert).is_dir():  # a run folder: its latest checkpoint
+        policy = export_checkpoint(args.expert)
+        if policy.metadata["env_id"] != args.env_id:
+            raise ValueError(
+                f"{args.expert} is a run of {policy.metadata['env_id']}, not {args.env_id}"
+            )
+        print(f"checkpoint at {int(policy.metadata['env_steps']):,} steps")
+    else:
+        policy = load_expert(args.expert or args.env_id)
     print(f"{args.env_id}: true return {evaluate(args.env_id, policy, args.episodes, args.seed)}")
     return 0
 
@@ -161,7 +172,11 @@ def build_parser() -> argparse.ArgumentParser:
 
     ev = esub.add_parser("eval", help="mean ± std of an expert's true return")
     ev.add_argument("env_id")
-    ev.add_argument("--expert", default=None, help="expert file (default: the shipped one)")
+    ev.add_argument(
+        "--expert",
+        default=None,
+        help="expert file, or a run folder for its latest checkpoint (default: the shipped one)",
+    )
     ev.add_argument("--episodes", type=int, default=25)
     ev.add_argument("--seed", type=int, default=0)
     ev.set_defaults(func=_expert_eval)

@@ -157,6 +157,47 @@ def _callback(checkpointer: _Checkpointer, every: int, total: int, done: int, pr
     return ProgressAndCheckpoint()
 
 
+def export_checkpoint(run_dir: str | os.PathLike) -> ExpertPolicy:
+    """A run's latest checkpoint as an :class:`ExpertPolicy`, finished or still running.
+
+    For looking at a run along the way (``trairl expert eval ENV_ID --expert RUN_DIR``):
+    nothing in the run folder is written, so it is safe while the run trains (its checkpoint
+    files are replaced atomically). What is shipped is still the run's own export.
+
+    Raises:
+        FileNotFoundError: when ``run_dir`` holds no ``state.json`` or no checkpoint.
+    """
+    from stable_baselines3 import PPO, SAC
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+    run_dir = Path(run_dir)
+    ckpt = run_dir / "checkpoint"
+    if not (run_dir / "state.json").exists() or not (ckpt / "model.zip").exists():
+        raise FileNotFoundError(
+            f"{run_dir} is not an expert run with a checkpoint: expected state.json and "
+            "checkpoint/model.zip (a run writes its first checkpoint after --checkpoint-every "
+            "steps)"
+        )
+    state = ExpertRunState(**json.loads((run_dir / "state.json").read_text()))
+    spec = with_overrides(get_preset(state.preset), state.hyperparameter_overrides)
+    model = {"PPO": PPO, "SAC": SAC}[spec.algorithm].load(str(ckpt / "model.zip"), device="cpu")
+    norm = None
+    if (ckpt / "vecnormalize.pkl").exists():
+        dummy = DummyVecEnv([lambda: gym.make(state.env_id)])
+        norm = VecNormalize.load(str(ckpt / "vecnormalize.pkl"), dummy)
+    return export_sb3_policy(
+        model,
+        norm,
+        metadata={
+            "env_id": state.env_id,
+            "preset": state.preset,
+            "seed": str(state.seed),
+            "env_steps": str(int(model.num_timesteps)),
+            "checkpoint_of": str(run_dir),
+        },
+    )
+
+
 def train_expert(
     env_id: str,
     preset: str = "cpu",
