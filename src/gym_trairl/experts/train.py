@@ -185,7 +185,7 @@ def export_checkpoint(run_dir: str | os.PathLike) -> ExpertPolicy:
     if (ckpt / "vecnormalize.pkl").exists():
         dummy = DummyVecEnv([lambda: gym.make(state.env_id)])
         norm = VecNormalize.load(str(ckpt / "vecnormalize.pkl"), dummy)
-    return export_sb3_policy(
+    policy = export_sb3_policy(
         model,
         norm,
         metadata={
@@ -196,6 +196,9 @@ def export_checkpoint(run_dir: str | os.PathLike) -> ExpertPolicy:
             "checkpoint_of": str(run_dir),
         },
     )
+    if norm is not None:
+        norm.close()  # only its statistics were needed
+    return policy
 
 
 def train_expert(
