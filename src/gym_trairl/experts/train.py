@@ -157,6 +157,19 @@ def _callback(checkpointer: _Checkpointer, every: int, total: int, done: int, pr
     return ProgressAndCheckpoint()
 
 
+def _expert_metadata(state: ExpertRunState, env_steps: int) -> dict[str, str]:
+    """What an exported expert file records of its run (safetensors metadata: strings)."""
+    meta = {
+        "env_id": state.env_id,
+        "preset": state.preset,
+        "seed": str(state.seed),
+        "env_steps": str(env_steps),
+    }
+    if state.hyperparameter_overrides:
+        meta["hyperparameter_overrides"] = json.dumps(state.hyperparameter_overrides)
+    return meta
+
+
 def export_checkpoint(run_dir: str | os.PathLike) -> ExpertPolicy:
     """A run's latest checkpoint as an :class:`ExpertPolicy`, finished or still running.
 
@@ -189,10 +202,7 @@ def export_checkpoint(run_dir: str | os.PathLike) -> ExpertPolicy:
         model,
         norm,
         metadata={
-            "env_id": state.env_id,
-            "preset": state.preset,
-            "seed": str(state.seed),
-            "env_steps": str(int(model.num_timesteps)),
+            **_expert_metadata(state, int(model.num_timesteps)),
             "checkpoint_of": str(run_dir),
         },
     )
@@ -313,17 +323,7 @@ def train_expert(
     policy = export_sb3_policy(
         model,
         venv if isinstance(venv, VecNormalize) else None,
-        metadata={
-            "env_id": env_id,
-            "preset": preset,
-            "seed": str(seed),
-            "env_steps": str(state.timesteps_done),
-            **(
-                {"hyperparameter_overrides": json.dumps(state.hyperparameter_overrides)}
-                if state.hyperparameter_overrides
-                else {}
-            ),
-        },
+        metadata=_expert_metadata(state, state.timesteps_done),
     )
     venv.close()
     policy.save(run_dir / "expert.safetensors")
