@@ -278,3 +278,36 @@ def test_shipping_refuses_a_run_resumed_but_not_finished(tiny_run, tmp_path):
     with pytest.raises(ValueError, match="expert file is from 1,024 steps .* at 1,536"):
         ship_expert(run, data_dir=tmp_path / "data", allow_below_bar=True)
     assert not (tmp_path / "data").exists()
+
+
+def _fake_log(run_dir, segment, rows):
+    folder = run_dir / "logs" / f"segment{segment}"
+    folder.mkdir(parents=True)
+    lines = ["rollout/ep_rew_mean,time/total_timesteps,time/fps"]
+    lines += [f"{ret},{steps},100" for steps, ret in rows]
+    (folder / "progress.csv").write_text("\n".join(lines) + "\n")
+
+
+def test_a_training_curve_joins_the_segments_in_numeric_order(tmp_path):
+    from gym_trairl.experts.curves import training_curve
+
+    run = tmp_path / "run"
+    _fake_log(run, 1, [(100, ""), (200, 1.0)])  # no finished episode yet at 100 steps
+    _fake_log(run, 2, [(300, 2.0)])
+    _fake_log(run, 10, [(400, 3.0)])  # after segment 2, though "10" < "2" as text
+    steps, returns = training_curve(run)
+    np.testing.assert_array_equal(steps, [200, 300, 400])
+    np.testing.assert_array_equal(returns, [1.0, 2.0, 3.0])
+
+
+def test_cli_plots_training_curves(tiny_run, tmp_path, capsys):
+    run = tmp_path / "run"
+    _fake_log(run, 1, [(1000 * i, 100.0 * i) for i in range(1, 12)])
+    out = tmp_path / "plots" / "curves.png"
+    args = ["expert", "plot", str(tiny_run[0]), str(run), "--smooth", "3", "--out", str(out)]
+    assert cli(args) == 0
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert sorted(p.name for p in out.parent.iterdir()) == ["curves.png"]  # no temporary left
+    assert cli(["expert", "plot", str(tmp_path / "nothing"), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("trairl: error:") and "no training log" in err

@@ -1,6 +1,6 @@
 """The ``trairl`` command line: experts and demonstrations, TraIRL training, and transfer.
 
-trairl expert train|eval|collect|ship ...
+trairl expert train|eval|collect|ship|plot ...
 trairl train SOURCE_ID [SOURCE_ID ...] --preset cpu --run-dir DIR [--resume]
 trairl transfer TARGET_ID --reward FILE --preset cpu --run-dir DIR [--resume]
 """
@@ -63,6 +63,13 @@ def _expert_ship(args) -> int:
     from gym_trairl.experts import ship_expert
 
     print(ship_expert(args.run_dir, allow_below_bar=args.force, reevaluate=args.reevaluate))
+    return 0
+
+
+def _expert_plot(args) -> int:
+    from gym_trairl.experts.curves import plot_training_curves
+
+    print("plot:", plot_training_curves(args.run_dirs, args.out, smooth=args.smooth))
     return 0
 
 
@@ -190,6 +197,14 @@ def build_parser() -> argparse.ArgumentParser:
         help="evaluate the expert again on the current env first (25 episodes, the run's seed)",
     )
     ship.set_defaults(func=_expert_ship)
+
+    plot = esub.add_parser("plot", help="plot runs' training curves against the quality bar")
+    plot.add_argument("run_dirs", nargs="+", metavar="RUN_DIR")
+    plot.add_argument("--out", default="expert_curves.png", help="PNG to write")
+    plot.add_argument(
+        "--smooth", type=int, default=1, help="average over this many log rows (default 1)"
+    )
+    plot.set_defaults(func=_expert_plot)
 
     collect = esub.add_parser("collect", help="roll out an expert into a Minari dataset")
     collect.add_argument("env_id")
