@@ -198,3 +198,26 @@ def test_making_a_task_writes_no_mujoco_log(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     gym.make("TraIRLHalfCheetah-RearDisabled-v0").close()
     assert not (tmp_path / "MUJOCO_LOG.TXT").exists()
+
+
+def test_ant_episode_ends_are_told_apart():
+    """scripts/ant_episode_ends.py: a jump above the healthy range is not a fall."""
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).parents[1] / "scripts" / "ant_episode_ends.py"
+    spec = importlib.util.spec_from_file_location("ant_episode_ends", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    env = gym.make("TraIRLAnt-Legs03Disabled-v0")
+    env.reset(seed=0)
+    base = env.unwrapped
+    qvel = base.data.qvel.copy()
+    ends = {}
+    for z in (1.05, 0.1, 0.6):
+        qpos = base.data.qpos.copy()
+        qpos[2] = z
+        base.set_state(qpos, qvel)
+        ends[z] = module.episode_end(env, terminated=not base.is_healthy)
+    assert ends == {1.05: "above ceiling", 0.1: "below floor", 0.6: "truncated"}
+    env.close()
