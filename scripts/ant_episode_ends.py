@@ -14,15 +14,13 @@ from __future__ import annotations
 
 import argparse
 from collections import Counter
-from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
 
 import gym_trairl  # noqa: F401  (registers the tasks)
-from gym_trairl.evaluation import EVAL_SEED_OFFSET
-from gym_trairl.experts import load_expert
-from gym_trairl.experts.train import export_checkpoint
+from gym_trairl.evaluation import evaluate
+from gym_trairl.experts import load_expert_or_checkpoint
 
 
 def episode_end(env: gym.Env, terminated: bool) -> str:
@@ -42,6 +40,29 @@ def episode_end(env: gym.Env, terminated: bool) -> str:
     return "terminated (other)"
 
 
+class EndRecorder(gym.Wrapper):
+    """Records, per finished episode, how it ended and the torso's highest z."""
+
+    def __init__(self, env: gym.Env):
+        super().__init__(env)
+        self.ends: list[str] = []
+        self.tops: list[float] = []
+        self._top = 0.0
+
+    def reset(self, **kwargs):
+        self._top = 0.0
+        return self.env.reset(**kwargs)
+
+    def step(self, action):
+        out = self.env.step(action)
+        self._top = max(self._top, float(self.env.unwrapped.data.qpos[2]))
+        terminated, truncated = out[2], out[3]
+        if terminated or truncated:
+            self.ends.append(episode_end(self.env, terminated))
+            self.tops.append(self._top)
+        return out
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("env_id", help="a TraIRLAnt-* task ID")
@@ -52,31 +73,17 @@ def main(argv: list[str] | None = None) -> int:
     if not args.env_id.startswith("TraIRLAnt-"):
         parser.error(f"expected a TraIRLAnt-* task ID, got {args.env_id!r}")
 
-    if args.expert and Path(args.expert).is_dir():
-        policy = export_checkpoint(args.expert)
-    else:
-        policy = load_expert(args.expert or args.env_id)
+    policy = load_expert_or_checkpoint(args.env_id, args.expert)
     steps = policy.metadata.get("env_steps", "?")
     print(f"{args.env_id}: expert of {steps} steps, {args.episodes} episodes")
-
-    env = gym.make(args.env_id)
-    ends, returns = Counter(), []
-    for i in range(args.episodes):
-        obs, _ = env.reset(seed=EVAL_SEED_OFFSET + args.seed + i)
-        total, length, top = 0.0, 0, 0.0
-        while True:
-            obs, reward, terminated, truncated, _ = env.step(policy(obs))
-            total, length = total + float(reward), length + 1
-            top = max(top, float(env.unwrapped.data.qpos[2]))
-            if terminated or truncated:
-                break
-        end = episode_end(env, terminated)
-        ends[end] += 1
-        returns.append(total)
-        print(f"  episode {i:2d}: {length:4d} steps, return {total:7.1f}, max z {top:.2f}, {end}")
+    env = EndRecorder(gym.make(args.env_id))
+    result = evaluate(env, policy, args.episodes, args.seed)  # the seeds `expert eval` uses
     env.close()
-    summary = ", ".join(f"{n} {end}" for end, n in ends.most_common())
-    print(f"mean return {np.mean(returns):,.1f} ± {np.std(returns):,.1f}; {summary}")
+    rows = zip(result.lengths, result.returns, env.tops, env.ends, strict=True)
+    for i, (length, total, top, end) in enumerate(rows):
+        print(f"  episode {i:2d}: {length:4d} steps, return {total:7.1f}, max z {top:.2f}, {end}")
+    summary = ", ".join(f"{n} {end}" for end, n in Counter(env.ends).most_common())
+    print(f"mean return {result}; {summary}")
     return 0
 
 

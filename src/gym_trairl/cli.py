@@ -40,21 +40,12 @@ def _expert_train(args) -> int:
 
 
 def _expert_eval(args) -> int:
-    from pathlib import Path
-
     from gym_trairl.evaluation import evaluate
-    from gym_trairl.experts import load_expert
-    from gym_trairl.experts.train import export_checkpoint
+    from gym_trairl.experts import load_expert_or_checkpoint
 
-    if args.expert and Path(args.expert).is_dir():  # a run folder: its latest checkpoint
-        policy = export_checkpoint(args.expert)
-        if policy.metadata["env_id"] != args.env_id:
-            raise ValueError(
-                f"{args.expert} is a run of {policy.metadata['env_id']}, not {args.env_id}"
-            )
+    policy = load_expert_or_checkpoint(args.env_id, args.expert)
+    if "checkpoint_of" in policy.metadata:  # a run folder: its latest checkpoint
         print(f"checkpoint at {int(policy.metadata['env_steps']):,} steps")
-    else:
-        policy = load_expert(args.expert or args.env_id)
     print(f"{args.env_id}: true return {evaluate(args.env_id, policy, args.episodes, args.seed)}")
     return 0
 

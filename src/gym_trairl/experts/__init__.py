@@ -21,6 +21,7 @@ __all__ = [
     "ExpertPolicy",
     "expert_path",
     "load_expert",
+    "load_expert_or_checkpoint",
     "load_manifest",
     "ship_expert",
 ]
@@ -86,6 +87,20 @@ def load_expert(env_id_or_path: str | os.PathLike) -> ExpertPolicy:
     if candidate.suffix == ".safetensors" or candidate.exists():
         return ExpertPolicy.load(candidate)
     return ExpertPolicy.load(expert_path(str(env_id_or_path)))
+
+
+def load_expert_or_checkpoint(env_id: str, expert: str | os.PathLike | None = None) -> ExpertPolicy:
+    """The expert to evaluate in ``env_id``: ``expert`` as a run folder (its latest
+    checkpoint, exported read-only; the run must be one of ``env_id``), ``expert`` as an
+    expert file, or by default the shipped expert of ``env_id``."""
+    if expert is not None and Path(expert).is_dir():
+        from gym_trairl.experts.train import export_checkpoint
+
+        policy = export_checkpoint(expert)
+        if policy.metadata["env_id"] != env_id:
+            raise ValueError(f"{expert} is a run of {policy.metadata['env_id']}, not {env_id}")
+        return policy
+    return load_expert(expert or env_id)
 
 
 def _meets_bar(evaluation: dict, paper: float | None) -> bool | None:
