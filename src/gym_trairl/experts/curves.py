@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from gym_trairl.experts import PAPER_EXPERT_RETURNS, QUALITY_BAR
+from gym_trairl.experts.presets import overrides_slug
 
 _STEPS = "time/total_timesteps"
 _RETURN = "rollout/ep_rew_mean"
@@ -65,9 +66,8 @@ def _run_label(run_dir: Path) -> tuple[str, str]:
     if not state_path.exists():
         return run_dir.parent.name, run_dir.name
     state = json.loads(state_path.read_text())
-    overrides = state.get("hyperparameter_overrides") or {}
-    extra = "".join(f" {k}={v}" for k, v in overrides.items())
-    return state["env_id"], f"{state['preset']}{extra} seed {state['seed']}"
+    slug = overrides_slug(state.get("hyperparameter_overrides"))
+    return state["env_id"], f"{state['preset']}{slug} seed {state['seed']}"
 
 
 def _evaluated(run_dir: Path) -> tuple[int, dict] | None:
