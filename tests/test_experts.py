@@ -273,9 +273,16 @@ def test_shipping_refuses_a_run_resumed_but_not_finished(tiny_run, tmp_path):
     run = tmp_path / "run"
     shutil.copytree(tiny_run[0], run)
     state = json.loads((run / "state.json").read_text())
-    state.update(timesteps_done=1536, completed=False)  # a checkpoint past the exported expert
+    # A checkpoint past the exported expert, of a run resumed toward 2,048 steps.
+    state.update(timesteps_done=1536, total_timesteps=2048, completed=False)
     (run / "state.json").write_text(json.dumps(state))
-    with pytest.raises(ValueError, match="expert file is from 1,024 steps .* at 1,536"):
+    with pytest.raises(ValueError, match="expert file is from 1,024 steps.* at 1,536 of 2,048"):
+        ship_expert(run, data_dir=tmp_path / "data", allow_below_bar=True)
+    # Unfinished is refused even when the file's steps match (a run that selects on
+    # validation keeps its best, earlier checkpoint while it goes on).
+    state.update(timesteps_done=1024)
+    (run / "state.json").write_text(json.dumps(state))
+    with pytest.raises(ValueError, match="at 1,024 of 2,048 .*--resume"):
         ship_expert(run, data_dir=tmp_path / "data", allow_below_bar=True)
     assert not (tmp_path / "data").exists()
 
@@ -311,3 +318,46 @@ def test_cli_plots_training_curves(tiny_run, tmp_path, capsys):
     assert cli(["expert", "plot", str(tmp_path / "nothing"), "--out", str(out)]) == 2
     err = capsys.readouterr().err
     assert err.startswith("trairl: error:") and "no training log" in err
+
+
+def test_validation_selects_the_best_checkpoint_on_held_out_episodes(tmp_path):
+    from gym_trairl.experts.train import validation_evaluation
+
+    run = tmp_path / "run"
+    _, _, state = train_expert(
+        CHEETAH, "cpu", total_timesteps=1024, run_dir=run, checkpoint_every=512,
+        progress=False, validation_episodes=2,
+    )  # fmt: skip
+    assert [v["env_steps"] for v in state.validation] == [512, 1024]
+    best = max(state.validation, key=lambda v: v["mean"])
+    assert state.selected_env_steps == best["env_steps"]
+    exported = ExpertPolicy.load(run / "expert.safetensors")
+    assert int(exported.metadata["env_steps"]) == best["env_steps"]
+    assert json.loads(exported.metadata["selected_on_validation"]) == {
+        "episodes": 2,
+        "of_env_steps": 1024,
+    }
+    # The validation score is reproducible, from episodes the evaluation never plays.
+    assert validation_evaluation(CHEETAH, exported, 2, seed=0).mean == pytest.approx(best["mean"])
+    entry = ship_expert(run, data_dir=tmp_path / "data", allow_below_bar=True)
+    assert entry["env_steps"] == best["env_steps"]
+    assert entry["selected_on_validation"]["checkpoints_compared"] == 2
+    assert entry["selected_on_validation"]["run_env_steps"] == 1024
+    assert cli(["expert", "plot", str(run), "--out", str(tmp_path / "curves.png")]) == 0
+    with pytest.raises(ValueError, match="started with validation_episodes=2, not 3"):
+        train_expert(
+            CHEETAH, "cpu", total_timesteps=2048, run_dir=run, resume=True, progress=False,
+            validation_episodes=3,
+        )  # fmt: skip
+    with pytest.raises(ValueError, match="validation_episodes: expected an int >= 0"):
+        train_expert(CHEETAH, "cpu", run_dir=tmp_path / "other", validation_episodes=-1)
+
+
+def test_validation_seeds_are_disjoint_from_the_evaluation_seeds():
+    from gym_trairl.evaluation import EVAL_EPISODES, EVAL_SEED_OFFSET
+    from gym_trairl.experts.train import VALIDATION_SEED_SHIFT
+
+    for seed in (0, 1, 999):
+        evaluation = {EVAL_SEED_OFFSET + seed + i for i in range(EVAL_EPISODES)}
+        validation = {EVAL_SEED_OFFSET + VALIDATION_SEED_SHIFT + seed + i for i in range(100)}
+        assert not evaluation & validation

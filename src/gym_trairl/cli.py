@@ -29,10 +29,14 @@ def _expert_train(args) -> int:
         checkpoint_every=args.checkpoint_every,
         progress=not args.no_progress,
         hyperparameters=overrides,
+        validation_episodes=args.validation_episodes,
     )
+    chosen = ""
+    if state.validation_episodes:
+        chosen = f" (the checkpoint at {state.selected_env_steps:,} steps, best on validation)"
     print(
         f"{args.env_id}: {state.timesteps_done} steps, {state.wall_clock_s:.0f} s, "
-        f"true return {evaluation}"
+        f"true return {evaluation}{chosen}"
     )
     if args.ship:
         print("shipped:", ship_expert(run_dir, allow_below_bar=args.force))
@@ -165,6 +169,15 @@ def build_parser() -> argparse.ArgumentParser:
         help="replace some of the preset's SB3 arguments (e.g. learning_rate=1e-4) or fields "
         "(n_envs, normalize_observations, net_arch, activation); recorded in the run, the "
         "expert file and the manifest",
+    )
+    train.add_argument(
+        "--validation-episodes",
+        type=int,
+        default=None,
+        metavar="N",
+        help="score every checkpoint on N validation episodes (seeds disjoint from the "
+        "evaluation's) and export the best instead of the last; fixed when a run starts "
+        "(default: none for a new run, the run's own when resuming)",
     )
     train.set_defaults(func=_expert_train)
 

@@ -145,11 +145,20 @@ def ship_expert(
     env_id = state["env_id"]
     policy = ExpertPolicy.load(run_dir / "expert.safetensors")
     exported_steps = policy.metadata.get("env_steps")
-    if exported_steps is not None and int(exported_steps) != state["timesteps_done"]:
+    selected = state.get("validation_episodes", 0) > 0
+    # The checkpoint the run exported: its best on validation, or its last.
+    expected_steps = state["selected_env_steps"] if selected else state["timesteps_done"]
+    stopped_early = not state.get("completed", True)
+    if stopped_early or (exported_steps is not None and int(exported_steps) != expected_steps):
+        found = (
+            ""
+            if exported_steps is None
+            else f"the expert file is from {int(exported_steps):,} steps, "
+        )
         raise ValueError(
-            f"{run_dir}: the expert file is from {int(exported_steps):,} steps but the run's "
-            f"checkpoint is at {state['timesteps_done']:,} (a resumed run stopped before its "
-            "end); finish it with `trairl expert train ... --resume` before shipping"
+            f"{run_dir}: {found}the run's checkpoint is at {state['timesteps_done']:,} of "
+            f"{state['total_timesteps']:,} (a resumed run stopped before its end); finish it "
+            "with `trairl expert train ... --resume` before shipping"
         )
     if reevaluate:
         from gym_trairl.evaluation import evaluate
@@ -183,7 +192,7 @@ def ship_expert(
     entry = {
         "algorithm": preset.algorithm,
         "preset": state["preset"],
-        "env_steps": state["timesteps_done"],
+        "env_steps": expected_steps,
         "seed": state["seed"],
         "wall_clock_s": round(state["wall_clock_s"], 1),
         "return_mean": round(evaluation["mean"], 2),
@@ -198,6 +207,14 @@ def ship_expert(
         entry["goal_share"] = round(evaluation["goal_share"], 3)
     if state.get("hyperparameter_overrides"):
         entry["hyperparameter_overrides"] = state["hyperparameter_overrides"]
+    if selected:
+        best = next(v for v in state["validation"] if v["env_steps"] == expected_steps)
+        entry["selected_on_validation"] = {
+            "episodes": state["validation_episodes"],
+            "validation_return": round(best["mean"], 2),
+            "checkpoints_compared": len(state["validation"]),
+            "run_env_steps": state["timesteps_done"],
+        }
     if reevaluate:
         entry["evaluation"] = "re-evaluated on the current env after training"
     manifest_path = target_dir / "manifest.json"

@@ -4,7 +4,8 @@
 training return (SB3's running mean of the stochastic policy's episode return, the
 ``rollout/ep_rew_mean`` column of ``logs/segment<n>/progress.csv``) against env steps, with
 the paper's expert return and the 80% quality bar for the locomotion tasks, and the run's
-evaluated return (deterministic policy, 25 episodes) as a point where the run has one.
+evaluated return (deterministic policy, 25 episodes) as a point where the run has one, and
+each checkpoint's validation score as a cross for a run trained with ``--validation-episodes``.
 """
 
 from __future__ import annotations
@@ -83,6 +84,14 @@ def _evaluated(run_dir: Path) -> tuple[int, dict] | None:
     return steps, json.loads(evaluation.read_text())
 
 
+def _validation(run_dir: Path) -> list[dict]:
+    """The run's per-checkpoint validation scores (``--validation-episodes``), or []."""
+    state_path = run_dir / "state.json"
+    if not state_path.exists():
+        return []
+    return json.loads(state_path.read_text()).get("validation", [])
+
+
 def plot_training_curves(
     run_dirs: list[str | os.PathLike], path: str | os.PathLike, smooth: int = 1
 ) -> Path:
@@ -117,6 +126,16 @@ def plot_training_curves(
     for ax, (env_id, runs) in zip(axes.flat, by_task.items(), strict=False):
         for label, run, steps, returns in runs:
             (line,) = ax.plot(steps, returns, label=label, linewidth=1.2)
+            validation = _validation(run)
+            if validation:
+                ax.plot(
+                    [v["env_steps"] for v in validation],
+                    [v["mean"] for v in validation],
+                    "x",
+                    color=line.get_color(),
+                    markersize=4,
+                    alpha=0.7,
+                )
             evaluated = _evaluated(run)
             if evaluated is not None:
                 at, result = evaluated
@@ -145,7 +164,11 @@ def plot_training_curves(
         ax.legend(fontsize=7, loc="lower right")
     for ax in list(axes.flat)[n:]:
         ax.set_visible(False)
-    fig.suptitle("expert training curves (points: evaluated, 25 episodes, mean ± std)", fontsize=9)
+    fig.suptitle(
+        "expert training curves (points: evaluated, 25 episodes, mean ± std; "
+        "crosses: validation scores of checkpoints)",
+        fontsize=9,
+    )
     fig.tight_layout()
 
     path = Path(path)

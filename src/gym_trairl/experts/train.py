@@ -6,8 +6,18 @@ A run lives in one folder::
         checkpoint/model.zip, vecnormalize.pkl, replay_buffer.pkl   # resumable state (SB3's own)
         state.json                                                  # steps done, wall-clock
         logs/segment<n>/progress.csv + TensorBoard events           # one segment per sitting
+        best/expert.safetensors                                     # best on validation
         expert.safetensors                                          # the exported policy
         evaluation.json                                             # 25-episode true return
+
+By default the exported expert is the policy at the end of the run. With
+``validation_episodes=N`` (``--validation-episodes N``) every checkpoint's policy is also
+scored on ``N`` validation episodes whose reset seeds are disjoint from the evaluation
+episodes' (:data:`VALIDATION_SEED_SHIFT`), and the export is the checkpoint that scored best
+there: model selection on held-out episodes, as rl-zoo's best-model saving does, so that the
+25-episode evaluation of the chosen policy stays unbiased. The paper trains "until
+convergence" and names no selection; this is an option of ours, off unless asked for, and
+recorded in ``state.json``, the expert's metadata and the manifest.
 
 The checkpoint files are SB3's (zip and pickle) and are only ever read back by the run that
 wrote them; what is shipped and loaded from others is the safetensors export.
@@ -38,6 +48,11 @@ from gym_trairl.safetensors_io import write_json_atomic
 
 DEFAULT_RUNS_DIR = Path("runs") / "experts"
 
+#: Validation episode ``i`` of a run with seed ``s`` resets with seed
+#: ``EVAL_SEED_OFFSET + VALIDATION_SEED_SHIFT + s + i`` (2,000,000 + s + i): never one of
+#: the 25 evaluation episodes' seeds (1,000,000 + s + i), nor a training or demonstration seed.
+VALIDATION_SEED_SHIFT = 1_000_000
+
 
 @dataclass
 class ExpertRunState:
@@ -53,6 +68,14 @@ class ExpertRunState:
     completed: bool = False
     #: SB3 keyword arguments that replace the preset's (``--hyperparams``); empty for none.
     hyperparameter_overrides: dict = field(default_factory=dict)
+    #: Validation episodes per checkpoint (``--validation-episodes``); 0: no selection, the
+    #: export is the last checkpoint.
+    validation_episodes: int = 0
+    #: One ``{"env_steps", "mean", "std"}`` per validated checkpoint, in order.
+    validation: list = field(default_factory=list)
+    #: Env steps of the checkpoint that scored best on validation (``None`` before the first
+    #: validation, or without validation).
+    selected_env_steps: int | None = None
 
 
 def default_run_dir(env_id: str, preset: str, seed: int, overrides: dict | None = None) -> Path:
@@ -109,6 +132,28 @@ def _atomic(save, path: Path) -> None:
     os.replace(tmp, path)
 
 
+def _export(model, state: ExpertRunState, **extra: str) -> ExpertPolicy:
+    """The model's current policy (with its observation statistics) as an ExpertPolicy."""
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    venv = model.get_env()
+    return export_sb3_policy(
+        model,
+        venv if isinstance(venv, VecNormalize) else None,
+        metadata={**_expert_metadata(state, int(model.num_timesteps)), **extra},
+    )
+
+
+def validation_evaluation(env_id: str, policy, episodes: int, seed: int) -> Evaluation:
+    """Score ``policy`` on the validation episodes of a run with ``seed``.
+
+    Their reset seeds (``2,000,000 + seed + i``) are disjoint from :func:`evaluate`'s
+    evaluation episodes for any seed below 1,000,000, so choosing a checkpoint on them leaves
+    the evaluation of the chosen one unbiased.
+    """
+    return evaluate(env_id, policy, episodes=episodes, seed=seed + VALIDATION_SEED_SHIFT)
+
+
 class _Checkpointer:
     def __init__(self, run_dir: Path, state: ExpertRunState, started: float, wall_before: float):
         self.run_dir, self.state = run_dir, state
@@ -125,7 +170,26 @@ class _Checkpointer:
             _atomic(model.save_replay_buffer, ckpt / "replay_buffer.pkl")
         self.state.timesteps_done = int(model.num_timesteps)
         self.state.wall_clock_s = self.wall_before + time.monotonic() - self.started
+        self._validate(model)
         write_json_atomic(self.run_dir / "state.json", asdict(self.state))
+
+    def _validate(self, model) -> None:
+        """Score this checkpoint on the validation episodes; keep it if it is the best."""
+        state = self.state
+        done = state.timesteps_done
+        if state.validation_episodes <= 0 or (
+            state.validation and state.validation[-1]["env_steps"] == done
+        ):
+            return
+        policy = _export(model, state)
+        result = validation_evaluation(state.env_id, policy, state.validation_episodes, state.seed)
+        best = max((v["mean"] for v in state.validation), default=-np.inf)
+        state.validation.append({"env_steps": done, "mean": result.mean, "std": result.std})
+        model.logger.record("validation/mean_return", result.mean)
+        if result.mean > best:
+            # The file before state.json names it, so state.json never points at nothing.
+            policy.save(self.run_dir / "best" / "expert.safetensors")
+            state.selected_env_steps = done
 
 
 def _callback(checkpointer: _Checkpointer, every: int, total: int, done: int, progress: bool):
@@ -222,6 +286,7 @@ def train_expert(
     progress: bool = True,
     threads: int | None = 1,
     hyperparameters: dict | None = None,
+    validation_episodes: int | None = None,
 ) -> tuple[ExpertPolicy, Evaluation, ExpertRunState]:
     """Train (or resume) an expert for ``env_id``, export it and evaluate it.
 
@@ -242,6 +307,10 @@ def train_expert(
             see :func:`~gym_trairl.experts.presets.with_overrides`): a deviation, recorded in
             ``state.json``, the exported expert's metadata and the manifest. A resumed run
             keeps the overrides it was started with; ``None`` means "the run's own".
+        validation_episodes: score every checkpoint on this many validation episodes (seeds
+            disjoint from the evaluation's) and export the best-scoring checkpoint instead
+            of the last; 0 for none. Fixed when a run starts; ``None`` means "the run's
+            own" (0 for a new run).
 
     Returns:
         ``(policy, evaluation, state)``; the policy is also written to
@@ -258,6 +327,15 @@ def train_expert(
         raise ValueError(f"unknown env ID {env_id!r}; expected one of gym_trairl.ENV_IDS")
     base = get_preset(preset)
     with_overrides(base, hyperparameters)  # an unknown name fails here, before any file I/O
+    if validation_episodes is not None and (
+        not isinstance(validation_episodes, int)
+        or isinstance(validation_episodes, bool)
+        or validation_episodes < 0
+    ):
+        raise ValueError(
+            f"validation_episodes: expected an int >= 0 (0: no selection), "
+            f"got {validation_episodes!r}"
+        )
     budget = total_timesteps or base.total_timesteps[domain_of(env_id)]
     if run_dir is None:
         run_dir = default_run_dir(env_id, preset, seed, hyperparameters)
@@ -285,6 +363,12 @@ def train_expert(
                 f"{state.hyperparameter_overrides}, not {hyperparameters}; resume it with the "
                 "same ones (or none), or start a new run"
             )
+        if validation_episodes is not None and validation_episodes != state.validation_episodes:
+            raise ValueError(
+                f"{run_dir} was started with validation_episodes={state.validation_episodes}, "
+                f"not {validation_episodes}; resume it with the same (or none), or start a new "
+                "run"
+            )
         state.total_timesteps = budget
         state.completed = False
     else:
@@ -294,6 +378,7 @@ def train_expert(
             seed=seed,
             total_timesteps=budget,
             hyperparameter_overrides=dict(hyperparameters or {}),
+            validation_episodes=validation_episodes or 0,
         )
     spec = with_overrides(base, state.hyperparameter_overrides)
     state.segments += 1
@@ -320,11 +405,14 @@ def train_expert(
             callback=_callback(checkpointer, checkpoint_every, budget, done, progress),
         )
     checkpointer(model)
-    policy = export_sb3_policy(
-        model,
-        venv if isinstance(venv, VecNormalize) else None,
-        metadata=_expert_metadata(state, state.timesteps_done),
-    )
+    if state.validation_episodes > 0:
+        best = ExpertPolicy.load(run_dir / "best" / "expert.safetensors")
+        best.metadata["selected_on_validation"] = json.dumps(
+            {"episodes": state.validation_episodes, "of_env_steps": state.timesteps_done}
+        )
+        policy = best
+    else:
+        policy = _export(model, state)
     venv.close()
     policy.save(run_dir / "expert.safetensors")
     evaluation = evaluate(env_id, policy, seed=seed)
