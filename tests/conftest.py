@@ -1,9 +1,21 @@
-"""Shared fixtures: small, deterministic reward files built from torch modules."""
+"""Shared fixtures: small, deterministic reward files built from torch modules; script loader."""
 
 from __future__ import annotations
 
+import importlib.util
+from pathlib import Path
+
 import numpy as np
 import pytest
+
+
+def load_script(name: str):
+    """Import ``scripts/<name>.py`` (the scripts are not part of the package) as a module."""
+    path = Path(__file__).parents[1] / "scripts" / f"{name}.py"
+    spec = importlib.util.spec_from_file_location(name, path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
 
 
 def make_reward_model(obs_size: int = 17, latent: int = 10, output: str = "tanh", seed: int = 0):

@@ -10,6 +10,7 @@ from gymnasium.utils.env_checker import check_env
 
 import gym_trairl
 from gym_trairl.envs.assistive import OBS_SIZE, TraIRLAssistiveEnv, scripted_reach_action
+from tests.conftest import load_script
 from tests.test_envs import _offscreen_rendering_available
 
 IDS = tuple(
@@ -257,13 +258,7 @@ def test_the_expert_presets_cover_the_assistive_domain():
 def test_the_locked_elbow_can_reach_the_mouth_from_the_drinking_start():
     """scripts/assistive_diagnostics.py: from the old home the locked elbow kept the cup out
     of reach; from the drinking start the other six joints reach the mouth."""
-    import importlib.util
-    from pathlib import Path
-
-    path = Path(__file__).parents[1] / "scripts" / "assistive_diagnostics.py"
-    spec = importlib.util.spec_from_file_location("assistive_diagnostics", path)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
+    module = load_script("assistive_diagnostics")
     rows = {(r["env_id"], r["start"]): r for r in module.reachability(seeds=2)}
     drinking = "TraIRLDrinking-StaticElbowDisabled-v0"
     assert rows[(drinking, "current")]["worst_m"] < 0.04

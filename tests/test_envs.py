@@ -17,6 +17,7 @@ from gymnasium.utils.env_checker import check_env
 import gym_trairl
 from gym_trairl.envs import TraIRLAntEnv, TraIRLHalfCheetahEnv
 from gym_trairl.envs.disability import DISABLED_RGBA
+from tests.conftest import load_script
 
 ALL_IDS = tuple(i for i in gym_trairl.ENV_IDS if i.startswith(("TraIRLHalfCheetah", "TraIRLAnt")))
 
@@ -202,13 +203,7 @@ def test_making_a_task_writes_no_mujoco_log(tmp_path, monkeypatch):
 
 def test_ant_episode_ends_are_told_apart():
     """scripts/ant_episode_ends.py: a jump above the healthy range is not a fall."""
-    import importlib.util
-    from pathlib import Path
-
-    path = Path(__file__).parents[1] / "scripts" / "ant_episode_ends.py"
-    spec = importlib.util.spec_from_file_location("ant_episode_ends", path)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
+    module = load_script("ant_episode_ends")
     env = gym.make("TraIRLAnt-Legs03Disabled-v0")
     env.reset(seed=0)
     base = env.unwrapped
