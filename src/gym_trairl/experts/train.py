@@ -132,7 +132,7 @@ def _atomic(save, path: Path) -> None:
     os.replace(tmp, path)
 
 
-def _export(model, state: ExpertRunState, **extra: str) -> ExpertPolicy:
+def _export(model, state: ExpertRunState) -> ExpertPolicy:
     """The model's current policy (with its observation statistics) as an ExpertPolicy."""
     from stable_baselines3.common.vec_env import VecNormalize
 
@@ -140,7 +140,7 @@ def _export(model, state: ExpertRunState, **extra: str) -> ExpertPolicy:
     return export_sb3_policy(
         model,
         venv if isinstance(venv, VecNormalize) else None,
-        metadata={**_expert_metadata(state, int(model.num_timesteps)), **extra},
+        metadata=_expert_metadata(state, int(model.num_timesteps)),
     )
 
 
@@ -406,11 +406,10 @@ def train_expert(
         )
     checkpointer(model)
     if state.validation_episodes > 0:
-        best = ExpertPolicy.load(run_dir / "best" / "expert.safetensors")
-        best.metadata["selected_on_validation"] = json.dumps(
+        policy = ExpertPolicy.load(run_dir / "best" / "expert.safetensors")
+        policy.metadata["selected_on_validation"] = json.dumps(
             {"episodes": state.validation_episodes, "of_env_steps": state.timesteps_done}
         )
-        policy = best
     else:
         policy = _export(model, state)
     venv.close()
