@@ -81,6 +81,12 @@ def markdown(rows: list[dict], episodes: int, m: dict) -> str:
         meets = {True: "yes", False: "**no**", None: "—"}[r["meets_bar"]]
         t = r["training"]
         trained = "" if t is None else f"{t['algorithm']} `{t['preset']}`, {t['env_steps']:,} steps"
+        if t is not None and t.get("selected_on_validation"):
+            v = t["selected_on_validation"]
+            trained += (
+                f" (best of {v['checkpoints_compared']} checkpoints of a "
+                f"{v['run_env_steps']:,}-step run on {v['episodes']} validation episodes)"
+            )
         if t is not None and t.get("wall_clock_s"):
             trained += f", {t['wall_clock_s'] / 60:.0f} min"
         lines.append(
