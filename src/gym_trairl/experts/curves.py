@@ -61,12 +61,16 @@ def training_curve(run_dir: str | os.PathLike) -> tuple[np.ndarray, np.ndarray]:
     return np.asarray(steps), np.asarray(returns)
 
 
-def _run_label(run_dir: Path) -> tuple[str, str]:
-    """``(env_id, label)`` of a run, from its state.json (the folder name if it has none)."""
+def _run_state(run_dir: Path) -> dict | None:
+    """A run's state.json, or None if it has none."""
     state_path = run_dir / "state.json"
-    if not state_path.exists():
+    return json.loads(state_path.read_text()) if state_path.exists() else None
+
+
+def _run_label(run_dir: Path, state: dict | None) -> tuple[str, str]:
+    """``(env_id, label)`` of a run, from its state (the folder name if it has none)."""
+    if state is None:
         return run_dir.parent.name, run_dir.name
-    state = json.loads(state_path.read_text())
     slug = overrides_slug(state.get("hyperparameter_overrides"))
     return state["env_id"], f"{state['preset']}{slug} seed {state['seed']}"
 
@@ -82,14 +86,6 @@ def _evaluated(run_dir: Path) -> tuple[int, dict] | None:
         return None
     steps = int(ExpertPolicy.load(expert).metadata["env_steps"])
     return steps, json.loads(evaluation.read_text())
-
-
-def _validation(run_dir: Path) -> list[dict]:
-    """The run's per-checkpoint validation scores (``--validation-episodes``), or []."""
-    state_path = run_dir / "state.json"
-    if not state_path.exists():
-        return []
-    return json.loads(state_path.read_text()).get("validation", [])
 
 
 def plot_training_curves(
@@ -109,24 +105,26 @@ def plot_training_curves(
         raise ValueError("expected at least one run folder, got none")
     if smooth < 1:
         raise ValueError(f"smooth: expected an int >= 1, got {smooth}")
-    by_task: dict[str, list[tuple[str, Path, np.ndarray, np.ndarray]]] = {}
+    by_task: dict[str, list[tuple[str, Path, list[dict], np.ndarray, np.ndarray]]] = {}
     for run in map(Path, run_dirs):
         steps, returns = training_curve(run)
         if smooth > 1 and len(returns) >= smooth:
             kernel = np.ones(smooth) / smooth
             returns = np.convolve(returns, kernel, mode="valid")
             steps = steps[smooth - 1 :]
-        env_id, label = _run_label(run)
-        by_task.setdefault(env_id, []).append((label, run, steps, returns))
+        state = _run_state(run)
+        env_id, label = _run_label(run, state)
+        # Per-checkpoint validation scores of a run trained with --validation-episodes.
+        validation = (state or {}).get("validation", [])
+        by_task.setdefault(env_id, []).append((label, run, validation, steps, returns))
 
     n = len(by_task)
     cols = min(n, 2)
     rows = (n + cols - 1) // cols
     fig, axes = plt.subplots(rows, cols, figsize=(6.5 * cols, 3.8 * rows), squeeze=False)
     for ax, (env_id, runs) in zip(axes.flat, by_task.items(), strict=False):
-        for label, run, steps, returns in runs:
+        for label, run, validation, steps, returns in runs:
             (line,) = ax.plot(steps, returns, label=label, linewidth=1.2)
-            validation = _validation(run)
             if validation:
                 ax.plot(
                     [v["env_steps"] for v in validation],
