@@ -21,16 +21,26 @@ class Evaluation:
 
     ``goal_reached`` holds, per episode, whether ``info["goal_reached"]`` was true at any
     step (the assistive tasks report it); ``None`` for envs that do not report it.
+    ``flipped`` holds, per episode, the share of steps with ``info["torso_flipped"]`` (the
+    locomotion tasks report it); ``None`` for envs that do not.
     """
 
     returns: np.ndarray
     lengths: np.ndarray
     goal_reached: np.ndarray | None = None
+    flipped: np.ndarray | None = None
 
     @property
     def goal_share(self) -> float | None:
         """Share of episodes that reached the goal (``None`` if the env has no goal)."""
         return None if self.goal_reached is None else float(np.mean(self.goal_reached))
+
+    @property
+    def flipped_share(self) -> float | None:
+        """Share of all evaluation steps with the torso flipped (``None``: not reported)."""
+        if self.flipped is None:
+            return None
+        return float(np.sum(self.flipped * self.lengths) / max(np.sum(self.lengths), 1))
 
     @property
     def mean(self) -> float:
@@ -44,16 +54,20 @@ class Evaluation:
         text = f"{self.mean:,.1f} ± {self.std:,.1f} over {len(self.returns)} episodes"
         if self.goal_reached is not None:
             text += f", goal reached in {100 * self.goal_share:.0f}%"
+        if self.flipped_share:
+            text += f", torso flipped in {100 * self.flipped_share:.1f}% of steps"
         return text
 
     @classmethod
     def from_dict(cls, data: dict) -> Evaluation:
         returns = np.asarray(data["returns"], dtype=float)
-        goals = data.get("goal_reached")
+        goals, flipped = data.get("goal_reached"), data.get("flipped")
+        lengths = data.get("lengths", [data.get("mean_length", 0.0)] * len(returns))
         return cls(
             returns,
-            np.full(len(returns), data.get("mean_length", 0.0)),
+            np.asarray(lengths, dtype=float),
             None if goals is None else np.asarray(goals, dtype=bool),
+            None if flipped is None else np.asarray(flipped, dtype=float),
         )
 
     def to_dict(self) -> dict:
@@ -63,10 +77,14 @@ class Evaluation:
             "episodes": len(self.returns),
             "returns": [float(r) for r in self.returns],
             "mean_length": float(np.mean(self.lengths)),
+            "lengths": [int(n) for n in self.lengths],
         }
         if self.goal_reached is not None:
             out["goal_reached"] = [bool(g) for g in self.goal_reached]
             out["goal_share"] = self.goal_share
+        if self.flipped is not None:
+            out["flipped"] = [round(float(f), 4) for f in self.flipped]
+            out["flipped_share"] = self.flipped_share
         return out
 
 
@@ -90,12 +108,12 @@ def evaluate(
     if own_env:
         env = gym.make(env)
     env.action_space.seed(EVAL_SEED_OFFSET + seed)
-    returns, lengths, goals = [], [], []
-    has_goal = False
+    returns, lengths, goals, flips = [], [], [], []
+    has_goal = has_flip = False
     try:
         for episode in range(episodes):
             obs, _ = env.reset(seed=EVAL_SEED_OFFSET + seed + episode)
-            total, steps, done, reached = 0.0, 0, False, False
+            total, steps, done, reached, flipped = 0.0, 0, False, False, 0
             while not done:
                 action = env.action_space.sample() if policy is None else policy(obs)
                 obs, reward, terminated, truncated, info = env.step(action)
@@ -103,14 +121,21 @@ def evaluate(
                 if "goal_reached" in info:
                     has_goal = True
                     reached = reached or bool(info["goal_reached"])
+                if "torso_flipped" in info:
+                    has_flip = True
+                    flipped += bool(info["torso_flipped"])
                 steps += 1
                 done = terminated or truncated
             returns.append(total)
             lengths.append(steps)
             goals.append(reached)
+            flips.append(flipped / max(steps, 1))
     finally:
         if own_env:
             env.close()
     return Evaluation(
-        np.asarray(returns), np.asarray(lengths), np.asarray(goals) if has_goal else None
+        np.asarray(returns),
+        np.asarray(lengths),
+        np.asarray(goals) if has_goal else None,
+        np.asarray(flips) if has_flip else None,
     )

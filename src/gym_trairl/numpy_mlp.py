@@ -33,6 +33,8 @@ class NumpyMLP:
         activations: per layer, a name from :data:`ACTIVATIONS`.
         glu: optional ``(V, b_v, W, b_w)`` of a gated linear unit applied first,
             ``sigmoid(x V^T + b_v) * (x W^T + b_w)`` (TraIRL's encoder input layer, Section 4.1).
+        dtype: the precision of the weights and the computation (float64 by default;
+            float32 is the precision of the torch / JAX modules the weights come from).
     """
 
     def __init__(
@@ -41,6 +43,7 @@ class NumpyMLP:
         biases: Sequence[np.ndarray],
         activations: Sequence[str],
         glu: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None,
+        dtype=np.float64,
     ):
         if not (len(weights) == len(biases) == len(activations)):
             raise ValueError(
@@ -52,17 +55,17 @@ class NumpyMLP:
             raise ValueError(f"unknown activations {unknown}; expected one of {list(ACTIVATIONS)}")
         # Transposed once so the forward pass is x @ W.
         self._layers = [
-            (np.ascontiguousarray(w.T, dtype=np.float64), b.astype(np.float64), ACTIVATIONS[a])
+            (np.ascontiguousarray(w.T, dtype=dtype), np.asarray(b, dtype=dtype), ACTIVATIONS[a])
             for w, b, a in zip(weights, biases, activations, strict=True)
         ]
         self._glu = None
         if glu is not None:
             v, bv, w, bw = glu
             self._glu = (
-                np.ascontiguousarray(v.T, dtype=np.float64),
-                bv.astype(np.float64),
-                np.ascontiguousarray(w.T, dtype=np.float64),
-                bw.astype(np.float64),
+                np.ascontiguousarray(v.T, dtype=dtype),
+                np.asarray(bv, dtype=dtype),
+                np.ascontiguousarray(w.T, dtype=dtype),
+                np.asarray(bw, dtype=dtype),
             )
 
     @property

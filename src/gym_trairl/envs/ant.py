@@ -54,7 +54,8 @@ class TraIRLAntEnv(AntEnv):
     sum(action**2) - contact_cost``. The control cost is charged on the *whole* action, the
     disabled actuators' entries included. ``info`` holds ``reward_forward``, ``reward_ctrl``,
     ``reward_contact``, ``reward_survive``, ``x_position``, ``y_position``, ``x_velocity``,
-    ``y_velocity`` and ``distance_from_origin``.
+    ``y_velocity`` and ``distance_from_origin``, and ``torso_flipped``: whether the torso's
+    up axis points below the horizon (turned more than 90 degrees from upright).
 
     ## Starting State
     ``Ant-v5``'s: the initial pose plus uniform noise in
@@ -65,6 +66,9 @@ class TraIRLAntEnv(AntEnv):
     Terminates when the torso's z leaves ``healthy_z_range`` (``(0.2, 1.0)``) or the state
     is not finite (``terminate_when_unhealthy=True``). The registered IDs truncate after
     1000 steps.
+
+    ## Version History
+    * v0: ``info["torso_flipped"]`` reports a torso turned past 90 degrees.
 
     ## Arguments
     | argument        | default | description |
@@ -113,3 +117,9 @@ class TraIRLAntEnv(AntEnv):
         roots = [int(self.model.body_parentid[self.model.jnt_bodyid[j]]) for j in hips]
         #: MuJoCo geom ids drawn red.
         self.disabled_geoms: tuple[int, ...] = tuple(disable_limbs(self.model, actuators, roots))
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = super().step(action)
+        _, x, y, _ = self.data.qpos[3:7]  # the torso's quaternion (w, x, y, z)
+        info["torso_flipped"] = bool(1.0 - 2.0 * (x * x + y * y) < 0.0)  # up axis's z
+        return obs, reward, terminated, truncated, info

@@ -5,6 +5,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import mujoco
+import numpy as np
 from gymnasium import utils
 from gymnasium.envs.mujoco.half_cheetah_v5 import HalfCheetahEnv
 
@@ -55,7 +56,10 @@ class TraIRLHalfCheetahEnv(HalfCheetahEnv):
     ``HalfCheetah-v5``'s: ``forward_reward_weight * x_velocity - ctrl_cost_weight *
     sum(action**2)``. The control cost is charged on the *whole* action, the disabled
     actuators' entries included (the paper: the action is applied to all joints).
-    ``info`` holds ``x_position``, ``x_velocity``, ``reward_forward`` and ``reward_ctrl``.
+    ``info`` holds ``x_position``, ``x_velocity``, ``reward_forward`` and ``reward_ctrl``,
+    and ``torso_flipped``: whether the torso is turned more than 90 degrees from upright
+    (``|root angle| > pi / 2``, on its back or pitched onto its head), a state no expert
+    visits and a learned reward may still pay for.
 
     ## Starting State
     ``HalfCheetah-v5``'s: the initial pose plus uniform noise in
@@ -64,6 +68,9 @@ class TraIRLHalfCheetahEnv(HalfCheetahEnv):
 
     ## Episode End
     Never terminates. The registered IDs truncate after 1000 steps.
+
+    ## Version History
+    * v0: ``info["torso_flipped"]`` reports a torso turned past 90 degrees.
 
     ## Arguments
     | argument        | default | description |
@@ -102,3 +109,8 @@ class TraIRLHalfCheetahEnv(HalfCheetahEnv):
         )
         #: MuJoCo geom ids drawn red.
         self.disabled_geoms: tuple[int, ...] = tuple(disable_limbs(self.model, actuators, roots))
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = super().step(action)
+        info["torso_flipped"] = bool(abs(self.data.qpos[2]) > 0.5 * np.pi)
+        return obs, reward, terminated, truncated, info

@@ -66,6 +66,14 @@ class TraIRLConfig:
 
     Learners (line 10 of Algorithm 1):
         learner: ``"SAC"`` (paper) or ``"PPO"``.
+        learner_backend: ``"sb3"`` (Stable-Baselines3, torch) or ``"sbx"`` (SBX, the same
+            algorithms in JAX; ``pip install gym_trairl[jax]``). Both train the same
+            algorithm with the same settings and the same rollout code; only the gradient
+            updates differ in implementation (see ``docs/learner_speed.md``).
+        learner_activation: the policy's and value function's hidden activation,
+            ``"relu"`` or ``"tanh"``.
+        learner_log_std_init: PPO only: initial log std of the Gaussian policy.
+        learner_ortho_init: PPO only: orthogonal initialization of the policy (SB3's default).
         learner_steps_per_iteration: env steps per source task per iteration.
         iterations: number of iterations of Algorithm 1.
         learner_rollout_steps: PPO only: its ``n_steps``. An iteration's env steps are
@@ -117,6 +125,10 @@ class TraIRLConfig:
     learner_buffer_iterations: int = 5
     # learners
     learner: str = "SAC"
+    learner_backend: str = "sb3"
+    learner_activation: str = "relu"
+    learner_log_std_init: float = -2.0
+    learner_ortho_init: bool = False
     learner_steps_per_iteration: int = 2048
     learner_rollout_steps: int | None = None
     iterations: int = 500
@@ -132,6 +144,8 @@ class TraIRLConfig:
             "reward_output": ("tanh", "clip", "identity"),
             "abstraction": ("vae", "none"),
             "learner": ("SAC", "PPO"),
+            "learner_backend": ("sb3", "sbx"),
+            "learner_activation": ("relu", "tanh"),
         }
         for key, allowed in choices.items():
             if getattr(self, key) not in allowed:

@@ -22,12 +22,18 @@ from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
-import torch
 from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.running_mean_std import RunningMeanStd
 
 from gym_trairl.experts.presets import PAPER_SAC_ACTION_NOISE
 from gym_trairl.irl.config import TraIRLConfig
+from gym_trairl.irl.learner_backends import (
+    GaussianActorCritic,
+    LeanDummyVecEnv,
+    LeanVecNormalize,
+    activation_fn,
+    algorithms,
+)
 
 RewardFn = Callable[[np.ndarray], np.ndarray]
 
@@ -102,7 +108,6 @@ class Learner:
         log_dir: str | os.PathLike | None = None,
     ):
         from stable_baselines3.common.monitor import Monitor
-        from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
         self.env_id, self.config, self.seed = env_id, config, seed
         self.steps = config.learner_steps_per_iteration
@@ -127,11 +132,11 @@ class Learner:
             self.recorders.append(recorder)
             return recorder
 
-        venv = DummyVecEnv([make])
+        venv = LeanDummyVecEnv([make])
         venv.seed(seed)
         if config.learner == "PPO":
             # Observations normalized for the policy; rewards are relabelled, not normalized.
-            venv = VecNormalize(venv, norm_obs=True, norm_reward=False)
+            venv = LeanVecNormalize(venv, norm_obs=True, norm_reward=False)
         self.venv = venv
         self.reward_fn = reward_fn
         # Running variance of discounted returns, as VecNormalize(norm_reward=True) keeps:
@@ -144,43 +149,44 @@ class Learner:
 
     # -- construction ------------------------------------------------------------------------
     def _new_model(self, seed: int):
-        from stable_baselines3 import PPO, SAC
-
+        """The SB3 or SBX model of ``config.learner`` (one factory for both backends)."""
         cfg = self.config
+        classes = algorithms(cfg.learner_backend)
         kwargs = dict(cfg.learner_kwargs)
         arch = list(cfg.learner_net_arch)
+        activation = activation_fn(cfg.learner_backend, cfg.learner_activation)
+        backend_kwargs = {"device": "cpu"} if cfg.learner_backend == "sb3" else {}
         if cfg.learner == "PPO":
             kwargs["n_steps"] = self.rollout_steps
             kwargs["batch_size"] = min(kwargs.get("batch_size", 64), self.rollout_steps)
             policy_kwargs = {
                 "net_arch": {"pi": arch, "vf": arch},
-                "activation_fn": torch.nn.ReLU,
-                "ortho_init": False,
-                "log_std_init": -2.0,
+                "activation_fn": activation,
+                "ortho_init": cfg.learner_ortho_init,
+                "log_std_init": cfg.learner_log_std_init,
             }
-            return PPO(
+            return classes["PPO"](
                 "MlpPolicy",
                 self.venv,
                 seed=seed,
                 policy_kwargs=policy_kwargs,
-                device="cpu",
+                **backend_kwargs,
                 **kwargs,
             )
         from stable_baselines3.common.noise import NormalActionNoise
 
         dim = self.venv.action_space.shape[0]
         noise = NormalActionNoise(np.zeros(dim), PAPER_SAC_ACTION_NOISE * np.ones(dim))
-        model = SAC(
+        return classes["SAC"](
             "MlpPolicy",
             self.venv,
             seed=seed,
             action_noise=noise,
-            policy_kwargs={"net_arch": arch},
+            policy_kwargs={"net_arch": arch, "activation_fn": activation},
             replay_buffer_class=RelabelingReplayBuffer,
-            device="cpu",
+            **backend_kwargs,
             **kwargs,
         )
-        return model
 
     def _setup(self) -> None:
         from stable_baselines3.common.logger import configure
@@ -191,6 +197,9 @@ class Learner:
         _, self.callback = self.model._setup_learn(horizon, None, reset_num_timesteps=False)
         self.callback.on_training_start(locals(), globals())
         self._horizon = self.model.num_timesteps + horizon
+        if self.config.learner == "PPO":
+            self._actor_critic = GaussianActorCritic.from_model(self.model)
+            self._rollout_rng = np.random.default_rng([self.seed, self.model.num_timesteps])
         self.set_reward(self.reward_fn)
 
     def set_reward(self, reward_fn: RewardFn | None) -> None:
@@ -218,9 +227,7 @@ class Learner:
             for j in range(self.steps // self.rollout_steps):
                 if j:  # train on the previous rollout before collecting the next
                     self.update()
-                model.collect_rollouts(
-                    model.env, self.callback, model.rollout_buffer, self.rollout_steps
-                )
+                self._collect_ppo_rollout()
                 self._pending = self.recorders[0].pop()
                 states.append(self._pending[0])
             return np.concatenate(states)
@@ -237,10 +244,45 @@ class Learner:
         self._pending = (states, env_rewards)
         return states
 
+    def _collect_ppo_rollout(self) -> None:
+        """Fill PPO's rollout buffer with ``rollout_steps`` steps of the current policy.
+
+        The policy is evaluated with numpy on a snapshot of its weights (refreshed after each
+        update): per step this costs ~30 us where the backend's own forward pass costs
+        ~450 us (torch) or ~500 us (JAX), about a third of PPO's time per step
+        (``docs/learner_speed.md``). Actions, log-probabilities and values are those of
+        SB3's ``collect_rollouts``, including its bootstrap of truncated episodes.
+        """
+        import torch as th
+
+        model, buffer, env = self.model, self.model.rollout_buffer, self.model.env
+        policy = self._actor_critic
+        low, high = env.action_space.low, env.action_space.high
+        buffer.reset()
+        for _ in range(self.rollout_steps):
+            obs = model._last_obs
+            actions, log_probs, values = policy.sample(obs, self._rollout_rng)
+            new_obs, rewards, dones, infos = env.step(np.clip(actions, low, high))
+            model.num_timesteps += env.num_envs
+            model._update_info_buffer(infos, dones)
+            for i, done in enumerate(dones):
+                # A truncated episode is bootstrapped with the value of its last state.
+                if done and infos[i].get("TimeLimit.truncated", False):
+                    _, terminal_value = policy(infos[i]["terminal_observation"][None])
+                    rewards[i] += model.gamma * terminal_value[0]
+            buffer.add(
+                obs,
+                actions,
+                rewards,
+                model._last_episode_starts,
+                th.as_tensor(values),
+                th.as_tensor(log_probs),
+            )
+            model._last_obs, model._last_episode_starts = new_obs, dones
+
     def update(self) -> None:
         """Improve the policy on the current reward, using what :meth:`collect` gathered."""
         import torch as th
-        from stable_baselines3.common.utils import obs_as_tensor
 
         model = self.model
         states, env_rewards = self._pending
@@ -253,10 +295,12 @@ class Learner:
             if self.config.learner_normalize_reward:
                 rewards = self._normalized(rewards, buffer.episode_starts)
             buffer.rewards += rewards.astype(np.float32)
-            with th.no_grad():
-                last_values = model.policy.predict_values(obs_as_tensor(model._last_obs, "cpu"))
-            buffer.compute_returns_and_advantage(last_values, model._last_episode_starts)
+            _, last_values = self._actor_critic(model._last_obs)
+            buffer.compute_returns_and_advantage(
+                th.as_tensor(last_values), model._last_episode_starts
+            )
             model.train()
+            self._actor_critic = GaussianActorCritic.from_model(model)
         else:
             if self.reward_fn is None:
                 self._store_true_rewards(env_rewards)
@@ -296,6 +340,10 @@ class Learner:
         obs = np.asarray(observation)[None]
         if hasattr(self.venv, "normalize_obs"):
             obs = self.venv.normalize_obs(obs)
+        if self.config.learner == "PPO":
+            mean, _ = self._actor_critic(obs)
+            space = self.venv.action_space
+            return np.clip(mean[0], space.low, space.high).astype(np.float32)
         action, _ = self.model.predict(obs, deterministic=True)
         return action[0]
 
@@ -318,13 +366,10 @@ class Learner:
 
     def load(self, prefix: Path) -> None:
         """Restore what :meth:`save` wrote (env state restarts from a reset)."""
-        from stable_baselines3 import PPO, SAC
-        from stable_baselines3.common.vec_env import VecNormalize
-
         if hasattr(self.venv, "obs_rms"):
-            self.venv = VecNormalize.load(f"{prefix}.vecnormalize.pkl", self.venv.venv)
+            self.venv = LeanVecNormalize.load(f"{prefix}.vecnormalize.pkl", self.venv.venv)
             self.venv.norm_reward = False
-        algo = PPO if self.config.learner == "PPO" else SAC
+        algo = algorithms(self.config.learner_backend)[self.config.learner]
         self.model = algo.load(f"{prefix}.zip", env=self.venv, device="cpu")
         if self.config.learner == "SAC":
             self.model.load_replay_buffer(f"{prefix}.replay.pkl")

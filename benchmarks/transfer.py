@@ -1,0 +1,728 @@
+"""The transfer benchmark of every domain: a suite's methods, trained on its sources, moved
+to its targets, side by side with the oracle, a random policy and the experts.
+
+    python benchmarks/transfer.py SUITE [--preset cpu] [--seeds 3] [--workers 2]
+        [--methods TraIRL ...] [--set FIELD=VALUE ... --tag NAME]
+
+A suite (``SUITES``) is data: its source tasks, target tasks and methods. A method
+(``METHODS``) is a reward learner that trains from the sources' expert demonstrations and
+writes a reward file; every method's reward goes through the same transfer (Algorithm 2:
+a fresh learner on the reward alone, ``transfer_steps`` env steps) and the same evaluation
+(``eval_episodes`` episodes of the target's true reward), so rows differ only in the
+reward. The oracle is the same learner and budget on the target's true reward.
+
+Every finished stage writes its small result (returns, the per-iteration log, the reward
+file, wall-clock, commit, machine) under ``benchmarks/results/<suite>-<preset>[-<tag>]/
+stages/``, meant to be committed: a rerun, on this machine or a fresh clone, skips every
+stage found there. Checkpoints and datasets stay under ``--work-dir`` (default
+``runs/benchmarks``), so an interrupted stage resumes where it stopped. Only this driver
+writes stage files; the stages run in ``--workers`` processes.
+
+``--set FIELD=VALUE`` changes a field of the preset for every method (a recipe being tried;
+``--tag`` names its result folder). The oracle, random and expert stages of a suite do not
+depend on the reward recipe and live in the untagged folder, shared by every tag (an oracle
+stage records its learner settings and is rerun if they differ).
+
+No stage reads a target's demonstrations, and nothing here is chosen on a target's return:
+the reward a suite would ship is the seed whose source learners came closest to their
+experts (mean over sources of learner / expert true return), recorded in the JSON.
+
+Writes ``benchmarks/results/<suite>_transfer[-<tag>]_<preset>.{json,md,png}``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import ast
+import csv
+import io
+import json
+import os
+import sys
+import time
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from dataclasses import dataclass, field
+from multiprocessing import get_context
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from common import RESULTS_DIR, CoreQueue, machine, machine_line, one_core  # noqa: E402
+
+from gym_trairl.safetensors_io import write_bytes_atomic, write_json_atomic  # noqa: E402
+
+REAR, FRONT, NONE = (
+    "TraIRLHalfCheetah-RearDisabled-v0",
+    "TraIRLHalfCheetah-FrontDisabled-v0",
+    "TraIRLHalfCheetah-NoDisability-v0",
+)
+
+
+@dataclass(frozen=True)
+class Suite:
+    """Source tasks, target tasks and reward learners of one transfer table.
+
+    Attributes:
+        description: what the table is (the paper's table, or what a split is for).
+        sources, targets: env IDs.
+        methods: names in :data:`METHODS`.
+        role: ``"test"`` (a table of the paper) or ``"validation"`` (a split whose targets
+            are not a test target: values are chosen here, then run once on the test).
+        demonstrations: expert episodes per source.
+        preset: the preset this suite is meant for when it is not the command line's
+            (``smoke``).
+        paper: the paper's returns per row and column, for scale.
+    """
+
+    description: str
+    sources: tuple[str, ...]
+    targets: tuple[str, ...]
+    methods: tuple[str, ...] = ("TraIRL", "f-IRL (ground)")
+    role: str = "test"
+    demonstrations: int = 50
+    preset: str | None = None
+    paper: dict = field(default_factory=dict)
+
+
+SUITES: dict[str, Suite] = {
+    "halfcheetah": Suite(
+        "paper Table 1a: rear or front leg disabled -> no disability",
+        (REAR, FRONT),
+        (NONE,),
+        paper={
+            "TraIRL": {REAR: 4404.07, FRONT: 4359.35, NONE: 5835.11},
+            "f-IRL (ground)": {REAR: 3252.72, FRONT: 3523.01, NONE: 3582.10},
+            "Expert": {REAR: 5052.25, FRONT: 5499.07, NONE: 6420.38},
+        },
+    ),
+    "halfcheetah-val-front": Suite(
+        "validation split: rear leg disabled and no disability -> front leg disabled",
+        (REAR, NONE),
+        (FRONT,),
+        methods=("TraIRL",),
+        role="validation",
+    ),
+    "halfcheetah-val-rear": Suite(
+        "validation split: front leg disabled and no disability -> rear leg disabled",
+        (FRONT, NONE),
+        (REAR,),
+        methods=("TraIRL",),
+        role="validation",
+    ),
+    "smoke": Suite(
+        "seconds, for the tests: the HalfCheetah split with the smoke preset",
+        (REAR, FRONT),
+        (NONE,),
+        demonstrations=2,
+        preset="smoke",
+    ),
+}
+
+#: Reward learners: preset fields each changes (TraIRL is the preset itself).
+METHODS: dict[str, dict] = {
+    "TraIRL": {},
+    "f-IRL (ground)": {"abstraction": "none"},
+}
+
+#: The config fields that the oracle, which learns from the true reward, depends on.
+LEARNER_FIELDS = (
+    "learner",
+    "learner_backend",
+    "learner_activation",
+    "learner_log_std_init",
+    "learner_ortho_init",
+    "learner_steps_per_iteration",
+    "learner_rollout_steps",
+    "learner_net_arch",
+    "learner_kwargs",
+    "learner_normalize_reward",
+    "transfer_steps",
+    "eval_episodes",
+)
+
+
+def slug(name: str) -> str:
+    return name.lower().replace(" ", "").replace("(", "-").replace(")", "")
+
+
+def short(env_id: str) -> str:
+    return env_id.removeprefix("TraIRL").rsplit("-v", 1)[0]
+
+
+# -- the stages (run in worker processes; they return results, the driver writes them) ------
+
+
+def _config(preset: str, overrides: dict):
+    from gym_trairl.irl import get_config
+
+    return get_config(preset, **overrides)
+
+
+def stage_demonstrations(work: str, suite: Suite) -> dict:
+    from gym_trairl.experts.demonstrations import collect_demonstrations, dataset_id_for
+
+    os.environ["MINARI_DATASETS_PATH"] = str(Path(work) / "datasets")
+    out = {}
+    for env_id in suite.sources:
+        dataset = collect_demonstrations(
+            env_id, episodes=suite.demonstrations, seed=0, overwrite=True
+        )
+        out[env_id] = {"dataset_id": dataset_id_for(env_id), "steps": int(dataset.total_steps)}
+    return {"result": out}
+
+
+def stage_train(work: str, run: str, suite: Suite, preset: str, overrides: dict, seed: int):
+    from gym_trairl.irl import SourceTask, TraIRLTrainer
+
+    os.environ["MINARI_DATASETS_PATH"] = str(Path(work) / "datasets")
+    run_dir = Path(work) / run
+    config = _config(preset, overrides)
+    sources = [SourceTask.from_demonstrations(env_id) for env_id in suite.sources]
+    resume = (run_dir / "checkpoint" / "latest.json").exists()
+    trainer = TraIRLTrainer(sources, config, run_dir, seed=seed, resume=resume)
+    trainer.train(progress=False)
+    evaluation = json.loads((run_dir / "source_evaluation.json").read_text())
+    last = trainer.history[-1]
+    result = {
+        "sources": evaluation,
+        "final_w1": [last[f"w1/source{i}"] for i in range(len(suite.sources))],
+        "iterations": trainer.iteration,
+        "env_steps_per_source": [lrn.env_steps for lrn in trainer.learners],
+        "irl_time_s": round(trainer.irl_time, 1),
+        "learner_time_s": round(trainer.learner_time, 1),
+        "wall_time_s": round(trainer.wall_time, 1),
+    }
+    files = {
+        "reward.safetensors": (run_dir / "reward.safetensors").read_bytes(),
+        "log.csv": (run_dir / "log.csv").read_bytes(),
+    }
+    return {"result": result, "files": files}
+
+
+def stage_transfer(
+    work: str, run: str, target: str, reward: bytes | None, preset: str, overrides: dict, seed
+):
+    from gym_trairl.irl.transfer import transfer
+
+    run_dir = Path(work) / run
+    run_dir.mkdir(parents=True, exist_ok=True)
+    reward_path = None
+    if reward is not None:
+        reward_path = run_dir / "reward.safetensors"
+        write_bytes_atomic(reward_path, reward)
+    config = _config(preset, overrides)
+    resume = (run_dir / "checkpoint").exists() or (run_dir / "result.json").exists()
+    _, record = transfer(
+        target, reward_path, config, run_dir, seed=seed, resume=resume, progress=False
+    )
+    monitor = run_dir / "learner" / "monitor.csv"
+    curve = []
+    if monitor.exists():
+        rows = list(csv.reader(monitor.read_text().splitlines()[2:]))
+        curve = [[round(float(r[0]), 1), int(r[1])] for r in rows]
+    learner = {k: config.to_dict()[k] for k in LEARNER_FIELDS}
+    return {"result": {**record, "training_episodes": curve, "learner_settings": learner}}
+
+
+def stage_evaluate(suite: Suite, policy: str, episodes: int) -> dict:
+    from gym_trairl.evaluation import evaluate
+    from gym_trairl.experts import load_expert
+
+    out = {}
+    for env_id in (*suite.sources, *suite.targets):
+        actor = None if policy == "random" else load_expert(env_id)
+        out[env_id] = evaluate(env_id, actor, episodes=episodes).to_dict()
+    return {"result": out}
+
+
+# -- the driver ---------------------------------------------------------------------------
+
+
+class Stage:
+    def __init__(self, name: str, folder: Path, fn, args: tuple, needs=(), budget: str = ""):
+        self.name, self.folder, self.fn, self.args = name, folder, fn, args
+        self.needs, self.budget = tuple(needs), budget
+
+    @property
+    def path(self) -> Path:
+        return self.folder / f"{self.name}.json"
+
+    def done(self) -> bool:
+        return self.path.exists()
+
+    def load(self) -> dict:
+        return json.loads(self.path.read_text())
+
+    def save(self, output: dict, elapsed: float, meta: dict) -> None:
+        for fname, data in output.get("files", {}).items():
+            write_bytes_atomic(self.folder / f"{self.name}.{fname}", data)
+        record = {
+            "stage": self.name,
+            "result": output["result"],
+            "wall_clock_s": round(elapsed, 1),
+            "files": sorted(f"{self.name}.{f}" for f in output.get("files", {})),
+            **meta,
+        }
+        write_json_atomic(self.path, record)
+
+
+def _timed(fn, *args):
+    started = time.monotonic()
+    output = fn(*args)
+    return output, time.monotonic() - started
+
+
+def _on_one_thread(fn, *args):
+    """A Ray task: one torch thread; Ray's CPU accounting keeps the cores apart."""
+    one_core(None)
+    return fn(*args)
+
+
+class RayExecutor:
+    """Stages as Ray tasks, one CPU each, on the cluster at ``address`` (``"auto"``, or
+    ``HOST:PORT``; ``None`` starts a local Ray instance). ``submit`` returns a
+    ``concurrent.futures.Future``, so the driver schedules them as it does local workers;
+    results come back to the driver, which alone writes the stage files.
+    """
+
+    def __init__(self, address: str | None = None, **init_kwargs):
+        try:
+            import ray
+        except ImportError as error:
+            raise SystemExit(
+                "--ray-address needs Ray: pip install 'gym_trairl[distributed]'"
+            ) from error
+        self._ray = ray
+        if not ray.is_initialized():
+            ray.init(address=address, **init_kwargs)
+        # The cluster's workers need not have this script on their path: send the stage
+        # functions by value (gym_trairl itself must be installed there).
+        for name in (__name__, "common"):
+            if name != "__main__":
+                ray.cloudpickle.register_pickle_by_value(sys.modules[name])
+        self._remote = ray.remote(num_cpus=1)(_on_one_thread)
+
+    def submit(self, fn, *args):
+        return self._remote.remote(fn, *args).future()
+
+    def shutdown(self, cancel_futures: bool = False) -> None:
+        """Leave the cluster running: it is not ours to stop."""
+
+
+def run_stages(stages: list[Stage], workers: int, meta: dict, executor=None) -> None:
+    """Run every stage not yet done, ``workers`` at a time, each after the ones it needs."""
+    todo = {s.name: s for s in stages if not s.done()}
+    if not todo:
+        return
+    print(f"[benchmark] {len(todo)} stages to run, {workers} at a time", flush=True)
+    own = executor is None
+    if own:
+        context = get_context("spawn")
+        cores = CoreQueue(context, workers)
+        executor = ProcessPoolExecutor(
+            workers, mp_context=context, initializer=CoreQueue.take, initargs=(cores.queue,)
+        )
+    running: dict = {}
+    started_at: dict[str, float] = {}
+    try:
+        while todo or running:
+            for name, stage in list(todo.items()):
+                if len(running) >= workers:
+                    break
+                if all(n not in todo and n not in running.values() for n in stage.needs):
+                    args = tuple(a() if callable(a) else a for a in stage.args)
+                    running[executor.submit(_timed, stage.fn, *args)] = name
+                    started_at[name] = time.time()
+                    del todo[name]
+                    print(f"[stage] {name} started ({stage.budget})", flush=True)
+            finished, _ = wait(list(running), return_when=FIRST_COMPLETED)
+            for future in finished:
+                name = running.pop(future)
+                output, elapsed = future.result()
+                stage = next(s for s in stages if s.name == name)
+                stage.save(output, elapsed, meta)
+                print(f"[stage] {name} done in {elapsed / 60:.1f} min", flush=True)
+    finally:
+        if own:
+            executor.shutdown(cancel_futures=True)
+
+
+def parse_set(items: list[str] | None) -> dict:
+    out = {}
+    for item in items or []:
+        key, sep, raw = item.partition("=")
+        if not sep:
+            raise SystemExit(f"--set expects FIELD=VALUE, got {item!r}")
+        try:
+            out[key] = ast.literal_eval(raw)
+        except (ValueError, SyntaxError):
+            out[key] = raw
+    return out
+
+
+def plan(suite_name: str, preset: str, seeds: int, methods, overrides: dict, tag, work, results):
+    """The stages of one suite invocation, and the folders they write."""
+    suite = SUITES[suite_name]
+    _config(preset, overrides)  # raises early on an unknown field or value
+    base = results / f"{suite_name}-{preset}" / "stages"
+    own = results / f"{suite_name}-{preset}-{tag}" / "stages" if tag else base
+    for folder in {base, own}:
+        folder.mkdir(parents=True, exist_ok=True)
+    work = str(work / f"{suite_name}-{preset}")
+    prefix = f"{tag}/" if tag else ""
+    config = _config(preset, overrides)
+    stages = [Stage("demonstrations", base, stage_demonstrations, (work, suite), budget="")]
+    train_budget = f"{config.iterations} iterations x {config.learner_steps_per_iteration:,} steps"
+    transfer_budget = f"{config.transfer_steps:,} steps"
+    for method in methods:
+        m_over = {**METHODS[method], **overrides}
+        for seed in range(seeds):
+            train = Stage(
+                f"train-{slug(method)}-seed{seed}",
+                own,
+                stage_train,
+                (work, f"{prefix}train/{slug(method)}/seed{seed}", suite, preset, m_over, seed),
+                needs=("demonstrations",),
+                budget=train_budget + " per source",
+            )
+            stages.append(train)
+            for target in suite.targets:
+                reward_file = own / f"{train.name}.reward.safetensors"
+                stages.append(
+                    Stage(
+                        f"transfer-{slug(method)}-{short(target).lower()}-seed{seed}",
+                        own,
+                        stage_transfer,
+                        (
+                            work,
+                            f"{prefix}transfer/{slug(method)}/{short(target)}/seed{seed}",
+                            target,
+                            reward_file.read_bytes,
+                            preset,
+                            m_over,
+                            seed,
+                        ),
+                        needs=(train.name,),
+                        budget=transfer_budget,
+                    )
+                )
+    for target in suite.targets:
+        for seed in range(seeds):
+            stages.append(
+                Stage(
+                    f"transfer-oracle-{short(target).lower()}-seed{seed}",
+                    base,
+                    stage_transfer,
+                    (
+                        work,
+                        f"oracle/{short(target)}/seed{seed}",
+                        target,
+                        None,
+                        preset,
+                        overrides,
+                        seed,
+                    ),
+                    budget=transfer_budget,
+                )
+            )
+    for policy in ("random", "experts"):
+        stages.append(
+            Stage(f"evaluate-{policy}", base, stage_evaluate, (suite, policy, config.eval_episodes))
+        )
+    return suite, config, stages
+
+
+def check_oracles(stages: list[Stage], config) -> None:
+    """A committed oracle stage must have been trained with the current learner settings."""
+    wanted = {k: config.to_dict()[k] for k in LEARNER_FIELDS}
+    wanted = json.loads(json.dumps(wanted))
+    for stage in stages:
+        if stage.name.startswith("transfer-oracle") and stage.done():
+            saved = stage.load()["result"].get("learner_settings")
+            if saved != wanted:
+                raise SystemExit(
+                    f"{stage.path} was trained with other learner settings ({saved}); this run "
+                    f"uses {wanted}: remove that stage file to rerun the oracle"
+                )
+
+
+# -- the table ----------------------------------------------------------------------------
+
+
+def summarize(suite: Suite, config, seeds: int, methods, stages: list[Stage]) -> dict:
+    by = {s.name: s.load() for s in stages}
+    experts = by["evaluate-experts"]["result"]
+    rows: dict[str, dict] = {}
+    per_seed_sources: dict[str, list[float]] = {}
+    irl_share: dict[str, float] = {}
+    for method in methods:
+        row: dict = {"sources": {}, "targets": {}}
+        trains = [by[f"train-{slug(method)}-seed{s}"]["result"] for s in range(seeds)]
+        for env_id in suite.sources:
+            means = [t["sources"][env_id]["mean"] for t in trains]
+            row["sources"][env_id] = {"mean": float(np.mean(means)), "per_seed": means}
+        # How close each seed's source learners came to their experts: the selection score.
+        per_seed_sources[method] = [
+            float(np.mean([t["sources"][e]["mean"] / experts[e]["mean"] for e in suite.sources]))
+            for t in trains
+        ]
+        row["source_score_per_seed"] = per_seed_sources[method]
+        row["final_w1_per_seed"] = [t["final_w1"] for t in trains]
+        irl_share[method] = float(
+            sum(t["irl_time_s"] for t in trains) / max(sum(t["wall_time_s"] for t in trains), 1e-9)
+        )
+        for target in suite.targets:
+            recs = [
+                by[f"transfer-{slug(method)}-{short(target).lower()}-seed{s}"]["result"]
+                for s in range(seeds)
+            ]
+            row["targets"][target] = _target_cell(recs)
+        rows[method] = row
+    oracle = {"targets": {}}
+    for target in suite.targets:
+        recs = [
+            by[f"transfer-oracle-{short(target).lower()}-seed{s}"]["result"] for s in range(seeds)
+        ]
+        oracle["targets"][target] = _target_cell(recs)
+    rows["Oracle"] = oracle
+    for label, key in (("Random", "evaluate-random"), ("Expert (shipped)", "evaluate-experts")):
+        res = by[key]["result"]
+        rows[label] = {
+            "sources": {e: {"mean": res[e]["mean"], "std": res[e]["std"]} for e in suite.sources},
+            "targets": {e: {"mean": res[e]["mean"], "std": res[e]["std"]} for e in suite.targets},
+        }
+    verdicts = {}
+    for method in methods:
+        for target in suite.targets:
+            cell, ref = rows[method]["targets"][target], oracle["targets"][target]
+            ratios = [m / o for m, o in zip(cell["per_seed"], ref["per_seed"], strict=True)]
+            verdicts[f"{method} -> {short(target)}"] = {
+                "mean_over_oracle": cell["mean"] / ref["mean"],
+                "per_seed_over_oracle_seed": ratios,
+                "min_seed_over_oracle_mean": min(cell["per_seed"]) / ref["mean"],
+                "max_flipped_share": max(cell["flipped_per_seed"], default=None),
+            }
+    selection = {
+        method: {
+            "criterion": "mean over sources of the source learner's true return / its expert's",
+            "scores": per_seed_sources[method],
+            "chosen_seed": int(np.argmax(per_seed_sources[method])),
+        }
+        for method in methods
+    }
+    timing = {"irl_share_of_training_wall_time": irl_share}
+    return {"rows": rows, "verdicts": verdicts, "selection": selection, "timing": timing}
+
+
+def _target_cell(records: list[dict]) -> dict:
+    returns = np.concatenate([r["evaluation"]["returns"] for r in records])
+    flipped = [r["evaluation"].get("flipped_share") for r in records]
+    return {
+        "mean": float(np.mean([r["evaluation"]["mean"] for r in records])),
+        "std_episodes": float(np.std(returns)),
+        "per_seed": [r["evaluation"]["mean"] for r in records],
+        "flipped_per_seed": [f for f in flipped if f is not None],
+    }
+
+
+def markdown(name: str, suite: Suite, args, config, overrides, summary, stages, meta) -> str:
+    rows = summary["rows"]
+    columns = [*suite.sources, *suite.targets]
+    command = f"python benchmarks/transfer.py {name} --preset {args.preset} --seeds {args.seeds}"
+    command += "".join(f" --set {k}={v!r}" for k, v in overrides.items())
+    command += f" --tag {args.tag}" if args.tag else ""
+    lines = [
+        f"# Transfer: `{name}` ({suite.description}), preset `{args.preset}`, {args.seeds} seeds",
+        "",
+        f"`{command}`"
+        + (" (a validation split: no test target is used)" if suite.role == "validation" else ""),
+        "",
+        "True return, mean of the per-seed means (each over "
+        f"{config.eval_episodes} evaluation episodes). Sources: the reward learners' own RL "
+        "learners; targets: a fresh learner trained on the learned reward alone "
+        f"({config.transfer_steps:,} steps, {config.learner} / {config.learner_backend}).",
+        "",
+        "| | "
+        + " | ".join(f"{short(c)}{' (target)' if c in suite.targets else ''}" for c in columns)
+        + " | target per seed | torso flipped (share of steps), per seed |",
+        "|---|" + "---:|" * len(columns) + "---|---|",
+    ]
+    for label, row in rows.items():
+        cells = []
+        for c in columns:
+            cell = row.get("sources", {}).get(c) or row.get("targets", {}).get(c)
+            if cell is None:
+                cells.append("")
+            elif "std" in cell:
+                cells.append(f"{cell['mean']:,.0f} ± {cell['std']:,.0f}")
+            else:
+                cells.append(f"{cell['mean']:,.0f}")
+        per_seed = flips = ""
+        for t in suite.targets:
+            cell = row.get("targets", {}).get(t, {})
+            if "per_seed" in cell:
+                per_seed = ", ".join(f"{x:,.0f}" for x in cell["per_seed"])
+                flips = ", ".join(f"{x:.2f}" for x in cell.get("flipped_per_seed", []))
+        lines.append(f"| {label} | " + " | ".join(cells) + f" | {per_seed} | {flips} |")
+    lines += ["", "Against the oracle (same learner, budget and seed on the true reward):", ""]
+    for key, v in summary["verdicts"].items():
+        lines.append(
+            f"- {key}: mean {v['mean_over_oracle']:.2f} x the oracle's mean; per seed "
+            + ", ".join(f"{r:.2f}" for r in v["per_seed_over_oracle_seed"])
+            + f" x its oracle seed; worst seed {v['min_seed_over_oracle_mean']:.2f} x the "
+            "oracle's mean"
+            + (
+                f"; most flipped {v['max_flipped_share']:.2f}"
+                if v["max_flipped_share"] is not None
+                else ""
+            )
+        )
+    for method, sel in summary["selection"].items():
+        lines.append(
+            f"- {method}'s reward to ship, chosen on the sources alone ({sel['criterion']}): "
+            f"seed {sel['chosen_seed']} (scores "
+            + ", ".join(f"{x:.2f}" for x in sel["scores"])
+            + ")"
+        )
+    irl = summary["timing"]["irl_share_of_training_wall_time"]
+    for method in summary["selection"]:
+        row = rows[method]
+        lines.append(
+            f"- {method}: final critic W1 per seed (sources) "
+            + "; ".join(" / ".join(f"{w:.2f}" for w in ws) for ws in row["final_w1_per_seed"])
+            + f"; encoder, critic and reward updates {100 * irl[method]:.1f}% of training "
+            "wall time"
+        )
+    if suite.paper:
+        lines += [
+            "",
+            "Paper (SAC, 1M+ steps): "
+            + "; ".join(
+                f"{k} " + ", ".join(f"{short(e)} {v:,.0f}" for e, v in cols.items())
+                for k, cols in suite.paper.items()
+            ),
+        ]
+    walls = ", ".join(f"{s.name} {s.load()['wall_clock_s'] / 60:.1f}" for s in stages)
+    lines += ["", f"Stage wall-clock (min): {walls}.", "", machine_line(meta), ""]
+    return "\n".join(lines)
+
+
+def curves(suite: Suite, methods, seeds: int, stages: list[Stage], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    by = {s.name: s for s in stages}
+    n = len(suite.sources) + len(suite.targets)
+    fig, axes = plt.subplots(1, n, figsize=(5 * n, 3.8), squeeze=False)
+    axes = axes[0]
+    palette = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    colors = dict(zip([*methods, "Oracle"], palette, strict=False))
+    for method in methods:
+        for seed in range(seeds):
+            stage = by[f"train-{slug(method)}-seed{seed}"]
+            rows = list(
+                csv.DictReader(io.StringIO((stage.folder / f"{stage.name}.log.csv").read_text()))
+            )
+            steps = [int(r["env_steps"]) / len(suite.sources) for r in rows]
+            for i in range(len(suite.sources)):
+                ys = [float(r.get(f"true_return/source{i}") or "nan") for r in rows]
+                axes[i].plot(
+                    steps, ys, color=colors[method], alpha=0.7, label=method if seed == 0 else None
+                )
+    for j, target in enumerate(suite.targets):
+        ax = axes[len(suite.sources) + j]
+        for method in [*methods, "Oracle"]:
+            for seed in range(seeds):
+                name = f"transfer-{slug(method)}-{short(target).lower()}-seed{seed}"
+                episodes = by[name].load()["result"]["training_episodes"]
+                if episodes:
+                    r = np.array([e[0] for e in episodes])
+                    x = np.cumsum([e[1] for e in episodes])
+                    ax.plot(
+                        x, r, color=colors[method], alpha=0.7, label=method if seed == 0 else None
+                    )
+    for ax, env_id in zip(axes, [*suite.sources, *suite.targets], strict=True):
+        ax.set_title(
+            ("target: " if env_id in suite.targets else "source: ") + short(env_id), fontsize=9
+        )
+        ax.set_xlabel("env steps (per task)")
+        ax.set_ylabel("true return (training episodes)")
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=8)
+    fig.tight_layout()
+    tmp = path.with_suffix(".tmp.png")
+    fig.savefig(tmp, dpi=100)
+    os.replace(tmp, path)
+    plt.close(fig)
+
+
+def main(argv: list[str] | None = None, executor=None) -> dict:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("suite", choices=sorted(SUITES))
+    parser.add_argument("--preset", default=None, help="cpu (default), paper or smoke")
+    parser.add_argument("--seeds", type=int, default=3)
+    parser.add_argument("--methods", nargs="+", default=None, choices=sorted(METHODS))
+    parser.add_argument("--workers", type=int, default=os.cpu_count() or 1)
+    parser.add_argument("--set", action="append", metavar="FIELD=VALUE", dest="overrides")
+    parser.add_argument("--tag", default=None, help="names the result folder of a --set recipe")
+    parser.add_argument("--work-dir", type=Path, default=Path("runs/benchmarks"))
+    parser.add_argument("--results-dir", type=Path, default=RESULTS_DIR)
+    parser.add_argument(
+        "--ray-address",
+        default=None,
+        help="run the stages as Ray tasks on this cluster ('auto' or HOST:PORT); "
+        "--workers then caps how many run at once",
+    )
+    args = parser.parse_args(argv)
+    suite = SUITES[args.suite]
+    args.preset = args.preset or suite.preset or "cpu"
+    overrides = parse_set(args.overrides)
+    if overrides and not args.tag:
+        parser.error("--set changes the recipe: name its result folder with --tag")
+    methods = tuple(args.methods or suite.methods)
+    suite, config, stages = plan(
+        args.suite,
+        args.preset,
+        args.seeds,
+        methods,
+        overrides,
+        args.tag,
+        args.work_dir,
+        args.results_dir,
+    )
+    check_oracles(stages, config)
+    meta = machine()
+    if executor is None and args.ray_address:
+        executor = RayExecutor(args.ray_address)
+    run_stages(stages, args.workers, meta, executor)
+    summary = summarize(suite, config, args.seeds, methods, stages)
+    name = f"{args.suite}_transfer" + (f"-{args.tag}" if args.tag else "") + f"_{args.preset}"
+    data = {
+        "suite": args.suite,
+        "role": suite.role,
+        "description": suite.description,
+        "preset": args.preset,
+        "overrides": overrides,
+        "config": json.loads(json.dumps(config.to_dict())),
+        "seeds": list(range(args.seeds)),
+        "sources": suite.sources,
+        "targets": suite.targets,
+        "methods": methods,
+        **summary,
+        "stage_wall_clock_s": {s.name: s.load()["wall_clock_s"] for s in stages},
+        "machine": meta,
+    }
+    out = args.results_dir
+    write_json_atomic(out / f"{name}.json", data)
+    text = markdown(args.suite, suite, args, config, overrides, summary, stages, meta)
+    write_bytes_atomic(out / f"{name}.md", text.encode())
+    curves(suite, methods, args.seeds, stages, out / f"{name}.png")
+    print(text)
+    return data
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,150 @@
+"""The learners' backends: SB3 (torch) and SBX (JAX) PPO and SAC behind one Learner."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+import gym_trairl  # noqa: F401
+from gym_trairl.irl import get_config
+from gym_trairl.irl.learner_backends import GaussianActorCritic, LeanDummyVecEnv, LeanVecNormalize
+from gym_trairl.irl.learners import Learner
+
+TARGET = "TraIRLHalfCheetah-NoDisability-v0"
+BACKENDS = ["sb3", "sbx"]
+
+
+def small_config(backend: str, **changes):
+    return get_config("smoke", learner_backend=backend, **changes)
+
+
+def framework_outputs(learner: Learner, obs: np.ndarray, actions: np.ndarray):
+    """Mean, value and log-probability of ``actions`` from the backend's own policy."""
+    policy = learner.model.policy
+    if learner.config.learner_backend == "sb3":
+        with torch.no_grad():
+            dist = policy.get_distribution(torch.as_tensor(obs))
+            value = policy.predict_values(torch.as_tensor(obs))[:, 0]
+            return (
+                dist.distribution.mean.numpy(),
+                value.numpy(),
+                dist.log_prob(torch.as_tensor(actions)).numpy(),
+            )
+    dist = policy.actor_state.apply_fn(policy.actor_state.params, obs)
+    value = policy.vf_state.apply_fn(policy.vf_state.params, obs)[:, 0]
+    return np.asarray(dist.mean()), np.asarray(value), np.asarray(dist.log_prob(actions))
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_the_numpy_snapshot_computes_what_the_backends_policy_computes(backend):
+    learner = Learner(TARGET, small_config(backend), seed=0, reward_fn=lambda s: s[:, 8])
+    rng = np.random.default_rng(0)
+    obs = rng.normal(size=(8, 17)).astype(np.float32)
+    actions = rng.normal(size=(8, 6)).astype(np.float32)
+    snapshot = GaussianActorCritic.from_model(learner.model)
+    mean, value = snapshot(obs)
+    noise = (actions - mean) / snapshot.std
+    log_prob = (-0.5 * noise**2 - snapshot.log_std - 0.5 * np.log(2 * np.pi)).sum(-1)
+    expected_mean, expected_value, expected_log_prob = framework_outputs(learner, obs, actions)
+    np.testing.assert_allclose(mean, expected_mean, atol=1e-5)
+    np.testing.assert_allclose(value, expected_value, atol=1e-5)
+    np.testing.assert_allclose(log_prob, expected_log_prob, atol=1e-3)
+    learner.close()
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_sampled_log_probabilities_are_the_policys_own(backend):
+    learner = Learner(TARGET, small_config(backend), seed=0, reward_fn=lambda s: s[:, 8])
+    obs = np.random.default_rng(1).normal(size=(4, 17)).astype(np.float32)
+    actions, log_probs, values = learner._actor_critic.sample(obs, np.random.default_rng(2))
+    _, expected_value, expected_log_prob = framework_outputs(learner, obs, actions)
+    np.testing.assert_allclose(log_probs, expected_log_prob, atol=1e-3)
+    np.testing.assert_allclose(values, expected_value, atol=1e-5)
+    learner.close()
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_ppo_learner_relabels_its_rollouts_and_updates_the_snapshot(backend):
+    config = small_config(backend)
+    learner = Learner(TARGET, config, seed=0, reward_fn=lambda s: s[:, 8])
+    before = learner._actor_critic(np.zeros((1, 17)))[0].copy()
+    states = learner.collect()
+    learner.update()
+    assert states.shape == (config.learner_steps_per_iteration, 17)
+    assert learner.env_steps == config.learner_steps_per_iteration
+    buffer = learner.model.rollout_buffer
+    # The last rollout holds the relabelled reward (x velocity, index 8, normalized).
+    last = states[-config.learner_rollout_steps :, 8]
+    corr = np.corrcoef(buffer.rewards.reshape(-1), last)[0, 1]
+    assert corr > 0.99
+    after = learner._actor_critic(np.zeros((1, 17)))[0]
+    assert not np.allclose(before, after)  # the snapshot follows the update
+    learner.close()
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_a_saved_ppo_learner_loads_with_the_same_policy(tmp_path, backend):
+    learner = Learner(TARGET, small_config(backend), seed=0, reward_fn=lambda s: s[:, 8])
+    learner.collect()
+    learner.update()
+    learner.save(tmp_path / "learner")
+    obs = np.linspace(-1, 1, 17)[None]
+    mean, value = learner._actor_critic(obs)
+    other = Learner(TARGET, small_config(backend), seed=1, reward_fn=lambda s: s[:, 8])
+    other.load(tmp_path / "learner")
+    loaded_mean, loaded_value = other._actor_critic(obs)
+    np.testing.assert_array_equal(loaded_mean, mean)
+    np.testing.assert_array_equal(loaded_value, value)
+    assert other.env_steps == learner.env_steps
+    other.collect()  # and keeps training
+    other.update()
+    learner.close()
+    other.close()
+
+
+def test_sbx_sac_learner_trains_on_relabelled_replay(tmp_path):
+    config = small_config(
+        "sbx",
+        learner="SAC",
+        learner_steps_per_iteration=64,
+        learner_net_arch=(32, 32),
+        learner_kwargs={"batch_size": 32, "learning_starts": 64, "buffer_size": 1000},
+    )
+    learner = Learner(TARGET, config, seed=0, reward_fn=lambda s: s[:, 8])
+    for _ in range(2):
+        learner.collect()
+        learner.update()
+    assert learner.env_steps == 128
+    sample = learner.model.replay_buffer.sample(16)
+    np.testing.assert_allclose(
+        sample.rewards.numpy()[:, 0], sample.next_observations.numpy()[:, 8], rtol=1e-5
+    )
+    learner.close()
+
+
+def test_the_lean_vec_envs_step_like_sb3s():
+    import gymnasium as gym
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+    def run(dummy, normalize):
+        venv = normalize(dummy([lambda: gym.make(TARGET, max_episode_steps=20)]), norm_reward=False)
+        venv.seed(3)
+        out = [venv.reset()]
+        rng = np.random.default_rng(0)
+        for _ in range(45):
+            obs, reward, done, info = venv.step(rng.uniform(-1, 1, size=(1, 6)))
+            out += [obs, reward, done]
+            if done[0]:
+                out.append(venv.normalize_obs(info[0]["terminal_observation"]))
+        return out
+
+    for lean, sb3 in zip(
+        run(LeanDummyVecEnv, LeanVecNormalize), run(DummyVecEnv, VecNormalize), strict=True
+    ):
+        np.testing.assert_allclose(lean, sb3, rtol=1e-6)
+
+
+def test_an_unknown_backend_is_rejected():
+    with pytest.raises(ValueError, match=r"learner_backend must be one of \('sb3', 'sbx'\)"):
+        get_config("cpu", learner_backend="jax")

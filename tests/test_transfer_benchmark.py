@@ -1,0 +1,84 @@
+"""The suite runner (benchmarks/transfer.py) on its `smoke` suite."""
+
+from __future__ import annotations
+
+import importlib
+import json
+import sys
+from pathlib import Path
+
+import pytest
+
+
+def load_runner():
+    """benchmarks/transfer.py as a module its worker processes can import too."""
+    benchmarks = str(Path(__file__).parents[1] / "benchmarks")
+    if benchmarks not in sys.path:
+        sys.path.insert(0, benchmarks)
+    return importlib.import_module("transfer")
+
+
+@pytest.fixture(scope="module")
+def smoke_run(tmp_path_factory):
+    runner = load_runner()
+    root = tmp_path_factory.mktemp("bench")
+    argv = ["smoke", "--seeds", "1", "--workers", "2", "--work-dir", str(root / "work")]
+    argv += ["--results-dir", str(root / "results")]
+    data = runner.main(argv)
+    return runner, root, argv, data
+
+
+def test_the_smoke_suite_writes_its_table_and_every_stage(smoke_run):
+    _, root, _, data = smoke_run
+    results = root / "results"
+    assert (results / "smoke_transfer_smoke.md").read_text().startswith("# Transfer: `smoke`")
+    assert (results / "smoke_transfer_smoke.png").stat().st_size > 0
+    saved = json.loads((results / "smoke_transfer_smoke.json").read_text())
+    assert set(saved["rows"]) == {
+        "TraIRL",
+        "f-IRL (ground)",
+        "Oracle",
+        "Random",
+        "Expert (shipped)",
+    }
+    stages = sorted(p.name for p in (results / "smoke-smoke" / "stages").iterdir())
+    assert "train-trairl-seed0.reward.safetensors" in stages
+    assert "transfer-oracle-halfcheetah-nodisability-seed0.json" in stages
+    target = saved["targets"][0]
+    assert len(saved["rows"]["TraIRL"]["targets"][target]["flipped_per_seed"]) == 1
+    assert saved["selection"]["TraIRL"]["chosen_seed"] == 0
+
+
+def test_a_rerun_skips_every_finished_stage(smoke_run, capsys):
+    runner, root, argv, data = smoke_run
+    stage = root / "results" / "smoke-smoke" / "stages" / "train-trairl-seed0.json"
+    before = stage.stat().st_mtime_ns
+    again = runner.main(argv)
+    assert "stages to run" not in capsys.readouterr().out
+    assert stage.stat().st_mtime_ns == before
+    assert again["rows"] == data["rows"]
+
+
+def test_a_recipe_change_needs_a_tag(smoke_run):
+    runner, _, argv, _ = smoke_run
+    with pytest.raises(SystemExit):
+        runner.main([*argv, "--set", "background_share=0.1"])
+
+
+def test_an_oracle_trained_with_other_learner_settings_is_not_reused(smoke_run):
+    runner, _, argv, _ = smoke_run
+    with pytest.raises(SystemExit, match="other learner settings"):
+        runner.main([*argv, "--set", "transfer_steps=1024", "--tag", "longer"])
+
+
+def test_ray_runs_the_smoke_suite_to_the_same_table(smoke_run, tmp_path):
+    ray = pytest.importorskip("ray")
+    runner, root, argv, data = smoke_run
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    try:
+        argv = ["smoke", "--seeds", "1", "--workers", "2", "--work-dir", str(tmp_path / "work")]
+        argv += ["--results-dir", str(tmp_path / "results"), "--ray-address", "local"]
+        on_ray = runner.main(argv)
+    finally:
+        ray.shutdown()
+    assert on_ray["rows"] == data["rows"]
