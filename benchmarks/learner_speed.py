@@ -26,6 +26,7 @@ rerun resumes them. Writes ``benchmarks/results/learner_speed.{json,md}``.
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
@@ -36,6 +37,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from common import CoreQueue, machine, machine_line, one_core, write_results  # noqa: E402
+
+from gym_trairl.safetensors_io import write_json_atomic  # noqa: E402
 
 TARGET = "TraIRLHalfCheetah-NoDisability-v0"
 BACKENDS = ("sb3", "sbx")
@@ -127,14 +130,25 @@ def main() -> None:
     args = parser.parse_args()
     context = get_context("spawn")
 
+    # Each case's result is kept in the work dir: a rerun measures only what is missing.
+    cache = Path(args.work_dir) / "throughput.json"
+    done = json.loads(cache.read_text()) if cache.exists() else []
     rows = []
     for domain in DOMAINS:
         for setting in SETTINGS:
             for backend in BACKENDS:
-                n = args.ppo_iterations if setting.startswith("PPO") else args.sac_iterations
-                # A fresh process per case: no JIT cache or thread pool carries over.
-                with ProcessPoolExecutor(max_workers=1, mp_context=context) as one:
-                    row = one.submit(throughput, domain, setting, backend, n).result()
+                key = (domain, setting, backend)
+                row = next(
+                    (r for r in done if (r["domain"], r["setting"], r["backend"]) == key), None
+                )
+                if row is None:
+                    n = args.ppo_iterations if setting.startswith("PPO") else args.sac_iterations
+                    # A fresh process per case: no JIT cache or thread pool carries over.
+                    with ProcessPoolExecutor(max_workers=1, mp_context=context) as one:
+                        row = one.submit(throughput, domain, setting, backend, n).result()
+                    done.append(row)
+                    cache.parent.mkdir(parents=True, exist_ok=True)
+                    write_json_atomic(cache, done)
                 rows.append(row)
                 print(
                     f"[throughput] {domain:12s} {setting:12s} {backend}: "

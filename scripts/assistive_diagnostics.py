@@ -3,7 +3,7 @@
     python scripts/assistive_diagnostics.py [--seeds 12] [--episodes 25] [--out FILE.json]
 
 1. Reachability with a locked joint: for each task with a disabled joint, and for
-   drinking also from the old start pose (``HOME_QPOS``, elbow -2.356), the smallest
+   drinking also from the shared start pose (``HOME_QPOS``, elbow -2.356), the smallest
    tool-to-target distance the *other six* joints can reach kinematically (damped least
    squares from several restarts, collisions ignored, the cup kept upright for drinking),
    over seeded starts. A task is solvable only if that distance is well inside the goal
@@ -11,7 +11,7 @@
 2. Scratching under tremor: ``scripted_reach_action`` (which pushes straight at the itch)
    in ``TraIRLScratchItch-Tremor-v0``, the share of its steps near the itch (< 0.04 m)
    with the contact force above the 10 N limit, for the tremor noise as it is
-   (Ornstein-Uhlenbeck), as white noise (a fresh draw per step, the env before session 4)
+   (Ornstein-Uhlenbeck), as white noise (a fresh draw per step)
    and without noise.
 3. Drinking by the scripted controller: the share of episodes (seed 0 on) that reach the
    goal, for each drinking task, with ``scripted_reach_action`` aiming 3 cm in front of the
@@ -63,7 +63,7 @@ def reachability(seeds: int) -> list[dict]:
         ("TraIRLFeeding-StaticWristDisabled-v0", None),
         ("TraIRLScratchItch-StaticWristDisabled-v0", None),
         ("TraIRLDrinking-StaticElbowDisabled-v0", None),
-        ("TraIRLDrinking-StaticElbowDisabled-v0", "HOME_QPOS (before session 4)"),
+        ("TraIRLDrinking-StaticElbowDisabled-v0", "HOME_QPOS (one start pose for all tasks)"),
     ]
     rows = []
     for env_id, old_home in cases:

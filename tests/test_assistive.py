@@ -262,7 +262,7 @@ def test_the_locked_elbow_can_reach_the_mouth_from_the_drinking_start():
     rows = {(r["env_id"], r["start"]): r for r in module.reachability(seeds=2)}
     drinking = "TraIRLDrinking-StaticElbowDisabled-v0"
     assert rows[(drinking, "current")]["worst_m"] < 0.04
-    assert rows[(drinking, "HOME_QPOS (before session 4)")]["median_m"] > 0.06
+    assert rows[(drinking, "HOME_QPOS (one start pose for all tasks)")]["median_m"] > 0.06
     assert rows[("TraIRLScratchItch-StaticWristDisabled-v0", "current")]["worst_m"] < 0.01
     from gym_trairl.envs.assistive import TASK_HOME_QPOS
 

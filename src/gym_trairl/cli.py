@@ -100,6 +100,8 @@ def _config_from(args):
         overrides["iterations"] = args.iterations
     if getattr(args, "steps", None):
         overrides["transfer_steps"] = args.steps
+    if getattr(args, "learner_backend", None):
+        overrides["learner_backend"] = args.learner_backend
     return get_config(args.preset, **overrides)
 
 
@@ -219,7 +221,10 @@ def build_parser() -> argparse.ArgumentParser:
     collect.add_argument("--overwrite", action="store_true")
     collect.set_defaults(func=_expert_collect)
 
-    presets = ["paper", "cpu", "smoke"]
+    from gym_trairl.irl.config import PRESETS
+
+    presets = list(PRESETS)
+    backend_help = "the RL learners' implementation: sb3 (torch) or sbx (JAX, gym_trairl[jax])"
     train = sub.add_parser("train", help="learn a transferable reward (Algorithm 1)")
     train.add_argument("sources", nargs="+", help="source task IDs")
     train.add_argument(
@@ -249,6 +254,7 @@ def build_parser() -> argparse.ArgumentParser:
     train.add_argument(
         "--no-encoder-wgan", action="store_true", help="ablation: no L_WGAN on the encoder"
     )
+    train.add_argument("--learner-backend", choices=["sb3", "sbx"], default=None, help=backend_help)
     train.add_argument("--no-progress", action="store_true")
     train.set_defaults(func=_train)
 
@@ -260,6 +266,7 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--seed", type=int, default=0)
     tr.add_argument("--steps", type=int, default=None, help="override transfer_steps")
     tr.add_argument("--resume", action="store_true")
+    tr.add_argument("--learner-backend", choices=["sb3", "sbx"], default=None, help=backend_help)
     tr.add_argument("--no-progress", action="store_true")
     tr.set_defaults(func=_transfer)
     return parser

@@ -54,10 +54,10 @@ EPISODE_STEPS = 200
 #: at reset. The noise is an Ornstein-Uhlenbeck process per axis, stationary N(0, noise^2)
 #: with correlation time ``TREMOR_NOISE_TIME``: ``n_{t+dt} = c n_t + sqrt(1 - c^2) noise
 #: eps`` with ``c = exp(-dt / TREMOR_NOISE_TIME)``, ``eps ~ N(0, 1)``, and ``n_0`` drawn from
-#: the stationary law. (Until session 4 it was white, a fresh 3 mm draw every 20 ms step:
-#: the person's body then jerked at ~0.2 m/s, and the scripted controller at the itch pushed
-#: above the 10 N force limit in 12.6% of its steps, against 7.0% now and 2.2% without
-#: noise; ``scripts/assistive_diagnostics.py``, 12 seeds.)
+#: the stationary law. Why smooth noise: with white noise (a fresh 3 mm draw every 20 ms
+#: step) the person's body jerks at ~0.2 m/s, and the scripted controller at the itch pushes
+#: above the 10 N force limit in 12.6% of its steps, against 7.0% with this noise and 2.2%
+#: without noise (``scripts/assistive_diagnostics.py``, 12 seeds).
 TREMOR_AMPLITUDE = {"feeding": 0.03, "drinking": 0.03, "scratch_itch": 0.02}
 TREMOR_FREQUENCY = 1.0  # Hz
 TREMOR_NOISE = 0.003  # m, stationary standard deviation per axis

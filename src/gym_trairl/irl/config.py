@@ -1,9 +1,9 @@
 """TraIRL configuration and its presets, each value defined once.
 
 ``paper`` is the paper's appendix table "Hyperparameter setting of TraIRL" with SAC learners
-(table "Hyperparameter setting of SAC"). ``cpu`` is what works on a 2-core CPU within the
-issue's budget, and ``smoke`` runs in seconds for the tests. Every field of ``cpu`` that
-differs from ``paper`` is listed in :data:`CPU_DEVIATIONS` with the reason.
+(table "Hyperparameter setting of SAC"). ``cpu`` fits a 2-core CPU (a training and a
+transfer of tens of minutes each), and ``smoke`` runs in seconds for the tests. Every field
+of ``cpu`` that differs from ``paper`` is listed in :data:`CPU_DEVIATIONS` with the reason.
 """
 
 from __future__ import annotations
@@ -175,11 +175,13 @@ CPU_PPO = RL_ZOO_HALFCHEETAH_PPO
 
 PAPER = TraIRLConfig(name="paper", learner="SAC", learner_kwargs=PAPER_SAC)
 
-#: Each deviation of ``cpu`` from ``paper``, with the reason and what was measured. The
-#: runs named here (A-H) are described in ``docs/training_notes.md``; the ``cpu`` preset is
-#: provisional: it has not yet met the HalfCheetah benchmark's bar.
+#: Each deviation of ``cpu`` from ``paper``, with the reason and what was measured
+#: (``docs/training_notes.md`` has the measurements and their commands).
 CPU_DEVIATIONS: dict[str, str] = {
-    "learner": "PPO: the paper's SAC runs at ~19 steps/s on 2 cores, PPO at ~600",
+    "learner": "PPO: the paper's SAC runs at ~13-19 steps/s on 2 cores, PPO at ~600 (SB3)",
+    "learner_backend": "sbx: the same PPO (SB3's loss, clipping, minibatches and "
+    "initialization) in JAX, 2.4x SB3's env steps/s alone on a core and about half the "
+    "wall time of a transfer stage two at a time (benchmarks/results/learner_speed.md)",
     "learner_net_arch": "PPO's rl-zoo [256, 256] instead of SAC's [400, 300]",
     "learner_kwargs": "rl-zoo's tuned HalfCheetah PPO",
     "learner_rollout_steps": "rl-zoo's n_steps 512: four PPO rollouts and updates per "
@@ -187,28 +189,30 @@ CPU_DEVIATIONS: dict[str, str] = {
     "the true reward had a return of 228 after 47k steps with it, 1,426 with 512 (seed 0)",
     "iterations": "a 2-core budget: 75 x 2,048 steps per source",
     "transfer_steps": "a 2-core budget: 350k steps (this PPO on the target's true reward "
-    "reached 4,545 ± 24 there, seed 0)",
-    "encoder_wgan_weight": "0: with 1.0 (prototype) or 0.1 (run C) the encoder pushed expert "
-    "and learner apart, W1 rose to ~4 in 30 iterations and the learner's reward saturated; "
-    "with 0 (run D) W1 stayed ~0.9 and the learners' true returns rose",
-    "reward_output": "clip at ±10: the Tanh saturated at -1 on learner states (prototype, C)",
+    "reaches 3,755-5,562 there, seeds 0-2)",
+    "encoder_wgan_weight": "0: with 1.0 or 0.1 the encoder pushed expert and learner apart, "
+    "W1 rose to ~4 in 30 iterations and the learners' reward saturated; with 0 W1 stayed "
+    "~0.9 and the learners' true returns rose",
+    "reward_output": "clip at ±10: the Tanh saturated at -1 on learner states",
     "standardize_critic": "the reward's target does not grow with W1",
     "reward_variance_penalty": "1: bounds the reward (R - E[R] -> (D - E[D]) / 2) instead of "
-    "letting the covariance grow it until it saturates. (Until commit da0d310 the trainer did "
-    "not pass it to the loss: runs B-H and session 1's benchmark-pair runs had none.)",
+    "letting the covariance grow it until it saturates (without it the rewards reached "
+    "±5-7 per step and were clipped)",
     "background_share": "0.2 (scale 10 expert stds): a share of the learner states seen by "
-    "the VAE, the critic and the reward are background states. Without them TraIRL seed 1's "
-    "transfer learned to lie on its back, a state no source policy visits, which its reward "
-    "rated like the expert's (target 384); with them in the critic and reward only, still "
-    "(163); with them in the VAE too, the encoder maps such states apart: 3,160 ± 86, upright",
+    "the VAE, the critic and the reward are background states. Without them a transferred "
+    "policy (seed 1) learned to lie on its back, a state no source policy visits, which its "
+    "reward rated like the expert's (target 384); with them in the critic and reward only, "
+    "still (163); with them in the VAE too, the encoder maps such states apart: 3,160 ± 86, "
+    "upright",
     "warmup_steps": "500 VAE and critic steps before the first reward step: without them the "
     "young critic's W1 had a random sign for ~10 iterations and the reward learned the wrong "
-    "direction (runs A, B)",
+    "direction",
 }
 
 CPU = PAPER.replace(
     name="cpu",
     learner="PPO",
+    learner_backend="sbx",
     learner_net_arch=(256, 256),
     learner_kwargs=CPU_PPO,
     learner_rollout_steps=512,

@@ -7,8 +7,10 @@ file to check:
   ``"sbx"`` (JAX) backend, and their activation functions.
 * :class:`GaussianActorCritic`: a numpy snapshot of a PPO policy for the per-step forward
   pass of the rollout (the framework's own call costs ~10x more on one observation).
-* :class:`ScannedPPO`: SBX's PPO with all epochs and minibatches of an update in one
-  compiled ``jax.lax.scan``, the same updates without a Python round trip per minibatch.
+* :class:`ScannedPPO`: SBX's PPO updated as SB3's PPO (one loss, one gradient clip over
+  actor and critic), all epochs and minibatches of an update in one compiled
+  ``jax.lax.scan``; :func:`torch_initialized_ppo_networks`: its networks initialized as
+  torch initializes SB3's. With both, the two backends train the same algorithm.
 * :class:`LeanDummyVecEnv` and :class:`LeanVecNormalize`: SB3's ``DummyVecEnv`` and
   ``VecNormalize`` without a deep copy of every step's infos and observation.
 
@@ -104,6 +106,53 @@ class GaussianActorCritic:
         return actions.astype(np.float32), log_prob.astype(np.float32), value.astype(np.float32)
 
 
+def torch_initialized_ppo_networks() -> dict:
+    """``actor_class`` and ``critic_class`` for SBX's PPO that initialize like torch.
+
+    ``torch.nn.Linear`` draws weights and biases from U(-1/sqrt(fan_in), 1/sqrt(fan_in))
+    (what SB3's PPO uses with ``ortho_init=False``); Flax's ``Dense`` draws LeCun-normal
+    weights (three times the variance) and zero biases. Continuous actions only.
+    """
+    import flax.linen as nn
+    import jax
+    import jax.numpy as jnp
+    from sbx.ppo.policies import Actor, Critic, tfd
+
+    def dense(n_out: int, fan_in: int):
+        bound = 1.0 / np.sqrt(fan_in)
+
+        def init(key, shape, dtype=jnp.float32):
+            return jax.random.uniform(key, shape, dtype, -bound, bound)
+
+        return nn.Dense(n_out, kernel_init=init, bias_init=init)
+
+    def mlp(x, sizes, activation):
+        x = x.reshape((x.shape[0], -1))
+        for n in sizes:
+            x = activation(dense(n, x.shape[-1])(x))
+        return x
+
+    class TorchInitActor(Actor):
+        @nn.compact
+        def __call__(self, x):
+            if self.num_discrete_choices is not None or self.features_extractor is not None:
+                raise ValueError("torch-initialized actors are for continuous actions")
+            x = mlp(x, self.net_arch, self.activation_fn)
+            mean = dense(self.action_dim, x.shape[-1])(x)
+            log_std = self.param(
+                "log_std", nn.initializers.constant(self.log_std_init), (self.action_dim,)
+            )
+            return tfd.MultivariateNormalDiag(loc=mean, scale_diag=jnp.exp(log_std))
+
+    class TorchInitCritic(Critic):
+        @nn.compact
+        def __call__(self, x):
+            x = mlp(x, self.net_arch, self.activation_fn)
+            return dense(1, x.shape[-1])(x)
+
+    return {"actor_class": TorchInitActor, "critic_class": TorchInitCritic}
+
+
 def _flax_mlp(params: dict, activation_fn) -> NumpyMLP:
     layers = sorted((k for k in params if k.startswith("Dense_")), key=lambda k: int(k[6:]))
     name = getattr(activation_fn, "__name__", "relu")
@@ -187,14 +236,17 @@ class LeanVecNormalize(VecNormalize):
 
 
 def ScannedPPO():  # noqa: N802 (a class factory: sbx is an optional dependency)
-    """SBX's PPO whose ``train`` runs every epoch and minibatch in one ``jax.lax.scan``.
+    """SBX's PPO trained as SB3's PPO is, with every epoch and minibatch in one ``jax.lax.scan``.
 
-    The minibatches are the ones SBX's own ``train`` draws (a fresh permutation of the
-    rollout per epoch from numpy's global generator, SB3's ``RolloutBuffer.get``), and each
-    goes through SBX's ``PPO._one_update``; only the Python loop around them, and its
-    per-minibatch host synchronization, are gone. Falls back to SBX's ``train`` for the
-    adaptive learning rate (``target_kl``) or a rollout that is not a multiple of the
-    minibatch size.
+    The minibatches are the ones SB3 draws (a fresh permutation of the rollout per epoch
+    from numpy's global generator, ``RolloutBuffer.get``), and each update is SB3's: one
+    loss ``policy + ent_coef * entropy + vf_coef * value`` (advantages normalized per
+    minibatch) whose gradient over actor *and* critic together is clipped to
+    ``max_grad_norm`` before their Adam steps. (SBX's own update clips the two gradients
+    separately, so a large value gradient no longer slows the policy's.) Only the Python loop
+    over minibatches, and its per-minibatch host synchronization, are gone. Falls back to
+    SBX's ``train`` for the adaptive learning rate (``target_kl``) or a rollout that is not
+    a multiple of the minibatch size.
     """
     global _SCANNED_PPO
     if _SCANNED_PPO is not None:
@@ -203,32 +255,54 @@ def ScannedPPO():  # noqa: N802 (a class factory: sbx is an optional dependency)
 
     import jax
     import jax.numpy as jnp
+    import optax
     from sbx import PPO
     from stable_baselines3.common.utils import explained_variance
 
     @partial(jax.jit, static_argnames=["normalize_advantage"])
     def scan_updates(
-        actor_state, vf_state, batches, clip_range, ent_coef, vf_coef, normalize_advantage
+        actor_state,
+        vf_state,
+        batches,
+        clip_range,
+        ent_coef,
+        vf_coef,
+        max_grad_norm,
+        normalize_advantage,
     ):
+        def loss(params, obs, actions, advantages, returns, old_log_prob):
+            if normalize_advantage:
+                # torch's std, as SB3 uses, is the unbiased one
+                advantages = (advantages - advantages.mean()) / (advantages.std(ddof=1) + 1e-8)
+            dist = actor_state.apply_fn(params[0], obs)
+            ratio = jnp.exp(dist.log_prob(actions) - old_log_prob)
+            policy_loss = -jnp.minimum(
+                advantages * ratio, advantages * jnp.clip(ratio, 1 - clip_range, 1 + clip_range)
+            ).mean()
+            entropy_loss = -jnp.mean(dist.entropy())
+            values = vf_state.apply_fn(params[1], obs).flatten()
+            value_loss = ((returns - values) ** 2).mean()
+            total = policy_loss + ent_coef * entropy_loss + vf_coef * value_loss
+            return total, (policy_loss, entropy_loss, value_loss, ratio)
+
         def one(carry, batch):
-            (actor, vf), (pg_loss, policy_loss, entropy_loss, vf_loss, ratio) = PPO._one_update(
-                carry[0],
-                carry[1],
-                *batch,
-                clip_range=clip_range,
-                ent_coef=ent_coef,
-                vf_coef=vf_coef,
-                normalize_advantage=normalize_advantage,
-                share_features_extractor=False,
-            )
+            actor, vf = carry
+            (total, (policy_loss, entropy_loss, value_loss, ratio)), grads = jax.value_and_grad(
+                loss, has_aux=True
+            )((actor.params, vf.params), *batch)
+            # One clip over both networks' gradients, as SB3's PPO.
+            scale = jnp.minimum(1.0, max_grad_norm / (optax.global_norm(grads) + 1e-6))
+            grads = jax.tree_util.tree_map(lambda g: g * scale, grads)
+            actor = actor.apply_gradients(grads=grads[0])
+            vf = vf.apply_gradients(grads=grads[1])
             eps = 1e-7
             approx_kl = jnp.mean((ratio - 1.0 + eps) - jnp.log(ratio + eps))
             clip_fraction = jnp.mean(jnp.abs(ratio - 1) > clip_range)
             return (actor, vf), (
-                pg_loss,
+                total,
                 policy_loss,
                 entropy_loss,
-                vf_loss,
+                value_loss,
                 approx_kl,
                 clip_fraction,
             )
@@ -268,6 +342,7 @@ def ScannedPPO():  # noqa: N802 (a class factory: sbx is an optional dependency)
                 clip_range,
                 self.ent_coef,
                 self.vf_coef,
+                self.max_grad_norm,
                 self.normalize_advantage,
             )
             pg_loss, policy_loss, entropy_loss, vf_loss, approx_kl, clip_fraction = (
@@ -282,7 +357,7 @@ def ScannedPPO():  # noqa: N802 (a class factory: sbx is an optional dependency)
             record("train/value_loss", float(vf_loss[-1]))
             record("train/approx_kl", float(approx_kl.mean()))
             record("train/clip_fraction", float(clip_fraction.mean()))
-            record("train/pg_loss", float(pg_loss[-1]))
+            record("train/loss", float(pg_loss[-1]))
             record("train/explained_variance", explained_variance(values, returns))
             record("train/n_updates", self._n_updates, exclude="tensorboard")
             record("train/clip_range", clip_range)

@@ -33,6 +33,7 @@ from gym_trairl.irl.learner_backends import (
     LeanVecNormalize,
     activation_fn,
     algorithms,
+    torch_initialized_ppo_networks,
 )
 
 RewardFn = Callable[[np.ndarray], np.ndarray]
@@ -165,6 +166,9 @@ class Learner:
                 "ortho_init": cfg.learner_ortho_init,
                 "log_std_init": cfg.learner_log_std_init,
             }
+            if cfg.learner_backend == "sbx" and not cfg.learner_ortho_init:
+                # SB3's initialization without ortho_init is torch's default; so is SBX's here.
+                policy_kwargs.update(torch_initialized_ppo_networks())
             return classes["PPO"](
                 "MlpPolicy",
                 self.venv,
