@@ -198,7 +198,10 @@ def write(args, rows: list[dict], runs: list[dict]) -> None:
     lines += [
         "",
         "HalfCheetah learns from the shipped reward (relabelled), Ant from its true reward. "
-        "PPO: 2,048 steps per round; SAC: 256 steps and 256 gradient steps per round.",
+        "PPO: 2,048 steps per round; SAC: 256 steps and 256 gradient steps per round. Both "
+        "backends' PPO collect rollouts with the learner's numpy policy snapshot and lean "
+        "vectorized envs; SB3's own `collect_rollouts` (torch forward per step) ran at "
+        "547-599 steps/s in the profile of docs/learner_speed.md.",
     ]
     if runs:
         summary = {}
