@@ -671,6 +671,18 @@ def main(argv: list[str] | None = None, executor=None) -> dict:
     parser.add_argument("--work-dir", type=Path, default=Path("runs/benchmarks"))
     parser.add_argument("--results-dir", type=Path, default=RESULTS_DIR)
     parser.add_argument(
+        "--shared-only",
+        action="store_true",
+        help="run only the stages no reward recipe changes (demonstrations, oracle, random, "
+        "expert) and write no table: they can run while a recipe is still being chosen",
+    )
+    parser.add_argument(
+        "--ship",
+        action="store_true",
+        help="copy the TraIRL reward chosen on the sources into the package "
+        "(src/gym_trairl/data/rewards/<suite>.safetensors)",
+    )
+    parser.add_argument(
         "--ray-address",
         default=None,
         help="run the stages as Ray tasks on this cluster ('auto' or HOST:PORT); "
@@ -682,7 +694,7 @@ def main(argv: list[str] | None = None, executor=None) -> dict:
     overrides = parse_set(args.overrides)
     if overrides and not args.tag:
         parser.error("--set changes the recipe: name its result folder with --tag")
-    methods = tuple(args.methods or suite.methods)
+    methods = () if args.shared_only else tuple(args.methods or suite.methods)
     suite, config, stages = plan(
         args.suite,
         args.preset,
@@ -698,6 +710,8 @@ def main(argv: list[str] | None = None, executor=None) -> dict:
     if executor is None and args.ray_address:
         executor = RayExecutor(args.ray_address)
     run_stages(stages, args.workers, meta, executor)
+    if args.shared_only:
+        return {}
     summary = summarize(suite, config, args.seeds, methods, stages)
     name = f"{args.suite}_transfer" + (f"-{args.tag}" if args.tag else "") + f"_{args.preset}"
     data = {
@@ -715,6 +729,16 @@ def main(argv: list[str] | None = None, executor=None) -> dict:
         "stage_wall_clock_s": {s.name: s.load()["wall_clock_s"] for s in stages},
         "machine": meta,
     }
+    if args.ship:
+        if suite.role != "test" or "TraIRL" not in methods:
+            parser.error("--ship needs a test suite with the TraIRL method")
+        from gym_trairl.rewards import SHIPPED_REWARDS_DIR
+
+        seed = summary["selection"]["TraIRL"]["chosen_seed"]
+        stage = next(s for s in stages if s.name == f"train-trairl-seed{seed}")
+        reward = (stage.folder / f"{stage.name}.reward.safetensors").read_bytes()
+        write_bytes_atomic(SHIPPED_REWARDS_DIR / f"{args.suite}.safetensors", reward)
+        data["shipped"] = {"seed": seed, "file": f"{args.suite}.safetensors"}
     out = args.results_dir
     write_json_atomic(out / f"{name}.json", data)
     text = markdown(args.suite, suite, args, config, overrides, summary, stages, meta)

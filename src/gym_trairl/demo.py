@@ -28,11 +28,10 @@ import numpy as np
 
 import gym_trairl
 from gym_trairl.evaluation import evaluate
+from gym_trairl.rewards import SHIPPED_REWARDS_DIR
 
 TARGET = "TraIRLHalfCheetah-NoDisability-v0"
-PRETRAINED_REWARD = (
-    Path(gym_trairl.__file__).parent / "data" / "rewards" / "halfcheetah.safetensors"
-)
+PRETRAINED_REWARD = SHIPPED_REWARDS_DIR / "halfcheetah.safetensors"
 
 
 def task_table(episodes: int = 2, seed: int = 0) -> list[dict]:
@@ -87,7 +86,7 @@ def transfer_demo(steps: int, work: Path, random_return: float):
     if not PRETRAINED_REWARD.exists():
         print(
             "[transfer] skipped: the pretrained HalfCheetah reward is not shipped yet "
-            "(benchmarks/halfcheetah_transfer.py writes it).\n"
+            "(benchmarks/transfer.py halfcheetah --ship writes it).\n"
         )
         return None
     from gym_trairl.experts import load_manifest

@@ -483,3 +483,17 @@ def as_reward_model(reward: RewardModel | str | os.PathLike) -> RewardModel:
     if isinstance(reward, (str, os.PathLike)):
         return RewardModel.load(reward)
     raise ValueError(f"reward should be a RewardModel or a path, found {type(reward).__name__}")
+
+
+#: The folder of the rewards shipped with the package.
+SHIPPED_REWARDS_DIR = Path(__file__).parent / "data" / "rewards"
+
+
+def shipped_reward(name: str = "halfcheetah") -> Path:
+    """The path of a reward file shipped with the package (``"halfcheetah"``: learned on the
+    HalfCheetah rear- and front-disabled tasks, for ``TraIRLHalfCheetah-NoDisability-v0``)."""
+    path = SHIPPED_REWARDS_DIR / f"{name}.safetensors"
+    if not path.exists():
+        available = sorted(p.stem for p in SHIPPED_REWARDS_DIR.glob("*.safetensors"))
+        raise FileNotFoundError(f"no shipped reward {name!r}; expected one of {available}")
+    return path

@@ -52,7 +52,9 @@ def check(run_dir: Path, reward: Path, seed: int = 0) -> list[dict]:
     record = json.loads((run_dir / "result.json").read_text())
     target = record["target"]
     model = RewardModel.load(reward)
-    learner_config = TraIRLConfig(learner=record["learner"])
+    learner_config = TraIRLConfig(
+        learner=record["learner"], learner_backend=record.get("learner_backend", "sb3")
+    )
     learner = Learner(target, learner_config, seed=0, reward_fn=None)
     learner.load(run_dir / "checkpoint" / "learner")
     policies = {"transferred": learner.act, "random": None}

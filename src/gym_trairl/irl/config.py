@@ -228,6 +228,9 @@ CPU = PAPER.replace(
 
 SMOKE = CPU.replace(
     name="smoke",
+    # JAX compiles every new network shape (seconds); the tests of the sbx backend are in
+    # tests/test_learner_backends.py.
+    learner_backend="sb3",
     iterations=4,
     learner_steps_per_iteration=256,
     learner_rollout_steps=128,

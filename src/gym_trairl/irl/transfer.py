@@ -105,6 +105,7 @@ def transfer(
         "target": target_id,
         "reward": "true reward (oracle)" if model is None else model.source_env_ids,
         "learner": config.learner,
+        "learner_backend": config.learner_backend,
         "env_steps": learner.env_steps,
         "seed": seed,
         "wall_time_s": round(state["wall_time"], 1),
