@@ -310,6 +310,10 @@ class RayExecutor:
         """Leave the cluster running: it is not ours to stop."""
 
 
+def _kind(name: str) -> str:
+    return name.rsplit("-seed", 1)[0]
+
+
 def run_stages(stages: list[Stage], workers: int, meta: dict, executor=None) -> None:
     """Run every stage not yet done, ``workers`` at a time, each after the ones it needs."""
     todo = {s.name: s for s in stages if not s.done()}
@@ -325,6 +329,11 @@ def run_stages(stages: list[Stage], workers: int, meta: dict, executor=None) -> 
         )
     running: dict = {}
     started_at: dict[str, float] = {}
+    # Wall-clock of finished stages of each kind (the name without its seed): the ETA.
+    durations: dict[str, list[float]] = {}
+    for stage in stages:
+        if stage.done():
+            durations.setdefault(_kind(stage.name), []).append(stage.load()["wall_clock_s"])
     try:
         while todo or running:
             for name, stage in list(todo.items()):
@@ -335,13 +344,16 @@ def run_stages(stages: list[Stage], workers: int, meta: dict, executor=None) -> 
                     running[executor.submit(_timed, stage.fn, *args)] = name
                     started_at[name] = time.time()
                     del todo[name]
-                    print(f"[stage] {name} started ({stage.budget})", flush=True)
+                    seen = durations.get(_kind(name))
+                    eta = f", ETA {np.mean(seen) / 60:.0f} min" if seen else ""
+                    print(f"[stage] {name} started ({stage.budget}{eta})", flush=True)
             finished, _ = wait(list(running), return_when=FIRST_COMPLETED)
             for future in finished:
                 name = running.pop(future)
                 output, elapsed = future.result()
                 stage = next(s for s in stages if s.name == name)
                 stage.save(output, elapsed, meta)
+                durations.setdefault(_kind(name), []).append(elapsed)
                 print(f"[stage] {name} done in {elapsed / 60:.1f} min", flush=True)
     finally:
         if own:
