@@ -219,49 +219,61 @@ class TraIRLTrainer:
 
     # -- Algorithm 1, line 9 -------------------------------------------------------------------
     def update_reward(self, latest: list[torch.Tensor]) -> dict:
-        """One update of encoder, decoders, critic and reward; returns diagnostics."""
-        cfg, n = self.config, self.config.batch_size
-        stats: dict[str, float] = {}
+        """Line 9 of Algorithm 1: encoder and decoders, critic, then the reward; diagnostics.
+
+        Args:
+            latest: per source, the normalized states its learner reached this iteration.
+        """
+        cfg = self.config
         buffers = [torch.cat(list(b)) for b in self.learner_states]
-        k = len(self.sources)
         first = self.iteration == 0
         vae_steps = max(cfg.vae_steps, cfg.warmup_steps) if first else cfg.vae_steps
         critic_steps = max(cfg.critic_steps, cfg.warmup_steps) if first else cfg.critic_steps
+        stats = self._update_vae(buffers, vae_steps)
+        self._update_critic(buffers, critic_steps)
+        self._update_reward(latest)
+        stats.update(self._diagnostics(latest))
+        return stats
 
-        # Encoder and decoders: L_VAE over expert and learner states of every task, plus
-        # L_WGAN through the (fixed) critic, which pushes expert and learner apart in z.
-        if self.encoder is not None and (cfg.use_vae_loss or cfg.use_encoder_wgan):
-            for _ in range(vae_steps):
-                loss = torch.zeros(())
-                recon_total = kl_total = 0.0
-                for i in range(k):
-                    # Background states go through the VAE too, so the encoder represents
-                    # them apart from the expert's instead of mapping them next to it.
-                    e = self._sample(self.expert[i], n // 2)
-                    lrn = self._with_background(self._sample(buffers[i], n // 2))
-                    states = torch.cat([e, lrn])
-                    task_loss, recon, kl, z = vae_loss(
-                        self.encoder, self.decoders[i], states, cfg.kl_weight
-                    )
-                    if cfg.use_vae_loss:
-                        loss = loss + cfg.vae_weight * task_loss
-                    if cfg.use_encoder_wgan:
-                        # min over phi of E_L[D] - E_E[D] (Eq. L_WGAN).
-                        loss = loss - cfg.encoder_wgan_weight * critic_value(
-                            self.critic, z[: n // 2], z[n // 2 :]
-                        )
-                    recon_total += recon.item()
-                    kl_total += kl.item()
-                self.vae_opt.zero_grad()
-                loss.backward()
-                self.vae_opt.step()
-            stats["vae_reconstruction"] = recon_total / k
-            stats["vae_kl"] = kl_total / k
-
-        # Critic: maximize E_E[D] - E_L[D] under the gradient penalty (Eq. L_WGAN).
-        for _ in range(critic_steps):
+    def _update_vae(self, buffers: list[torch.Tensor], steps: int) -> dict:
+        """Encoder and decoders: L_VAE over expert and learner states of every task, plus
+        L_WGAN through the (fixed) critic, which pushes expert and learner apart in z."""
+        cfg, n = self.config, self.config.batch_size
+        if self.encoder is None or not (cfg.use_vae_loss or cfg.use_encoder_wgan):
+            return {}
+        k = len(self.sources)
+        for _ in range(steps):
             loss = torch.zeros(())
+            recon_total = kl_total = 0.0
             for i in range(k):
+                # Background states go through the VAE too, so the encoder represents them
+                # apart from the expert's instead of mapping them next to it.
+                e = self._sample(self.expert[i], n // 2)
+                lrn = self._with_background(self._sample(buffers[i], n // 2))
+                states = torch.cat([e, lrn])
+                task_loss, recon, kl, z = vae_loss(
+                    self.encoder, self.decoders[i], states, cfg.kl_weight
+                )
+                if cfg.use_vae_loss:
+                    loss = loss + cfg.vae_weight * task_loss
+                if cfg.use_encoder_wgan:
+                    # min over phi of E_L[D] - E_E[D] (Eq. L_WGAN).
+                    loss = loss - cfg.encoder_wgan_weight * critic_value(
+                        self.critic, z[: n // 2], z[n // 2 :]
+                    )
+                recon_total += recon.item()
+                kl_total += kl.item()
+            self.vae_opt.zero_grad()
+            loss.backward()
+            self.vae_opt.step()
+        return {"vae_reconstruction": recon_total / k, "vae_kl": kl_total / k}
+
+    def _update_critic(self, buffers: list[torch.Tensor], steps: int) -> None:
+        """Critic: maximize E_E[D] - E_L[D] under the gradient penalty (Eq. L_WGAN)."""
+        cfg, n = self.config, self.config.batch_size
+        for _ in range(steps):
+            loss = torch.zeros(())
+            for i in range(len(self.sources)):
                 with torch.no_grad():
                     ze = self._encode(self._sample(self.expert[i], n), sample=True)
                     zl = self._encode(
@@ -273,11 +285,13 @@ class TraIRLTrainer:
             loss.backward()
             self.critic_opt.step()
 
-        # Reward, encoder frozen: Theorem 1 on rho-hat = (rho_L + rho_E) / 2, the latest
-        # learner states (Theorem 1 needs the current policy's density).
+    def _update_reward(self, latest: list[torch.Tensor]) -> None:
+        """Reward, encoder frozen: Theorem 1 on rho-hat = (rho_L + rho_E) / 2, with the
+        latest learner states (Theorem 1 needs the current policy's density)."""
+        cfg, n = self.config, self.config.batch_size
         with torch.no_grad():
             mixed = []
-            for i in range(k):
+            for i in range(len(self.sources)):
                 states = torch.cat(
                     [
                         self._with_background(self._sample(latest[i], n // 2)),
@@ -297,11 +311,14 @@ class TraIRLTrainer:
             (cfg.reward_weight * loss).backward()
             self.reward_opt.step()
 
-        # Diagnostics on fresh samples: W1 per task, reward on expert / learner states, and
-        # the share of learner states whose reward is saturated at its bound.
+    def _diagnostics(self, latest: list[torch.Tensor]) -> dict:
+        """On fresh samples: W1 per task, the reward on expert and learner states, and the
+        share of learner states whose reward is saturated at its bound."""
+        cfg, n = self.config, self.config.batch_size
         bound = 1.0 if cfg.reward_output == "tanh" else cfg.reward_clip
+        stats: dict[str, float] = {}
         with torch.no_grad():
-            for i in range(k):
+            for i in range(len(self.sources)):
                 ze = self._encode(self._sample(self.expert[i], n), sample=False)
                 zl = self._encode(latest[i], sample=False)
                 stats[f"w1/source{i}"] = float(critic_value(self.critic, ze, zl))
