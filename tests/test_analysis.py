@@ -6,7 +6,7 @@ import numpy as np
 import torch
 
 from gym_trairl.analysis.sensitivity import reward_sensitivity
-from gym_trairl.networks import RewardNet, to_reward_model
+from gym_trairl.irl.networks import RewardNet, to_reward_model
 
 
 def test_sensitivity_finds_the_only_dimension_the_reward_reads():

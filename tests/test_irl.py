@@ -16,9 +16,9 @@ import torch
 import gym_trairl  # noqa: F401
 from gym_trairl.irl import SourceTask, TraIRLTrainer, get_config
 from gym_trairl.irl.config import CPU_DEVIATIONS, PAPER, PRESETS
+from gym_trairl.irl.networks import Critic, RewardNet
 from gym_trairl.irl.objectives import critic_value, gradient_penalty, reward_covariance_loss
 from gym_trairl.irl.transfer import transfer
-from gym_trairl.networks import Critic, RewardNet
 from gym_trairl.rewards import RewardModel
 from gym_trairl.wrappers import AbstractRewardWrapper
 

@@ -49,7 +49,7 @@ def test_numpy_forward_equals_the_torch_modules(output, backend):
 
 @pytest.mark.parametrize("output", ["tanh", "clip"])
 def test_ground_state_reward_equals_the_torch_module(output, backend):
-    from gym_trairl.networks import RewardNet, to_reward_model
+    from gym_trairl.irl.networks import RewardNet, to_reward_model
 
     torch.manual_seed(3)
     reward = RewardNet(17, output=output, clip=0.3)

@@ -1,7 +1,9 @@
-"""A numpy forward pass for the package's small MLPs (rewards, encoders, expert policies).
+"""A numpy forward pass for the package's small MLPs (expert policies, the learners' rollout
+policy snapshot).
 
-Applying a learned reward or an expert must not need torch: both are stored as plain weight
-matrices and evaluated here. ``torch.nn.Linear`` stores ``weight`` as ``(out, in)``; so do we.
+Applying an expert must not need torch: it is stored as plain weight matrices and evaluated
+here; the PPO learners evaluate their policy here too, per env step, where a framework call
+costs ten times more. ``torch.nn.Linear`` stores ``weight`` as ``(out, in)``; so do we.
 """
 
 from __future__ import annotations
@@ -31,8 +33,6 @@ class NumpyMLP:
         weights: per layer, an ``(out, in)`` matrix.
         biases: per layer, an ``(out,)`` vector.
         activations: per layer, a name from :data:`ACTIVATIONS`.
-        glu: optional ``(V, b_v, W, b_w)`` of a gated linear unit applied first,
-            ``sigmoid(x V^T + b_v) * (x W^T + b_w)`` (TraIRL's encoder input layer, Section 4.1).
         dtype: the precision of the weights and the computation (float64 by default;
             float32 is the precision of the torch / JAX modules the weights come from).
     """
@@ -42,7 +42,6 @@ class NumpyMLP:
         weights: Sequence[np.ndarray],
         biases: Sequence[np.ndarray],
         activations: Sequence[str],
-        glu: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None,
         dtype=np.float64,
     ):
         if not (len(weights) == len(biases) == len(activations)):
@@ -58,20 +57,11 @@ class NumpyMLP:
             (np.ascontiguousarray(w.T, dtype=dtype), np.asarray(b, dtype=dtype), ACTIVATIONS[a])
             for w, b, a in zip(weights, biases, activations, strict=True)
         ]
-        self._glu = None
-        if glu is not None:
-            v, bv, w, bw = glu
-            self._glu = (
-                np.ascontiguousarray(v.T, dtype=dtype),
-                np.asarray(bv, dtype=dtype),
-                np.ascontiguousarray(w.T, dtype=dtype),
-                np.asarray(bw, dtype=dtype),
-            )
 
     @property
     def in_features(self) -> int:
         """Size of the input."""
-        return (self._glu[0] if self._glu is not None else self._layers[0][0]).shape[0]
+        return self._layers[0][0].shape[0]
 
     @property
     def out_features(self) -> int:
@@ -80,9 +70,6 @@ class NumpyMLP:
 
     def __call__(self, x: np.ndarray) -> np.ndarray:
         """Evaluate a batch ``(n, in_features)`` (or one ``(in_features,)`` input)."""
-        if self._glu is not None:
-            v, bv, w, bw = self._glu
-            x = _sigmoid(x @ v + bv) * (x @ w + bw)
         for weight, bias, act in self._layers:
             x = act(x @ weight + bias)
         return x

@@ -32,6 +32,7 @@ import torch
 import gym_trairl
 from gym_trairl.irl.config import TraIRLConfig, latent_size_for
 from gym_trairl.irl.learners import Learner
+from gym_trairl.irl.networks import Critic, Decoder, Encoder, RewardNet, to_reward_model
 from gym_trairl.irl.objectives import (
     critic_value,
     gradient_penalty,
@@ -39,7 +40,6 @@ from gym_trairl.irl.objectives import (
     sample_latent,
     vae_loss,
 )
-from gym_trairl.networks import Critic, Decoder, Encoder, RewardNet, to_reward_model
 from gym_trairl.rewards import RewardModel
 from gym_trairl.safetensors_io import write_bytes_atomic, write_json_atomic
 
