@@ -9,7 +9,7 @@ import subprocess
 from datetime import datetime, timezone
 from pathlib import Path
 
-from gym_trairl.safetensors_io import write_bytes_atomic, write_json_atomic
+from gym_trairl.atomic_files import write_bytes_atomic, write_json_atomic
 
 RESULTS_DIR = Path(__file__).resolve().parent / "results"
 

@@ -38,7 +38,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from common import CoreQueue, machine, machine_line, one_core, write_results  # noqa: E402
 
-from gym_trairl.safetensors_io import write_json_atomic  # noqa: E402
+from gym_trairl.atomic_files import write_json_atomic  # noqa: E402
 
 TARGET = "TraIRLHalfCheetah-NoDisability-v0"
 BACKENDS = ("sb3", "sbx")

@@ -50,7 +50,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from common import RESULTS_DIR, CoreQueue, machine, machine_line, one_core  # noqa: E402
 
-from gym_trairl.safetensors_io import write_bytes_atomic, write_json_atomic  # noqa: E402
+from gym_trairl.atomic_files import write_bytes_atomic, write_json_atomic  # noqa: E402
 
 REAR, FRONT, NONE = (
     "TraIRLHalfCheetah-RearDisabled-v0",

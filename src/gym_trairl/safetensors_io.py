@@ -11,12 +11,13 @@ from __future__ import annotations
 import json
 import os
 import struct
-import tempfile
 from pathlib import Path
 
 import numpy as np
 from safetensors.numpy import load as _load_bytes
 from safetensors.numpy import save as _save_bytes
+
+from gym_trairl.atomic_files import write_bytes_atomic
 
 #: Upper bound on a header's size; a larger length field means the file is not safetensors.
 _MAX_HEADER_BYTES = 100_000_000
@@ -86,32 +87,3 @@ def write_safetensors(
     blob = _save_bytes({k: np.ascontiguousarray(v) for k, v in tensors.items()}, metadata)
     write_bytes_atomic(path, blob)
     return path
-
-
-def write_bytes_atomic(path: str | os.PathLike, blob: bytes) -> None:
-    """Write ``blob`` to ``path`` through a temporary file and :func:`os.replace`."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp's 0600 would make shipped files private
-        with os.fdopen(fd, "wb") as handle:
-            handle.write(blob)
-            handle.flush()
-            os.fsync(handle.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-
-
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
-
-
-def write_json_atomic(path: str | os.PathLike, obj) -> None:
-    """Write ``obj`` as indented JSON, atomically."""
-    write_bytes_atomic(path, (json.dumps(obj, indent=2, sort_keys=False) + "\n").encode())

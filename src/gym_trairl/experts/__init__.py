@@ -13,8 +13,8 @@ import shutil
 from importlib import resources
 from pathlib import Path
 
+from gym_trairl.atomic_files import write_json_atomic
 from gym_trairl.experts.policy import ExpertPolicy
-from gym_trairl.safetensors_io import write_json_atomic
 
 __all__ = [
     "SHIPPED_EXPERT_IDS",

@@ -35,6 +35,7 @@ import gymnasium as gym
 import numpy as np
 
 import gym_trairl  # noqa: F401  (registers the tasks)
+from gym_trairl.atomic_files import write_json_atomic
 from gym_trairl.evaluation import Evaluation, evaluate
 from gym_trairl.experts.policy import ExpertPolicy, export_sb3_policy
 from gym_trairl.experts.presets import (
@@ -44,7 +45,6 @@ from gym_trairl.experts.presets import (
     overrides_slug,
     with_overrides,
 )
-from gym_trairl.safetensors_io import write_json_atomic
 
 DEFAULT_RUNS_DIR = Path("runs") / "experts"
 

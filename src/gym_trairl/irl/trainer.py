@@ -30,6 +30,7 @@ import numpy as np
 import torch
 
 import gym_trairl
+from gym_trairl.atomic_files import write_bytes_atomic, write_json_atomic
 from gym_trairl.irl.config import TraIRLConfig, latent_size_for
 from gym_trairl.irl.learners import Learner
 from gym_trairl.irl.networks import Critic, Decoder, Encoder, RewardNet, to_reward_model
@@ -41,7 +42,6 @@ from gym_trairl.irl.objectives import (
     vae_loss,
 )
 from gym_trairl.rewards import RewardModel
-from gym_trairl.safetensors_io import write_bytes_atomic, write_json_atomic
 
 #: Columns of the per-iteration log, in order (CSV header and TensorBoard tags).
 LOG_FIELDS = (

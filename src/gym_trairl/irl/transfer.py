@@ -17,11 +17,11 @@ from pathlib import Path
 
 import gymnasium as gym
 
+from gym_trairl.atomic_files import write_json_atomic
 from gym_trairl.evaluation import Evaluation, evaluate
 from gym_trairl.irl.config import TraIRLConfig
 from gym_trairl.irl.learners import Learner
 from gym_trairl.rewards import RewardModel, as_reward_model
-from gym_trairl.safetensors_io import write_json_atomic
 
 
 def transfer(
