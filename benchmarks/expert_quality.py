@@ -22,24 +22,21 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from common import machine, machine_line, write_results  # noqa: E402
 
-import gym_trairl  # noqa: E402
 from gym_trairl.evaluation import evaluate  # noqa: E402
 from gym_trairl.experts import (  # noqa: E402
     GOAL_BAR,
     PAPER_EXPERT_RETURNS,
     QUALITY_BAR,
     SHIPPED_EXPERT_IDS,
-    _meets_bar,
     load_expert,
     load_manifest,
+    meets_quality_bar,
 )
 from gym_trairl.experts.presets import domain_of  # noqa: E402
 
 
 def task_ids(domain: str) -> list[str]:
-    assistive = [i for i in gym_trairl.ENV_IDS if domain_of(i) == "Assistive"]
-    ids = list(SHIPPED_EXPERT_IDS) + assistive
-    return [i for i in ids if domain in ("all", domain_of(i))]
+    return [i for i in SHIPPED_EXPERT_IDS if domain in ("all", domain_of(i))]
 
 
 def row(env_id: str, episodes: int, manifest: dict) -> dict:
@@ -48,7 +45,7 @@ def row(env_id: str, episodes: int, manifest: dict) -> dict:
     if env_id in manifest:
         expert = evaluate(env_id, load_expert(env_id), episodes=episodes, seed=0).to_dict()
         out["expert"], out["training"] = expert, manifest[env_id]
-        out["meets_bar"] = _meets_bar(expert, out["paper_return"])
+        out["meets_bar"] = meets_quality_bar(expert, out["paper_return"])
     else:
         out["expert"], out["training"], out["meets_bar"] = None, None, None
     return out

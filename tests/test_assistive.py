@@ -233,7 +233,7 @@ def test_rendered_frame_shows_the_scene():
 
 def test_evaluation_reports_the_share_of_episodes_that_reach_the_goal():
     from gym_trairl.evaluation import Evaluation, evaluate
-    from gym_trairl.experts import _meets_bar
+    from gym_trairl.experts import meets_quality_bar
 
     env = gym.make("TraIRLFeeding-Static-v0")
     scripted = evaluate(env, lambda obs: scripted_reach_action(env.unwrapped, obs), episodes=2)
@@ -242,7 +242,7 @@ def test_evaluation_reports_the_share_of_episodes_that_reach_the_goal():
     assert scripted.goal_share == 1.0 and random.goal_share == 0.0
     record = scripted.to_dict()
     assert Evaluation.from_dict(record).goal_share == 1.0
-    assert _meets_bar(record, None) and not _meets_bar(random.to_dict(), None)
+    assert meets_quality_bar(record, None) and not meets_quality_bar(random.to_dict(), None)
     assert evaluate("TraIRLHalfCheetah-NoDisability-v0", None, episodes=1).goal_share is None
 
 
