@@ -328,7 +328,6 @@ def run_stages(stages: list[Stage], workers: int, meta: dict, executor=None) -> 
             workers, mp_context=context, initializer=CoreQueue.take, initargs=(cores.queue,)
         )
     running: dict = {}
-    started_at: dict[str, float] = {}
     # Wall-clock of finished stages of each kind (the name without its seed): the ETA.
     durations: dict[str, list[float]] = {}
     for stage in stages:
@@ -342,7 +341,6 @@ def run_stages(stages: list[Stage], workers: int, meta: dict, executor=None) -> 
                 if all(n not in todo and n not in running.values() for n in stage.needs):
                     args = tuple(a() if callable(a) else a for a in stage.args)
                     running[executor.submit(_timed, stage.fn, *args)] = name
-                    started_at[name] = time.time()
                     del todo[name]
                     seen = durations.get(_kind(name))
                     eta = f", ETA {np.mean(seen) / 60:.0f} min" if seen else ""
@@ -376,14 +374,13 @@ def parse_set(items: list[str] | None) -> dict:
 def plan(suite_name: str, preset: str, seeds: int, methods, overrides: dict, tag, work, results):
     """The stages of one suite invocation, and the folders they write."""
     suite = SUITES[suite_name]
-    _config(preset, overrides)  # raises early on an unknown field or value
+    config = _config(preset, overrides)  # raises early on an unknown field or value
     base = results / f"{suite_name}-{preset}" / "stages"
     own = results / f"{suite_name}-{preset}-{tag}" / "stages" if tag else base
     for folder in {base, own}:
         folder.mkdir(parents=True, exist_ok=True)
     work = str(work / f"{suite_name}-{preset}")
     prefix = f"{tag}/" if tag else ""
-    config = _config(preset, overrides)
     stages = [Stage("demonstrations", base, stage_demonstrations, (work, suite), budget="")]
     train_budget = f"{config.iterations} iterations x {config.learner_steps_per_iteration:,} steps"
     transfer_budget = f"{config.transfer_steps:,} steps"
