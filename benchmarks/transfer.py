@@ -52,10 +52,11 @@ from common import RESULTS_DIR, CoreQueue, machine, machine_line, one_core  # no
 
 from gym_trairl.atomic_files import write_bytes_atomic, write_json_atomic  # noqa: E402
 
-REAR, FRONT, NONE = (
+REAR, FRONT, NONE, WEAKENED = (
     "TraIRLHalfCheetah-RearDisabled-v0",
     "TraIRLHalfCheetah-FrontDisabled-v0",
     "TraIRLHalfCheetah-NoDisability-v0",
+    "TraIRLHalfCheetah-Weakened-v0",
 )
 
 
@@ -73,6 +74,10 @@ class Suite:
         preset: the preset this suite is meant for when it is not the command line's
             (``smoke``).
         paper: the paper's returns per row and column, for scale.
+        train_suite: a suite with the same sources whose training stages (demonstrations
+            and reward learners) this one reuses: a validation target for a test suite's
+            own rewards. Training never sees a target, so the rewards are the same whichever
+            suite asks for them; only the transfers and oracles are this suite's.
     """
 
     description: str
@@ -83,6 +88,7 @@ class Suite:
     demonstrations: int = 50
     preset: str | None = None
     paper: dict = field(default_factory=dict)
+    train_suite: str | None = None
 
 
 SUITES: dict[str, Suite] = {
@@ -95,6 +101,15 @@ SUITES: dict[str, Suite] = {
             "f-IRL (ground)": {REAR: 3252.72, FRONT: 3523.01, NONE: 3582.10},
             "Expert": {REAR: 5052.25, FRONT: 5499.07, NONE: 6420.38},
         },
+    ),
+    "halfcheetah-val-weakened": Suite(
+        "validation split: the test split's sources and rewards -> a cheetah with every "
+        "actuator at 75% (not a test target; like the test target it can flip itself)",
+        (REAR, FRONT),
+        (WEAKENED,),
+        methods=("TraIRL",),
+        role="validation",
+        train_suite="halfcheetah",
     ),
     "halfcheetah-val-front": Suite(
         "validation split: rear leg disabled and no disability -> front leg disabled",
@@ -116,6 +131,16 @@ SUITES: dict[str, Suite] = {
         (NONE,),
         demonstrations=2,
         preset="smoke",
+    ),
+    "smoke-weakened": Suite(
+        "seconds, for the tests: the smoke suite's rewards on a validation target",
+        (REAR, FRONT),
+        (WEAKENED,),
+        methods=("TraIRL",),
+        role="validation",
+        demonstrations=2,
+        preset="smoke",
+        train_suite="smoke",
     ),
 }
 
@@ -227,12 +252,14 @@ def stage_transfer(
 
 def stage_evaluate(suite: Suite, policy: str, episodes: int) -> dict:
     from gym_trairl.evaluation import evaluate
-    from gym_trairl.experts import load_expert
+    from gym_trairl.experts import SHIPPED_EXPERT_IDS, load_expert
 
     out = {}
     for env_id in (*suite.sources, *suite.targets):
-        actor = None if policy == "random" else load_expert(env_id)
-        out[env_id] = evaluate(env_id, actor, episodes=episodes).to_dict()
+        if policy == "random":
+            out[env_id] = evaluate(env_id, None, episodes=episodes).to_dict()
+        elif env_id in SHIPPED_EXPERT_IDS:  # a validation target has no expert
+            out[env_id] = evaluate(env_id, load_expert(env_id), episodes=episodes).to_dict()
     return {"result": out}
 
 
@@ -375,13 +402,22 @@ def plan(suite_name: str, preset: str, seeds: int, methods, overrides: dict, tag
     """The stages of one suite invocation, and the folders they write."""
     suite = SUITES[suite_name]
     config = _config(preset, overrides)  # raises early on an unknown field or value
-    base = results / f"{suite_name}-{preset}" / "stages"
-    own = results / f"{suite_name}-{preset}-{tag}" / "stages" if tag else base
-    for folder in {base, own}:
-        folder.mkdir(parents=True, exist_ok=True)
-    work = str(work / f"{suite_name}-{preset}")
+    if suite.train_suite is not None and SUITES[suite.train_suite].sources != suite.sources:
+        raise ValueError(f"suite {suite_name!r} reuses the training of a suite with other sources")
+
+    def folders(name: str) -> tuple[Path, Path, str]:
+        base = results / f"{name}-{preset}" / "stages"
+        own = results / f"{name}-{preset}-{tag}" / "stages" if tag else base
+        for folder in {base, own}:
+            folder.mkdir(parents=True, exist_ok=True)
+        return base, own, str(work / f"{name}-{preset}")
+
+    base, own, work_dir = folders(suite_name)
+    train_base, train_own, train_work = folders(suite.train_suite or suite_name)
     prefix = f"{tag}/" if tag else ""
-    stages = [Stage("demonstrations", base, stage_demonstrations, (work, suite), budget="")]
+    stages = [
+        Stage("demonstrations", train_base, stage_demonstrations, (train_work, suite), budget="")
+    ]
     train_budget = f"{config.iterations} iterations x {config.learner_steps_per_iteration:,} steps"
     transfer_budget = f"{config.transfer_steps:,} steps"
     for method in methods:
@@ -389,22 +425,29 @@ def plan(suite_name: str, preset: str, seeds: int, methods, overrides: dict, tag
         for seed in range(seeds):
             train = Stage(
                 f"train-{slug(method)}-seed{seed}",
-                own,
+                train_own,
                 stage_train,
-                (work, f"{prefix}train/{slug(method)}/seed{seed}", suite, preset, m_over, seed),
+                (
+                    train_work,
+                    f"{prefix}train/{slug(method)}/seed{seed}",
+                    suite,
+                    preset,
+                    m_over,
+                    seed,
+                ),
                 needs=("demonstrations",),
                 budget=train_budget + " per source",
             )
             stages.append(train)
             for target in suite.targets:
-                reward_file = own / f"{train.name}.reward.safetensors"
+                reward_file = train_own / f"{train.name}.reward.safetensors"
                 stages.append(
                     Stage(
                         f"transfer-{slug(method)}-{short(target).lower()}-seed{seed}",
                         own,
                         stage_transfer,
                         (
-                            work,
+                            work_dir,
                             f"{prefix}transfer/{slug(method)}/{short(target)}/seed{seed}",
                             target,
                             reward_file.read_bytes,
@@ -424,7 +467,7 @@ def plan(suite_name: str, preset: str, seeds: int, methods, overrides: dict, tag
                     base,
                     stage_transfer,
                     (
-                        work,
+                        work_dir,
                         f"oracle/{short(target)}/seed{seed}",
                         target,
                         None,
@@ -499,7 +542,9 @@ def summarize(suite: Suite, config, seeds: int, methods, stages: list[Stage]) ->
         res = by[key]["result"]
         rows[label] = {
             "sources": {e: {"mean": res[e]["mean"], "std": res[e]["std"]} for e in suite.sources},
-            "targets": {e: {"mean": res[e]["mean"], "std": res[e]["std"]} for e in suite.targets},
+            "targets": {
+                e: {"mean": res[e]["mean"], "std": res[e]["std"]} for e in suite.targets if e in res
+            },
         }
     verdicts = {}
     for method in methods:

@@ -210,13 +210,39 @@ def test_background_states_replace_the_configured_share_of_learner_states(tmp_pa
     config = get_config("smoke", iterations=1, background_share=0.25, background_scale=10.0)
     trainer = TraIRLTrainer(fake_sources(), config, tmp_path / "run", seed=0)
     states = torch.zeros(400, 17)
-    out = trainer._with_background(states)
+    out = trainer._with_background(states, 0)
     changed = (out != 0).any(dim=1)
     assert int(changed.sum()) == 100  # 25% of the rows, each with at least one coordinate
     assert out.abs().max() <= 10.0 and out[changed].abs().max() > 5.0
     assert torch.equal(states, torch.zeros(400, 17))  # the input is not modified
     with pytest.raises(ValueError, match=r"background_share must be in \[0, 1\), got 1.5"):
         get_config("smoke", background_share=1.5)
+
+
+def test_expert_anchored_background_states_move_expert_states_out_of_their_range(tmp_path):
+    config = get_config(
+        "smoke",
+        iterations=1,
+        background_share=0.5,
+        background_scale=10.0,
+        background_min=3.0,
+        background_anchor="expert",
+    )
+    trainer = TraIRLTrainer(fake_sources(), config, tmp_path / "run", seed=0)
+    learner = torch.full((400, 17), 100.0)  # far from any expert state
+    out = trainer._with_background(learner, 1)
+    replaced = (out != 100.0).all(dim=1)
+    assert int(replaced.sum()) == 200  # every coordinate of a row is the expert's or redrawn
+    expert = trainer.expert[1]
+    rows = out[replaced]
+    in_expert_range = (rows >= expert.min(0).values) & (rows <= expert.max(0).values)
+    redrawn = ~in_expert_range
+    assert redrawn.any(dim=1).all() and in_expert_range.sum(dim=1).min() >= 17 - 8
+    assert rows[redrawn].abs().min() >= 3.0 and rows.abs().max() <= 10.0
+    with pytest.raises(ValueError, match="background_min must be in"):
+        get_config("smoke", background_min=10.0, background_scale=10.0)
+    with pytest.raises(ValueError, match="background_anchor must be one of"):
+        get_config("smoke", background_anchor="target")
 
 
 @pytest.mark.parametrize("share", [0.0, 0.5])

@@ -59,6 +59,23 @@ def test_a_rerun_skips_every_finished_stage(smoke_run, capsys):
     assert again["rows"] == data["rows"]
 
 
+def test_a_validation_suite_transfers_the_rewards_of_the_suite_it_names(smoke_run, capsys):
+    runner, root, argv, _ = smoke_run
+    trained = root / "results" / "smoke-smoke" / "stages" / "train-trairl-seed0.json"
+    before = trained.stat().st_mtime_ns
+    capsys.readouterr()
+    data = runner.main(["smoke-weakened", *argv[1:]])
+    out = capsys.readouterr().out
+    assert "[stage] train-trairl" not in out and "[stage] demonstrations" not in out  # reused
+    assert trained.stat().st_mtime_ns == before
+    own = root / "results" / "smoke-weakened-smoke" / "stages"
+    assert (own / "transfer-trairl-halfcheetah-weakened-seed0.json").exists()
+    assert not (own / "train-trairl-seed0.json").exists()
+    assert data["role"] == "validation"
+    assert data["rows"]["Expert (shipped)"]["targets"] == {}  # no expert for a validation task
+    assert data["rows"]["TraIRL"]["sources"] == runner.main(argv)["rows"]["TraIRL"]["sources"]
+
+
 def test_a_recipe_change_needs_a_tag(smoke_run):
     runner, _, argv, _ = smoke_run
     with pytest.raises(SystemExit):

@@ -16,6 +16,7 @@ from gym_trairl.envs.half_cheetah import TraIRLHalfCheetahEnv
 
 __all__ = [
     "ENV_IDS",
+    "VALIDATION_ENV_IDS",
     "TASKS",
     "TraIRLAntEnv",
     "TraIRLAssistiveEnv",
@@ -72,13 +73,25 @@ TASKS: dict[str, tuple[str, dict]] = {
     },
 }
 
-#: Every ID registered by this package.
+#: Every task of the paper (its source and target tasks).
 ENV_IDS: tuple[str, ...] = tuple(TASKS)
+
+#: Tasks outside the paper, registered as validation targets: values of a recipe are chosen
+#: on them, never on a test target. ID -> (entry point, keyword arguments).
+VALIDATION_TASKS: dict[str, tuple[str, dict]] = {
+    "TraIRLHalfCheetah-Weakened-v0": (
+        "gym_trairl.envs.half_cheetah:TraIRLHalfCheetahEnv",
+        {"disabled_legs": (), "gear_scale": 0.75},
+    ),
+}
+
+#: Every validation task's ID.
+VALIDATION_ENV_IDS: tuple[str, ...] = tuple(VALIDATION_TASKS)
 
 
 def register_envs() -> None:
-    """Register every task of :data:`TASKS` with Gymnasium (idempotent)."""
-    for env_id, (entry_point, kwargs) in TASKS.items():
+    """Register every task of :data:`TASKS` and :data:`VALIDATION_TASKS` (idempotent)."""
+    for env_id, (entry_point, kwargs) in {**TASKS, **VALIDATION_TASKS}.items():
         if env_id not in gym.registry:
             gym.register(
                 id=env_id,

@@ -34,6 +34,12 @@ class TraIRLHalfCheetahEnv(HalfCheetahEnv):
     | ``TraIRLHalfCheetah-RearDisabled-v0``  | ``("rear",)``     |
     | ``TraIRLHalfCheetah-FrontDisabled-v0`` | ``("front",)``    |
 
+    ``TraIRLHalfCheetah-Weakened-v0`` (not in the paper) disables no leg and scales every
+    actuator's gear by ``gear_scale=0.75``: a validation target for choosing training
+    values. Like the test target ``NoDisability`` it has all six actuators, so it can flip
+    itself onto its back, which a cheetah with a leg disabled rarely does; it is never a
+    test target.
+
     ## Action Space
     ``Box(-1, 1, (6,), float32)``, exactly as in ``HalfCheetah-v5``, whatever is disabled.
 
@@ -76,10 +82,13 @@ class TraIRLHalfCheetahEnv(HalfCheetahEnv):
     | argument        | default | description |
     |-----------------|---------|-------------|
     | ``disabled_legs`` | ``()`` | which legs cannot respond to the action: any of ``"rear"``, ``"front"`` |
+    | ``gear_scale`` | ``1.0`` | multiplies the gear of every actuator (a weaker or stronger cheetah); positive |
     | every other keyword | | passed to ``HalfCheetahEnv`` (``xml_file``, ``frame_skip=5``, ``forward_reward_weight=1.0``, ``ctrl_cost_weight=0.1``, ``reset_noise_scale=0.1``, ``exclude_current_positions_from_observation=True``, ``render_mode``, ``width``, ``height``, ...) |
     """
 
-    def __init__(self, disabled_legs: Sequence[str] = (), **kwargs):
+    def __init__(self, disabled_legs: Sequence[str] = (), gear_scale: float = 1.0, **kwargs):
+        if not gear_scale > 0:
+            raise ValueError(f"gear_scale must be positive, got {gear_scale!r}")
         legs = tuple(disabled_legs) if not isinstance(disabled_legs, str) else (disabled_legs,)
         unknown = [leg for leg in legs if leg not in HALF_CHEETAH_LEGS]
         if unknown:
@@ -88,7 +97,10 @@ class TraIRLHalfCheetahEnv(HalfCheetahEnv):
             )
         with quiet_model_loading():
             super().__init__(**kwargs)
-        utils.EzPickle.__init__(self, disabled_legs=legs, **kwargs)
+        utils.EzPickle.__init__(self, disabled_legs=legs, gear_scale=gear_scale, **kwargs)
+        #: The factor on every actuator's gear.
+        self.gear_scale = float(gear_scale)
+        self.model.actuator_gear[:, 0] *= self.gear_scale
         #: The disabled legs, in the order given.
         self.disabled_legs: tuple[str, ...] = legs
         actuators = [

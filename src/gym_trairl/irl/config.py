@@ -46,11 +46,13 @@ class TraIRLConfig:
             saturates; with the penalty its minimizer is the bounded
             ``R - E[R] = (D - E[D]) / (2 lambda_R)``, the critic distilled into R. 0 is the
             paper's objective.
-        background_share, background_scale: replace this share of the learner states seen
-            by the VAE, the critic and the reward by background states (a learner state with
-            about two coordinates redrawn uniformly in ``±background_scale`` expert stds), so
-            that states no source policy visited are encoded apart from the expert's and rated
-            like the learners' instead of by extrapolation. 0 is the paper (see
+        background_share, background_scale, background_min, background_anchor: replace
+            this share of the learner states seen by the VAE, the critic and the reward by
+            background states (a learner state, or with ``background_anchor="expert"`` an
+            expert state, with about two coordinates redrawn uniformly in
+            ``background_min <= |x| <= background_scale`` expert stds), so that states no
+            source policy visited are encoded apart from the expert's and rated like the
+            learners' instead of by extrapolation. 0 is the paper (see
             ``TraIRLTrainer._with_background``).
 
     Optimization:
@@ -113,6 +115,8 @@ class TraIRLConfig:
     reward_variance_penalty: float = 0.0
     background_share: float = 0.0
     background_scale: float = 10.0
+    background_min: float = 0.0
+    background_anchor: str = "learner"
     # optimization
     lr: float = 3e-4
     reward_lr: float = 3e-4
@@ -146,12 +150,18 @@ class TraIRLConfig:
             "learner": ("SAC", "PPO"),
             "learner_backend": ("sb3", "sbx"),
             "learner_activation": ("relu", "tanh"),
+            "background_anchor": ("learner", "expert"),
         }
         for key, allowed in choices.items():
             if getattr(self, key) not in allowed:
                 raise ValueError(f"{key} must be one of {allowed}, got {getattr(self, key)!r}")
         if not 0.0 <= self.background_share < 1.0:
             raise ValueError(f"background_share must be in [0, 1), got {self.background_share}")
+        if not 0.0 <= self.background_min < self.background_scale:
+            raise ValueError(
+                "background_min must be in [0, background_scale), got "
+                f"{self.background_min} and {self.background_scale}"
+            )
         for key in ("iterations", "learner_steps_per_iteration", "batch_size", "transfer_steps"):
             if getattr(self, key) < 1:
                 raise ValueError(f"{key} must be positive, got {getattr(self, key)}")

@@ -184,16 +184,21 @@ class TraIRLTrainer:
     def _sample(self, states: torch.Tensor, n: int) -> torch.Tensor:
         return states[torch.as_tensor(self.rng.integers(0, len(states), size=n))]
 
-    def _with_background(self, states: torch.Tensor) -> torch.Tensor:
-        """Replace ``background_share`` of these learner states by background states.
+    def _with_background(self, states: torch.Tensor, task: int) -> torch.Tensor:
+        """Replace ``background_share`` of these learner states of source ``task`` by
+        background states.
 
-        A background state is a learner state with one or more coordinates (two on average)
-        redrawn uniformly in ``±background_scale`` expert standard deviations: states no
-        policy in the sources visited (a HalfCheetah on its back, say). They reach all three
-        updates as learner states: the VAE, so the encoder maps them away from the expert's
-        abstract states (without it the latent of an upside-down HalfCheetah lay within
-        ~0.3 of the expert's, too close for a 1-Lipschitz critic to tell apart), and the
-        critic and the reward, which then rate them with the learners'.
+        A background state is a state with one or more coordinates (two on average) redrawn
+        uniformly in ``background_min <= |x| <= background_scale`` expert standard
+        deviations: states no policy in the sources visited (a HalfCheetah on its back,
+        say). The state it starts from is a learner state (``background_anchor="learner"``)
+        or an expert state of the same source (``"expert"``: the expert's pose and speed
+        with one or two coordinates where no expert goes, so the reward learns that such a
+        coordinate alone makes a state unlike the expert's). They reach all three updates as
+        learner states: the VAE, so the encoder maps them away from the expert's abstract
+        states (without it the latent of an upside-down HalfCheetah lay within ~0.3 of the
+        expert's, too close for a 1-Lipschitz critic to tell apart), and the critic and the
+        reward, which then rate them with the learners'.
         """
         cfg = self.config
         k = int(round(cfg.background_share * len(states)))
@@ -203,9 +208,16 @@ class TraIRLTrainer:
         rows = self.rng.choice(n, size=k, replace=False)
         mask = self.rng.random((k, d)) < 2.0 / d
         mask[np.arange(k), self.rng.integers(0, d, size=k)] = True
-        values = self.rng.uniform(-cfg.background_scale, cfg.background_scale, size=(k, d))
+        if cfg.background_min == 0.0:
+            values = self.rng.uniform(-cfg.background_scale, cfg.background_scale, size=(k, d))
+        else:
+            sign = np.where(self.rng.random((k, d)) < 0.5, -1.0, 1.0)
+            values = sign * self.rng.uniform(cfg.background_min, cfg.background_scale, (k, d))
         out = states.clone()
-        picked = out[torch.as_tensor(rows)]
+        if cfg.background_anchor == "expert":
+            picked = self._sample(self.expert[task], k)
+        else:
+            picked = out[torch.as_tensor(rows)]
         out[torch.as_tensor(rows)] = torch.where(
             torch.as_tensor(mask), torch.as_tensor(values, dtype=states.dtype), picked
         )
@@ -249,7 +261,7 @@ class TraIRLTrainer:
                 # Background states go through the VAE too, so the encoder represents them
                 # apart from the expert's instead of mapping them next to it.
                 e = self._sample(self.expert[i], n // 2)
-                lrn = self._with_background(self._sample(buffers[i], n // 2))
+                lrn = self._with_background(self._sample(buffers[i], n // 2), i)
                 states = torch.cat([e, lrn])
                 task_loss, recon, kl, z = vae_loss(
                     self.encoder, self.decoders[i], states, cfg.kl_weight
@@ -277,7 +289,7 @@ class TraIRLTrainer:
                 with torch.no_grad():
                     ze = self._encode(self._sample(self.expert[i], n), sample=True)
                     zl = self._encode(
-                        self._with_background(self._sample(buffers[i], n)), sample=True
+                        self._with_background(self._sample(buffers[i], n), i), sample=True
                     )
                 loss = loss - cfg.wgan_weight * critic_value(self.critic, ze, zl)
                 loss = loss + cfg.gradient_penalty * gradient_penalty(self.critic, ze, zl)
@@ -294,7 +306,7 @@ class TraIRLTrainer:
             for i in range(len(self.sources)):
                 states = torch.cat(
                     [
-                        self._with_background(self._sample(latest[i], n // 2)),
+                        self._with_background(self._sample(latest[i], n // 2), i),
                         self._sample(self.expert[i], n // 2),
                     ]
                 )
