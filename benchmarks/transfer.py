@@ -52,11 +52,12 @@ from common import RESULTS_DIR, CoreQueue, machine, machine_line, one_core  # no
 
 from gym_trairl.atomic_files import write_bytes_atomic, write_json_atomic  # noqa: E402
 
-REAR, FRONT, NONE, WEAKENED = (
+REAR, FRONT, NONE, WEAKENED, STRENGTHENED = (
     "TraIRLHalfCheetah-RearDisabled-v0",
     "TraIRLHalfCheetah-FrontDisabled-v0",
     "TraIRLHalfCheetah-NoDisability-v0",
     "TraIRLHalfCheetah-Weakened-v0",
+    "TraIRLHalfCheetah-Strengthened-v0",
 )
 
 
@@ -107,6 +108,15 @@ SUITES: dict[str, Suite] = {
         "actuator at 75% (not a test target; like the test target it can flip itself)",
         (REAR, FRONT),
         (WEAKENED,),
+        methods=("TraIRL",),
+        role="validation",
+        train_suite="halfcheetah",
+    ),
+    "halfcheetah-val-strengthened": Suite(
+        "validation split: the test split's sources and rewards -> a cheetah with every "
+        "actuator at 125% (not a test target; it flips itself at least as easily)",
+        (REAR, FRONT),
+        (STRENGTHENED,),
         methods=("TraIRL",),
         role="validation",
         train_suite="halfcheetah",

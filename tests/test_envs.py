@@ -35,10 +35,13 @@ def test_thirty_ids_are_registered():
         assert gym.spec(env_id).max_episode_steps == (1000 if env_id in ALL_IDS else 200)
 
 
-def test_the_validation_task_is_a_weaker_cheetah_outside_the_papers_tasks():
+def test_the_validation_tasks_are_weaker_and_stronger_cheetahs_outside_the_papers():
     from gym_trairl.envs import VALIDATION_ENV_IDS
 
-    assert VALIDATION_ENV_IDS == ("TraIRLHalfCheetah-Weakened-v0",)
+    assert VALIDATION_ENV_IDS == (
+        "TraIRLHalfCheetah-Weakened-v0",
+        "TraIRLHalfCheetah-Strengthened-v0",
+    )
     assert not set(VALIDATION_ENV_IDS) & set(gym_trairl.ENV_IDS)
     weak = gym.make("TraIRLHalfCheetah-Weakened-v0")
     full = gym.make("TraIRLHalfCheetah-NoDisability-v0")
@@ -47,6 +50,10 @@ def test_the_validation_task_is_a_weaker_cheetah_outside_the_papers_tasks():
         weak.unwrapped.model.actuator_gear[:, 0], 0.75 * full.unwrapped.model.actuator_gear[:, 0]
     )
     check_env(weak.unwrapped, skip_render_check=True)
+    strong = gym.make("TraIRLHalfCheetah-Strengthened-v0").unwrapped
+    np.testing.assert_allclose(
+        strong.model.actuator_gear[:, 0], 1.25 * full.unwrapped.model.actuator_gear[:, 0]
+    )
     with pytest.raises(ValueError, match="gear_scale must be positive, got 0"):
         TraIRLHalfCheetahEnv(gear_scale=0)
 

@@ -83,6 +83,10 @@ VALIDATION_TASKS: dict[str, tuple[str, dict]] = {
         "gym_trairl.envs.half_cheetah:TraIRLHalfCheetahEnv",
         {"disabled_legs": (), "gear_scale": 0.75},
     ),
+    "TraIRLHalfCheetah-Strengthened-v0": (
+        "gym_trairl.envs.half_cheetah:TraIRLHalfCheetahEnv",
+        {"disabled_legs": (), "gear_scale": 1.25},
+    ),
 }
 
 #: Every validation task's ID.

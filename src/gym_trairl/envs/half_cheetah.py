@@ -34,11 +34,11 @@ class TraIRLHalfCheetahEnv(HalfCheetahEnv):
     | ``TraIRLHalfCheetah-RearDisabled-v0``  | ``("rear",)``     |
     | ``TraIRLHalfCheetah-FrontDisabled-v0`` | ``("front",)``    |
 
-    ``TraIRLHalfCheetah-Weakened-v0`` (not in the paper) disables no leg and scales every
-    actuator's gear by ``gear_scale=0.75``: a validation target for choosing training
-    values. Like the test target ``NoDisability`` it has all six actuators, so it can flip
-    itself onto its back, which a cheetah with a leg disabled rarely does; it is never a
-    test target.
+    Two validation targets (not in the paper) disable no leg and scale every actuator's
+    gear: ``TraIRLHalfCheetah-Weakened-v0`` by ``gear_scale=0.75`` and
+    ``TraIRLHalfCheetah-Strengthened-v0`` by ``1.25``. Values of a training recipe are
+    chosen on them, never on a test target. Like the test target ``NoDisability`` they have
+    all six actuators; the stronger one can flip itself onto its back at least as easily.
 
     ## Action Space
     ``Box(-1, 1, (6,), float32)``, exactly as in ``HalfCheetah-v5``, whatever is disabled.
