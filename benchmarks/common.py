@@ -72,7 +72,11 @@ class CoreQueue:
 
     @staticmethod
     def take(queue) -> None:
-        one_core(queue.get())
+        core = queue.get()
+        one_core(core)
+        # Each worker's progress bars on their own line, refreshed at most twice a minute.
+        os.environ.setdefault("TQDM_POSITION", str(core))
+        os.environ.setdefault("TQDM_MININTERVAL", "30")
 
 
 def write_results(name: str, data: dict, markdown: str) -> tuple[Path, Path]:

@@ -188,6 +188,11 @@ def short(env_id: str) -> str:
 # -- the stages (run in worker processes; they return results, the driver writes them) ------
 
 
+def _progress() -> bool:
+    """Whether a stage shows its progress bar (``--no-progress`` turns them off)."""
+    return os.environ.get("TRAIRL_STAGE_PROGRESS", "1") == "1"
+
+
 def _config(preset: str, overrides: dict):
     from gym_trairl.irl import get_config
 
@@ -216,7 +221,7 @@ def stage_train(work: str, run: str, suite: Suite, preset: str, overrides: dict,
     sources = [SourceTask.from_demonstrations(env_id) for env_id in suite.sources]
     resume = (run_dir / "checkpoint" / "latest.json").exists()
     trainer = TraIRLTrainer(sources, config, run_dir, seed=seed, resume=resume)
-    trainer.train(progress=False)
+    trainer.train(progress=_progress())
     evaluation = json.loads((run_dir / "source_evaluation.json").read_text())
     last = trainer.history[-1]
     result = {
@@ -249,7 +254,7 @@ def stage_transfer(
     config = _config(preset, overrides)
     resume = (run_dir / "checkpoint").exists() or (run_dir / "result.json").exists()
     _, record = transfer(
-        target, reward_path, config, run_dir, seed=seed, resume=resume, progress=False
+        target, reward_path, config, run_dir, seed=seed, resume=resume, progress=_progress()
     )
     monitor = run_dir / "learner" / "monitor.csv"
     curve = []
@@ -747,6 +752,11 @@ def main(argv: list[str] | None = None, executor=None) -> dict:
         "(src/gym_trairl/data/rewards/<suite>.safetensors)",
     )
     parser.add_argument(
+        "--no-progress",
+        action="store_true",
+        help="no progress bar inside the stages (one line per stage start and end remains)",
+    )
+    parser.add_argument(
         "--ray-address",
         default=None,
         help="run the stages as Ray tasks on this cluster ('auto' or HOST:PORT); "
@@ -756,6 +766,7 @@ def main(argv: list[str] | None = None, executor=None) -> dict:
     suite = SUITES[args.suite]
     args.preset = args.preset or suite.preset or "cpu"
     overrides = parse_set(args.overrides)
+    os.environ["TRAIRL_STAGE_PROGRESS"] = "0" if args.no_progress else "1"
     if overrides and not args.tag:
         parser.error("--set changes the recipe: name its result folder with --tag")
     methods = () if args.shared_only else tuple(args.methods or suite.methods)
