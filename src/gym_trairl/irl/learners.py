@@ -35,6 +35,7 @@ from gym_trairl.irl.learner_backends import (
     algorithms,
     torch_initialized_ppo_networks,
 )
+from gym_trairl.irl.tasks import EnvLike, make_env, task_name
 
 RewardFn = Callable[[np.ndarray], np.ndarray]
 
@@ -92,7 +93,8 @@ class Learner:
     """One SB3 learner in one task, trained on a replaceable reward function.
 
     Args:
-        env_id: the task.
+        env: the task: a registered env ID, or a callable returning a new env
+            (:mod:`gym_trairl.irl.tasks`).
         config: the TraIRL configuration (``learner``, ``learner_kwargs``, ...).
         seed: seed of the policy and the env.
         reward_fn: batch of next states ``(n, d)`` -> rewards ``(n,)``; ``None`` trains on
@@ -102,7 +104,7 @@ class Learner:
 
     def __init__(
         self,
-        env_id: str,
+        env: EnvLike,
         config: TraIRLConfig,
         seed: int,
         reward_fn: RewardFn | None,
@@ -110,7 +112,7 @@ class Learner:
     ):
         from stable_baselines3.common.monitor import Monitor
 
-        self.env_id, self.config, self.seed = env_id, config, seed
+        self.env_id, self.config, self.seed = task_name(env), config, seed
         self.steps = config.learner_steps_per_iteration
         # PPO gathers an iteration's steps in rollouts of ``rollout_steps`` (its n_steps),
         # and updates the policy after each one.
@@ -129,7 +131,7 @@ class Learner:
             monitor_file = str(Path(log_dir) / "monitor.csv")
 
         def make() -> gym.Env:
-            recorder = StateRecorder(Monitor(gym.make(env_id), monitor_file))
+            recorder = StateRecorder(Monitor(make_env(env), monitor_file))
             self.recorders.append(recorder)
             return recorder
 

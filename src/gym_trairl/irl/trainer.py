@@ -22,10 +22,11 @@ import os
 import shutil
 import time
 from collections import deque
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+import gymnasium as gym
 import numpy as np
 import torch
 
@@ -41,6 +42,7 @@ from gym_trairl.irl.objectives import (
     sample_latent,
     vae_loss,
 )
+from gym_trairl.irl.tasks import EnvLike, make_env
 from gym_trairl.rewards import RewardModel
 
 #: Columns of the per-iteration log, in order (CSV header and TensorBoard tags).
@@ -60,13 +62,21 @@ class SourceTask:
     """A source task of Algorithm 1: its env ID and its expert's states.
 
     Args:
-        env_id: a registered env ID.
+        env_id: a registered env ID, or the name of the task that ``make_env`` makes.
         expert_states: ``(n, d)`` states of the expert's demonstrations (observations,
             including each episode's first).
+        make_env: a callable returning a new env of the task, for an env that is not
+            registered (``None``: ``gym.make(env_id)``).
     """
 
     env_id: str
     expert_states: np.ndarray
+    make_env: Callable[[], gym.Env] | None = None
+
+    @property
+    def env(self) -> EnvLike:
+        """What the task's learner makes its env from."""
+        return self.make_env if self.make_env is not None else self.env_id
 
     @classmethod
     def from_demonstrations(cls, env_id: str, dataset_id: str | None = None) -> SourceTask:
@@ -168,7 +178,7 @@ class TraIRLTrainer:
         self.reward_model = self.export()
         self.learners = [
             Learner(
-                s.env_id,
+                s.env,
                 cfg,
                 seed=1000 * self.seed + i,
                 reward_fn=self.reward_model,
@@ -441,12 +451,15 @@ class TraIRLTrainer:
         """
         from gym_trairl.evaluation import evaluate
 
-        results = {
-            s.env_id: evaluate(
-                s.env_id, learner.act, episodes=self.config.eval_episodes, seed=self.seed
-            ).to_dict()
-            for s, learner in zip(self.sources, self.learners, strict=True)
-        }
+        results = {}
+        for s, learner in zip(self.sources, self.learners, strict=True):
+            env = make_env(s.env)
+            try:
+                results[s.env_id] = evaluate(
+                    env, learner.act, episodes=self.config.eval_episodes, seed=self.seed
+                ).to_dict()
+            finally:
+                env.close()
         write_json_atomic(self.run_dir / "source_evaluation.json", results)
         return results
 

@@ -15,17 +15,16 @@ import shutil
 import time
 from pathlib import Path
 
-import gymnasium as gym
-
 from gym_trairl.atomic_files import write_json_atomic
 from gym_trairl.evaluation import Evaluation, evaluate
 from gym_trairl.irl.config import TraIRLConfig
 from gym_trairl.irl.learners import Learner
+from gym_trairl.irl.tasks import EnvLike, make_env, task_name
 from gym_trairl.rewards import RewardModel, as_reward_model
 
 
 def transfer(
-    target_id: str,
+    target: EnvLike,
     reward: RewardModel | str | os.PathLike | None,
     config: TraIRLConfig,
     run_dir: str | os.PathLike,
@@ -34,11 +33,12 @@ def transfer(
     checkpoint_every: int = 20,
     progress: bool = True,
 ) -> tuple[Evaluation, dict]:
-    """Train a fresh learner in ``target_id`` on ``reward``; evaluate it on the true reward
+    """Train a fresh learner in ``target`` on ``reward``; evaluate it on the true reward
     (``config.eval_episodes`` episodes, 25 in the paper and cpu presets).
 
     Args:
-        target_id: the target task (no demonstration of it is used, or can be).
+        target: the target task, a registered env ID or a callable returning a new env (no
+            demonstration of it is used, or can be).
         reward: a reward file or :class:`RewardModel`; ``None`` for the oracle (true reward).
         config: the learner settings (``learner``, ``learner_kwargs``, ``transfer_steps``).
         run_dir: where checkpoints, the learner's logs and ``result.json`` are written.
@@ -58,7 +58,8 @@ def transfer(
     if result_path.exists() and not resume:
         raise FileExistsError(f"{run_dir} already holds a finished transfer; use resume=True")
     model = None if reward is None else as_reward_model(reward)
-    env = gym.make(target_id)
+    target_id = task_name(target)
+    env = make_env(target)
     if model is not None:
         model.check_observation_space(env.observation_space, f"target task {target_id}'s")
     env.close()
@@ -68,7 +69,7 @@ def transfer(
 
     iterations = -(-config.transfer_steps // config.learner_steps_per_iteration)
     learner_config = config.replace(iterations=iterations)
-    learner = Learner(target_id, learner_config, seed, model, run_dir / "learner")
+    learner = Learner(target, learner_config, seed, model, run_dir / "learner")
     ckpt = run_dir / "checkpoint"
     state = {"iteration": 0, "wall_time": 0.0}
     if resume and (ckpt / "state.json").exists():
@@ -100,7 +101,11 @@ def transfer(
             shutil.rmtree(ckpt, ignore_errors=True)
             os.replace(tmp, ckpt)
     bar.close()
-    evaluation = evaluate(target_id, learner.act, episodes=config.eval_episodes, seed=seed)
+    eval_env = make_env(target)
+    try:
+        evaluation = evaluate(eval_env, learner.act, episodes=config.eval_episodes, seed=seed)
+    finally:
+        eval_env.close()
     record = {
         "target": target_id,
         "reward": "true reward (oracle)" if model is None else model.source_env_ids,
