@@ -65,10 +65,10 @@ def one_core(core: int | None) -> None:
 class CoreQueue:
     """Hands each worker process of a pool its own core (``initializer=CoreQueue.take``)."""
 
-    def __init__(self, context, workers: int):
+    def __init__(self, context, workers: int, first_core: int = 0):
         self.queue = context.Queue()
         for i in range(workers):
-            self.queue.put(i)
+            self.queue.put(first_core + i)
 
     @staticmethod
     def take(queue) -> None:

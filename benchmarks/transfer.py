@@ -356,7 +356,9 @@ def _kind(name: str) -> str:
     return name.rsplit("-seed", 1)[0]
 
 
-def run_stages(stages: list[Stage], workers: int, meta: dict, executor=None) -> None:
+def run_stages(
+    stages: list[Stage], workers: int, meta: dict, executor=None, first_core: int = 0
+) -> None:
     """Run every stage not yet done, ``workers`` at a time, each after the ones it needs."""
     todo = {s.name: s for s in stages if not s.done()}
     if not todo:
@@ -365,7 +367,7 @@ def run_stages(stages: list[Stage], workers: int, meta: dict, executor=None) -> 
     own = executor is None
     if own:
         context = get_context("spawn")
-        cores = CoreQueue(context, workers)
+        cores = CoreQueue(context, workers, first_core)
         executor = ProcessPoolExecutor(
             workers, mp_context=context, initializer=CoreQueue.take, initargs=(cores.queue,)
         )
@@ -735,6 +737,13 @@ def main(argv: list[str] | None = None, executor=None) -> dict:
     parser.add_argument("--seeds", type=int, default=3)
     parser.add_argument("--methods", nargs="+", default=None, choices=sorted(METHODS))
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 1)
+    parser.add_argument(
+        "--first-core",
+        type=int,
+        default=0,
+        help="pin the workers to cores K, K+1, ... (two invocations side by side: give the "
+        "second --first-core 1 and each --workers 1)",
+    )
     parser.add_argument("--set", action="append", metavar="FIELD=VALUE", dest="overrides")
     parser.add_argument("--tag", default=None, help="names the result folder of a --set recipe")
     parser.add_argument("--work-dir", type=Path, default=Path("runs/benchmarks"))
@@ -784,7 +793,7 @@ def main(argv: list[str] | None = None, executor=None) -> dict:
     meta = machine()
     if executor is None and args.ray_address:
         executor = RayExecutor(args.ray_address)
-    run_stages(stages, args.workers, meta, executor)
+    run_stages(stages, args.workers, meta, executor, args.first_core)
     if args.shared_only:
         return {}
     summary = summarize(suite, config, args.seeds, methods, stages)
