@@ -11,7 +11,7 @@ $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 
-$(VENV)/.installed: $(BIN)/python pyproject.toml setup.py src/gym_trairl/_reward_kernel.c
+$(VENV)/.installed: $(BIN)/python pyproject.toml setup.py src/gym_trairl/rewards/_reward_kernel.c
 	$(BIN)/python -m pip install --quiet $(TORCH)
 	$(BIN)/python -m pip install --quiet -e ".[train,jax,distributed,test]"
 	touch $@

@@ -158,7 +158,7 @@ def main() -> None:
 
     torch.set_num_threads(1)
     from gym_trairl.irl.networks import Encoder, RewardNet
-    from gym_trairl.rewards import _reward_kernel
+    from gym_trairl.rewards.model import _reward_kernel
 
     torch.manual_seed(0)
     torch_us = torch_forward_us((Encoder(17, 10), RewardNet(10)))

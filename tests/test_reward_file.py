@@ -12,10 +12,11 @@ import torch
 from safetensors.numpy import load_file, save_file
 
 import gym_trairl
+import gym_trairl.rewards.model
 from gym_trairl.rewards import REWARD_FORMAT_VERSION, RewardModel
 from tests.conftest import make_reward_model
 
-KERNEL_BUILT = gym_trairl.rewards._reward_kernel is not None
+KERNEL_BUILT = gym_trairl.rewards.model._reward_kernel is not None
 
 
 @pytest.fixture(params=["c", "numpy"])

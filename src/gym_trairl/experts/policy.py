@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from gym_trairl.numpy_mlp import NumpyMLP
-from gym_trairl.safetensors_io import read_safetensors, write_safetensors
+from gym_trairl.rewards.safetensors_io import read_safetensors, write_safetensors
 
 EXPERT_FORMAT = "gym_trairl.expert"
 EXPERT_FORMAT_VERSION = 1

@@ -8,7 +8,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv, VectorWrapper
 
-from gym_trairl.rewards import RewardModel, _reward_kernel, as_reward_model
+from gym_trairl.rewards import RewardModel, as_reward_model
 
 
 def prepare_reward(
@@ -61,7 +61,7 @@ class AbstractRewardWrapper(gym.Wrapper):
         super().__init__(env)
         self.reward_model = model
         self.add_env_reward = bool(add_env_reward)
-        self._score = model._score_one
+        self._score = model.score_one
 
     def step(self, action):
         obs, env_reward, terminated, truncated, info = self.env.step(action)
@@ -105,15 +105,13 @@ class VectorAbstractRewardWrapper(VectorWrapper):
         )
         self._resetting = np.zeros(env.num_envs, dtype=bool)
         self._any_resetting = False
-        self._score = model._score_batch  # the observation space was checked above
+        self._score = model.score_batch  # the observation space was checked above
         self._same_step = self.autoreset_mode == AutoresetMode.SAME_STEP
         self._next_step = self.autoreset_mode == AutoresetMode.NEXT_STEP
         self._all_envs = np.ones(env.num_envs, dtype=bool)
         self._all_envs.flags.writeable = False
         # With the compiled kernel, the NEXT_STEP bookkeeping is one compiled call too.
-        self._mask_step = (
-            _reward_kernel.next_step_mask if model.backend == "c" else self._mask_numpy
-        )
+        self._mask_step = model.next_step_mask
 
     def reset(self, *, seed=None, options=None):
         mask = None if options is None else options.get("reset_mask")
@@ -124,13 +122,6 @@ class VectorAbstractRewardWrapper(VectorWrapper):
             self._resetting[np.asarray(mask, dtype=bool)] = False
         self._any_resetting = np.count_nonzero(self._resetting) > 0
         return obs, info
-
-    def _mask_numpy(self, rewards, resetting, terminations, truncations) -> bool:
-        """``next_step_mask`` of the kernel, in numpy (also for non-bool flags)."""
-        if self._any_resetting:
-            rewards[resetting] = 0.0
-        np.logical_or(terminations, truncations, out=resetting)
-        return np.count_nonzero(resetting) > 0
 
     def step(self, actions):
         obs, env_rewards, terminations, truncations, info = self.env.step(actions)
@@ -148,11 +139,9 @@ class VectorAbstractRewardWrapper(VectorWrapper):
         if self._next_step:
             # The sub-envs resetting were only reset by this call: no transition, no
             # reward. Then the ones that finished now reset on the next step.
-            args = (rewards, self._resetting, terminations, truncations)
-            try:
-                self._any_resetting = self._mask_step(*args)
-            except TypeError:  # the kernel's, on non-float64 rewards or non-bool flags
-                self._any_resetting = self._mask_numpy(*args)
+            self._any_resetting = self._mask_step(
+                rewards, self._resetting, terminations, truncations
+            )
         info["env_reward"] = env_rewards
         info["_env_reward"] = self._all_envs
         return obs, rewards, terminations, truncations, info

@@ -1,10 +1,8 @@
-"""The TraIRL reward file: ``r(s') = R_theta(mu_phi(normalize(s')))`` as one safetensors file.
+"""A learned reward ``r(s') = R_theta(mu_phi(normalize(s')))`` evaluated with numpy alone.
 
-A learned TraIRL reward (paper, Section 4) is the reward net applied to the encoder's mean
-abstract state of an observation. This module defines the file that holds both, reads and
-writes it strictly, and evaluates it with numpy alone: applying a reward never imports torch
-and never executes anything stored in the file. The format is documented in
-``docs/reward_file.md``.
+:class:`RewardModel` holds a reward file's network and scores observations with numpy, or
+with the compiled kernel (``_reward_kernel.c``) where it is built: applying a reward never
+imports torch and never executes anything stored in the file.
 """
 
 from __future__ import annotations
@@ -16,104 +14,19 @@ from pathlib import Path
 
 import numpy as np
 
-from gym_trairl.safetensors_io import read_safetensors, write_safetensors
+from gym_trairl.rewards.file_format import (
+    REWARD_FORMAT,
+    REWARD_FORMAT_VERSION,
+    check_config,
+    expected_tensor_shapes,
+    read_reward_file,
+    write_reward_file,
+)
 
-try:  # the optional compiled forward pass (src/gym_trairl/_reward_kernel.c)
-    from gym_trairl import _reward_kernel
+try:  # the optional compiled forward pass (_reward_kernel.c, next to this module)
+    from gym_trairl.rewards import _reward_kernel
 except ImportError:  # not built (no C compiler at install time): numpy does the same
     _reward_kernel = None
-
-REWARD_FORMAT = "gym_trairl.reward"
-#: Newest reward-file format this package reads and the one it writes.
-REWARD_FORMAT_VERSION = 1
-_WHAT = "a gym_trairl reward file"
-_ACTIVATIONS = ("tanh",)
-_OUTPUTS = ("tanh", "identity", "clip")
-
-
-def _linear_names(prefix: str) -> tuple[str, str]:
-    return f"{prefix}.weight", f"{prefix}.bias"
-
-
-def expected_tensor_shapes(config: dict) -> dict[str, tuple[int, ...]]:
-    """Name -> shape of every tensor a file with this ``config`` must hold, and no other."""
-    n, latent = config["observation_size"], config["latent_size"]
-    enc, rew = config["encoder"], config["reward"]
-    shapes: dict[str, tuple[int, ...]] = {}
-
-    def linear(prefix: str, n_out: int, n_in: int) -> None:
-        w, b = _linear_names(prefix)
-        shapes[w], shapes[b] = (n_out, n_in), (n_out,)
-
-    if config["observation_normalization"] is not None:
-        shapes["obs_norm.mean"] = (n,)
-        shapes["obs_norm.std"] = (n,)
-    width = latent
-    if enc is not None:
-        g = enc["glu_size"]
-        linear("encoder.glu.gate", g, n)
-        linear("encoder.glu.linear", g, n)
-        width = g
-        for i, size in enumerate(enc["hidden_sizes"]):
-            linear(f"encoder.hidden.{i}", size, width)
-            width = size
-        linear("encoder.mean", latent, width)
-        width = latent
-    for i, size in enumerate(rew["hidden_sizes"]):
-        linear(f"reward.hidden.{i}", size, width)
-        width = size
-    linear("reward.out", 1, width)
-    return shapes
-
-
-def _check_config(config: dict, where: str) -> None:
-    """Raise ValueError unless ``config`` describes a network this package can evaluate."""
-    required = {
-        "observation_size": int,
-        "latent_size": int,
-        "scored_observation": str,
-        "reward": dict,
-    }
-    for key, kind in required.items():
-        if not isinstance(config.get(key), kind):
-            raise ValueError(
-                f"{where}: config field {key!r} should be a {kind.__name__}, "
-                f"found {config.get(key)!r}"
-            )
-    for key in ("observation_normalization", "encoder"):
-        if key not in config:
-            raise ValueError(f"{where}: config lacks {key!r} (null or an object)")
-    if config["scored_observation"] != "next":
-        raise ValueError(
-            f"{where}: scored_observation should be 'next' (the observation returned by "
-            f"step), found {config['scored_observation']!r}"
-        )
-    enc, rew = config["encoder"], config["reward"]
-    if enc is None and config["latent_size"] != config["observation_size"]:
-        raise ValueError(
-            f"{where}: without an encoder (ground-state reward) latent_size should equal "
-            f"observation_size {config['observation_size']}, found {config['latent_size']}"
-        )
-    parts = [("reward", rew)] if enc is None else [("encoder", enc), ("reward", rew)]
-    for name, part in parts:
-        if not isinstance(part, dict):
-            raise ValueError(f"{where}: config field {name!r} should be an object")
-        sizes = part.get("hidden_sizes")
-        if not (isinstance(sizes, list) and all(isinstance(s, int) and s > 0 for s in sizes)):
-            raise ValueError(f"{where}: {name}.hidden_sizes should be a list of positive ints")
-        if part.get("activation") not in _ACTIVATIONS:
-            raise ValueError(
-                f"{where}: {name}.activation should be one of {_ACTIVATIONS}, "
-                f"found {part.get('activation')!r}"
-            )
-    if enc is not None and not isinstance(enc.get("glu_size"), int):
-        raise ValueError(f"{where}: encoder.glu_size should be an int")
-    if rew.get("output") not in _OUTPUTS:
-        raise ValueError(
-            f"{where}: reward.output should be one of {_OUTPUTS}, found {rew.get('output')!r}"
-        )
-    if rew["output"] == "clip" and not isinstance(rew.get("clip"), (int, float)):
-        raise ValueError(f"{where}: reward.output 'clip' needs a numeric reward.clip bound")
 
 
 class RewardModel:
@@ -137,7 +50,7 @@ class RewardModel:
     """
 
     def __init__(self, tensors: dict[str, np.ndarray], config: dict, where: str = "reward"):
-        _check_config(config, where)
+        check_config(config, where)
         expected = expected_tensor_shapes(config)
         missing = sorted(set(expected) - set(tensors))
         extra = sorted(set(tensors) - set(expected))
@@ -349,8 +262,13 @@ class RewardModel:
             np.tanh(src @ layer, out=dst)
         return h[len(chain) if upto is None else upto]
 
-    def _score_one(self, obs: np.ndarray) -> float:
-        """The hot path of a single env's step: preallocated work arrays, one float out."""
+    def score_one(self, obs: np.ndarray) -> float:
+        """The reward of one observation ``(observation_size,)``: a single env's hot path.
+
+        Unlike calling the model, the shape is not checked (a wrapper checks the
+        observation space once, at construction); a non-finite observation still raises
+        ``ValueError``. Preallocated work arrays, one float out.
+        """
         if self._kernel is not None:
             try:
                 r = self._kernel.score(obs)
@@ -380,11 +298,14 @@ class RewardModel:
         x = np.asarray(observations)
         self._check_shape(x)
         if x.ndim == 1:
-            return self._score_one(x)
-        return self._score_batch(x)
+            return self.score_one(x)
+        return self.score_batch(x)
 
-    def _score_batch(self, x: np.ndarray) -> np.ndarray:
-        """The hot path of a vector env's step: a batch ``(n, d)`` already shape-checked."""
+    def score_batch(self, x: np.ndarray) -> np.ndarray:
+        """The rewards of a batch ``(n, observation_size)``: a vector env's hot path.
+
+        The shape is not checked (as for :meth:`score_one`); a new array comes back.
+        """
         if self._kernel is not None:
             if x.dtype != np.float64 or not x.flags.c_contiguous:
                 x = np.ascontiguousarray(x, dtype=np.float64)
@@ -393,6 +314,30 @@ class RewardModel:
                 raise self._non_finite(x)
             return out
         return self._output_of(self._forward(x, self._buffers_for(x.shape[0])) @ self._reward_out)
+
+    def next_step_mask(
+        self,
+        rewards: np.ndarray,
+        resetting: np.ndarray,
+        terminations: np.ndarray,
+        truncations: np.ndarray,
+    ) -> bool:
+        """The bookkeeping of a vector env in ``NEXT_STEP`` autoreset mode, after scoring.
+
+        The sub-envs in ``resetting`` were only reset by this step: their ``rewards`` are
+        set to 0 (in place). Then ``resetting`` becomes (in place) the sub-envs that end
+        now, which the next step resets. Returns whether any does. Compiled with the
+        kernel, numpy otherwise (also for non-bool flags).
+        """
+        if self._kernel is not None:
+            try:
+                return _reward_kernel.next_step_mask(rewards, resetting, terminations, truncations)
+            except (TypeError, ValueError, BufferError):  # not float64 / bool arrays
+                pass
+        if np.count_nonzero(resetting):
+            rewards[resetting] = 0.0
+        np.logical_or(terminations, truncations, out=resetting)
+        return np.count_nonzero(resetting) > 0
 
     def abstract_state(self, observations: np.ndarray) -> np.ndarray:
         """The abstract state ``mu_phi(s)``, shape ``(..., latent_size)``.
@@ -411,6 +356,7 @@ class RewardModel:
 
     # -- files -----------------------------------------------------------------------------
     def metadata(self) -> dict[str, str]:
+        """The safetensors metadata this reward's file holds."""
         return {
             "format": REWARD_FORMAT,
             "format_version": str(REWARD_FORMAT_VERSION),
@@ -419,8 +365,7 @@ class RewardModel:
 
     def save(self, path: str | os.PathLike) -> Path:
         """Write the reward file atomically (temporary file, then rename)."""
-        tensors = {k: v.astype(np.float32) for k, v in self.tensors.items()}
-        return write_safetensors(path, tensors, self.metadata())
+        return write_reward_file(path, self.tensors, self.config)
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> RewardModel:
@@ -431,32 +376,8 @@ class RewardModel:
             ValueError: not safetensors, truncated, wrong format or version, tensors that do
                 not match the stored config, or non-finite weights.
         """
-        tensors, meta = read_safetensors(path, _WHAT)
-        where = str(path)
-        if meta.get("format") != REWARD_FORMAT:
-            raise ValueError(
-                f"{where} is not {_WHAT}: metadata 'format' should be {REWARD_FORMAT!r}, "
-                f"found {meta.get('format')!r}"
-            )
-        try:
-            version = int(meta.get("format_version", ""))
-        except ValueError:
-            raise ValueError(
-                f"{where}: format_version should be an integer, "
-                f"found {meta.get('format_version')!r}"
-            ) from None
-        if version > REWARD_FORMAT_VERSION:
-            raise ValueError(
-                f"{where} uses reward format version {version}, newer than this package reads "
-                f"(up to {REWARD_FORMAT_VERSION}); upgrade gym_trairl"
-            )
-        try:
-            config = json.loads(meta.get("config", ""))
-        except json.JSONDecodeError as exc:
-            raise ValueError(f"{where}: metadata 'config' is not valid JSON ({exc})") from None
-        if not isinstance(config, dict):
-            raise ValueError(f"{where}: metadata 'config' should be a JSON object")
-        return cls(tensors, config, where=where)
+        tensors, config = read_reward_file(path)
+        return cls(tensors, config, where=str(path))
 
     def check_observation_space(self, space, where: str = "environment") -> None:
         """Raise ValueError unless ``space`` is a Box of shape ``(observation_size,)``."""
@@ -483,17 +404,3 @@ def as_reward_model(reward: RewardModel | str | os.PathLike) -> RewardModel:
     if isinstance(reward, (str, os.PathLike)):
         return RewardModel.load(reward)
     raise ValueError(f"reward should be a RewardModel or a path, found {type(reward).__name__}")
-
-
-#: The folder of the rewards shipped with the package.
-SHIPPED_REWARDS_DIR = Path(__file__).parent / "data" / "rewards"
-
-
-def shipped_reward(name: str = "halfcheetah") -> Path:
-    """The path of a reward file shipped with the package (``"halfcheetah"``: learned on the
-    HalfCheetah rear- and front-disabled tasks, for ``TraIRLHalfCheetah-NoDisability-v0``)."""
-    path = SHIPPED_REWARDS_DIR / f"{name}.safetensors"
-    if not path.exists():
-        available = sorted(p.stem for p in SHIPPED_REWARDS_DIR.glob("*.safetensors"))
-        raise FileNotFoundError(f"no shipped reward {name!r}; expected one of {available}")
-    return path
