@@ -38,6 +38,7 @@ import csv
 import io
 import json
 import os
+import signal
 import sys
 import time
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
@@ -352,6 +353,10 @@ class RayExecutor:
         """Leave the cluster running: it is not ours to stop."""
 
 
+def _raise_interrupt(signum, frame):
+    raise KeyboardInterrupt
+
+
 def _kind(name: str) -> str:
     return name.rsplit("-seed", 1)[0]
 
@@ -372,6 +377,10 @@ def run_stages(
             workers, mp_context=context, initializer=CoreQueue.take, initargs=(cores.queue,)
         )
     running: dict = {}
+    if own:
+        # Stopped (Ctrl-C, SIGTERM): stop the workers too; their stages resume from their
+        # checkpoints on the next invocation.
+        previous = signal.signal(signal.SIGTERM, _raise_interrupt)
     # Wall-clock of finished stages of each kind (the name without its seed): the ETA.
     durations: dict[str, list[float]] = {}
     for stage in stages:
@@ -397,9 +406,16 @@ def run_stages(
                 stage.save(output, elapsed, meta)
                 durations.setdefault(_kind(name), []).append(elapsed)
                 print(f"[stage] {name} done in {elapsed / 60:.1f} min", flush=True)
+    except KeyboardInterrupt:
+        if own:
+            for process in list(getattr(executor, "_processes", {}).values()):
+                process.terminate()
+        print("[benchmark] interrupted: the unfinished stages resume next time", flush=True)
+        raise
     finally:
         if own:
             executor.shutdown(cancel_futures=True)
+            signal.signal(signal.SIGTERM, previous)
 
 
 def parse_set(items: list[str] | None) -> dict:

@@ -99,3 +99,33 @@ def test_ray_runs_the_smoke_suite_to_the_same_table(smoke_run, tmp_path):
     finally:
         ray.shutdown()
     assert on_ray["rows"] == data["rows"]
+
+
+@pytest.mark.skipif(sys.platform != "linux", reason="reads /proc for the worker processes")
+def test_a_stopped_runner_stops_its_workers(tmp_path):
+    import os
+    import signal
+    import subprocess
+    import time
+
+    script = Path(__file__).parents[1] / "benchmarks" / "transfer.py"
+    argv = [sys.executable, str(script), "smoke", "--seeds", "1", "--workers", "1"]
+    argv += ["--work-dir", str(tmp_path / "work"), "--results-dir", str(tmp_path / "results")]
+    runner = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    try:
+        for line in runner.stdout:
+            if line.startswith("[stage] train-") and "started" in line:  # a stage of ~10 s
+                break
+        children = Path(f"/proc/{runner.pid}/task/{runner.pid}/children").read_text().split()
+        assert children, "the runner has no worker process"
+        runner.send_signal(signal.SIGTERM)
+        assert runner.wait(timeout=60) != 0
+        deadline = time.monotonic() + 3  # well before the stage would have finished
+        alive = [c for c in children if Path(f"/proc/{c}").exists()]
+        while alive and time.monotonic() < deadline:
+            time.sleep(0.2)
+            alive = [c for c in alive if Path(f"/proc/{c}").exists()]
+        assert not alive, f"worker processes {alive} outlived the runner"
+    finally:
+        if runner.poll() is None:
+            os.kill(runner.pid, signal.SIGKILL)
