@@ -13,7 +13,7 @@ $(BIN)/python:
 
 $(VENV)/.installed: $(BIN)/python pyproject.toml setup.py src/gym_trairl/rewards/_reward_kernel.c
 	$(BIN)/python -m pip install --quiet $(TORCH)
-	$(BIN)/python -m pip install --quiet -e ".[train,jax,distributed,test]"
+	$(BIN)/python -m pip install --quiet -e ".[train,jax,distributed,render,test]"
 	touch $@
 
 venv: $(VENV)/.installed

@@ -3,10 +3,15 @@
 from __future__ import annotations
 
 import importlib.util
+import os
 from pathlib import Path
 
 import numpy as np
 import pytest
+
+# Offscreen rendering (the render tests), set before anything imports mujoco; `make test`
+# sets the same.
+os.environ.setdefault("MUJOCO_GL", "egl")
 
 
 def load_script(name: str):

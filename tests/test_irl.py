@@ -369,6 +369,14 @@ def test_transfer_trains_on_the_learned_reward_and_evaluates_on_the_true_one(
         TARGET, cheetah_reward_file, config, tmp_path / "t", resume=True, progress=False
     )
     assert again.mean == pytest.approx(evaluation.mean)
+    # The trained policy, as a numpy policy file, has the evaluated return.
+    from gym_trairl.evaluation import evaluate
+    from gym_trairl.experts.policy import ExpertPolicy
+
+    policy = ExpertPolicy.load(tmp_path / "t" / "policy.safetensors")
+    assert policy.metadata["trained_on"] == "learned reward"
+    replay = evaluate(TARGET, policy, episodes=config.eval_episodes, seed=0)
+    np.testing.assert_allclose(replay.returns, evaluation.returns, rtol=1e-4, atol=1e-3)
 
 
 def test_transfer_rejects_a_reward_of_another_domain(tmp_path, cheetah_reward_file):

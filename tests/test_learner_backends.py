@@ -97,6 +97,12 @@ def test_a_saved_ppo_learner_loads_with_the_same_policy(tmp_path, backend):
     np.testing.assert_array_equal(loaded_mean, mean)
     np.testing.assert_array_equal(loaded_value, value)
     assert other.env_steps == learner.env_steps
+    # Its exported numpy policy acts as the learner does.
+    policy = learner.export_policy()
+    observations = np.random.default_rng(0).normal(size=(8, 17)) * 3
+    for o in observations:
+        np.testing.assert_allclose(policy(o), learner.act(o), atol=1e-5)
+    assert policy.metadata["backend"] == backend
     other.collect()  # and keeps training
     other.update()
     learner.close()
@@ -120,6 +126,8 @@ def test_sbx_sac_learner_trains_on_relabelled_replay(tmp_path):
     np.testing.assert_allclose(
         sample.rewards.numpy()[:, 0], sample.next_observations.numpy()[:, 8], rtol=1e-5
     )
+    with pytest.raises(ValueError, match="exporting a SAC policy needs learner_backend='sb3'"):
+        learner.export_policy()
     learner.close()
 
 

@@ -3,11 +3,13 @@
 trairl expert train|eval|collect|ship|plot ...
 trairl train SOURCE_ID [SOURCE_ID ...] --preset cpu --run-dir DIR [--resume]
 trairl transfer TARGET_ID --reward FILE --preset cpu --run-dir DIR [--resume]
+trairl render ENV_ID (--expert | --policy FILE_OR_RUN_DIR | --random) --out FILE.gif|.mp4
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 
 
@@ -269,10 +271,52 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--learner-backend", choices=["sb3", "sbx"], default=None, help=backend_help)
     tr.add_argument("--no-progress", action="store_true")
     tr.set_defaults(func=_transfer)
+
+    rd = sub.add_parser("render", help="record episodes of a policy as a GIF or MP4")
+    rd.add_argument("env_id", help="task ID")
+    who = rd.add_mutually_exclusive_group(required=True)
+    who.add_argument("--expert", action="store_true", help="the task's shipped expert")
+    who.add_argument("--policy", help="a policy file, or a transfer run folder")
+    who.add_argument("--random", action="store_true", help="uniformly random actions")
+    rd.add_argument("--out", required=True, help="output file, .gif or .mp4")
+    rd.add_argument("--episodes", type=int, default=1)
+    rd.add_argument("--steps", type=int, default=None, help="steps per episode at most")
+    rd.add_argument("--seed", type=int, default=0)
+    rd.add_argument("--fps", type=int, default=None)
+    rd.add_argument("--every", type=int, default=1, help="keep every N-th frame")
+    rd.add_argument("--width", type=int, default=480)
+    rd.add_argument("--height", type=int, default=320)
+    rd.set_defaults(func=_render)
     return parser
 
 
+def _render(args) -> int:
+    from gym_trairl.render import load_policy, record
+
+    spec = "expert" if args.expert else args.policy
+    policy, label = load_policy(spec, args.env_id)
+    result = record(
+        args.env_id,
+        policy,
+        args.out,
+        episodes=args.episodes,
+        max_steps=args.steps,
+        seed=args.seed,
+        fps=args.fps,
+        width=args.width,
+        height=args.height,
+        every=args.every,
+    )
+    returns = ", ".join(f"{r:,.1f}" for r in result["returns"])
+    print(
+        f"{args.env_id}, {label} policy: {result['frames']} frames -> {args.out} (return {returns})"
+    )
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
+    # Offscreen rendering without a display, unless the user chose a GL backend.
+    os.environ.setdefault("MUJOCO_GL", "egl")
     args = build_parser().parse_args(argv)
     if args.command in ("train", "transfer"):
         import torch
@@ -281,7 +325,7 @@ def main(argv: list[str] | None = None) -> int:
         torch.set_num_threads(1)
     try:
         return args.func(args)
-    except (ValueError, FileNotFoundError, FileExistsError) as exc:
+    except (ValueError, FileNotFoundError, FileExistsError, ImportError) as exc:
         print(f"trairl: error: {exc}", file=sys.stderr)
         return 2
 

@@ -52,6 +52,10 @@ class NumpyMLP:
         unknown = [a for a in activations if a not in ACTIVATIONS]
         if unknown:
             raise ValueError(f"unknown activations {unknown}; expected one of {list(ACTIVATIONS)}")
+        #: The layers as given: ``(out, in)`` weights, biases and activation names.
+        self.weights = [np.asarray(w) for w in weights]
+        self.biases = [np.asarray(b) for b in biases]
+        self.activations = list(activations)
         # Transposed once so the forward pass is x @ W.
         self._layers = [
             (np.ascontiguousarray(w.T, dtype=dtype), np.asarray(b, dtype=dtype), ACTIVATIONS[a])

@@ -353,6 +353,39 @@ class Learner:
         action, _ = self.model.predict(obs, deterministic=True)
         return action[0]
 
+    def export_policy(self, metadata: dict[str, str] | None = None):
+        """The deterministic policy of :meth:`act` as an
+        :class:`~gym_trairl.experts.policy.ExpertPolicy` (a numpy safetensors file that
+        ``trairl render --policy`` and ``gym_trairl.evaluation.evaluate`` take).
+
+        PPO of either backend, and SAC of the ``sb3`` backend.
+        """
+        from gym_trairl.experts.policy import ExpertPolicy, export_sb3_policy
+
+        meta = {"env_id": self.env_id, **(metadata or {})}
+        if self.config.learner == "SAC":
+            if self.config.learner_backend != "sb3":
+                raise ValueError(
+                    "exporting a SAC policy needs learner_backend='sb3', "
+                    f"found {self.config.learner_backend!r}"
+                )
+            return export_sb3_policy(self.model, None, metadata=meta)
+        actor = self._actor_critic.actor
+        space = self.venv.action_space
+        norm = self.venv
+        return ExpertPolicy(
+            list(zip(actor.weights, actor.biases, strict=True)),
+            actor.activations,
+            "clip",
+            space.low,
+            space.high,
+            norm.obs_rms.mean.copy(),
+            norm.obs_rms.var.copy(),
+            norm.epsilon,
+            norm.clip_obs,
+            metadata={"algorithm": "PPO", "backend": self.config.learner_backend, **meta},
+        )
+
     # -- checkpoints -------------------------------------------------------------------------
     def save(self, prefix: Path) -> None:
         """Write ``<prefix>.zip`` (+ VecNormalize / replay buffer); SB3's formats, our files."""

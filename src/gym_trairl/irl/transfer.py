@@ -49,7 +49,8 @@ def transfer(
 
     Returns:
         ``(evaluation, record)``; the record (steps, wall-clock, evaluation) is also written
-        to ``run_dir/result.json``.
+        to ``run_dir/result.json``, and the trained policy to ``run_dir/policy.safetensors``
+        (deterministic, numpy: ``gym_trairl.experts.policy.ExpertPolicy.load``).
     """
     from tqdm.auto import tqdm
 
@@ -101,6 +102,9 @@ def transfer(
             shutil.rmtree(ckpt, ignore_errors=True)
             os.replace(tmp, ckpt)
     bar.close()
+    learner.export_policy(
+        {"trained_on": "true reward" if model is None else "learned reward"}
+    ).save(run_dir / "policy.safetensors")
     eval_env = make_env(target)
     try:
         evaluation = evaluate(eval_env, learner.act, episodes=config.eval_episodes, seed=seed)
