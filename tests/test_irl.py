@@ -219,6 +219,27 @@ def test_background_states_replace_the_configured_share_of_learner_states(tmp_pa
         get_config("smoke", background_share=1.5)
 
 
+def test_the_support_penalty_comes_from_the_experts_states_alone(tmp_path):
+    config = get_config("smoke", iterations=1, support_penalty=0.5, support_margin=2.0)
+    sources = fake_sources()
+    trainer = TraIRLTrainer(sources, config, tmp_path / "run", seed=0)
+    expert = np.concatenate([s.expert_states for s in sources])
+    model = trainer.export()
+    assert model.has_support_penalty
+    np.testing.assert_allclose(
+        model.tensors["support.low"], expert.min(0) - 2.0 * trainer.obs_std, rtol=1e-6
+    )
+    assert model.support_penalty(expert).max() == 0.0  # no expert state is penalized
+    far = expert[:1].copy()
+    far[0, 3] = expert[:, 3].max() + 2.0 * trainer.obs_std[3] + 1.5 * trainer.obs_std[3]
+    assert model.support_penalty(far[0]) == pytest.approx(0.5 * 1.5, rel=1e-5)
+    assert (
+        not TraIRLTrainer(sources, get_config("smoke"), tmp_path / "b").export().has_support_penalty
+    )
+    with pytest.raises(ValueError, match="support_penalty and support_margin must be non-neg"):
+        get_config("smoke", support_penalty=-1.0)
+
+
 def test_expert_anchored_background_states_move_expert_states_out_of_their_range(tmp_path):
     config = get_config(
         "smoke",

@@ -283,3 +283,53 @@ def test_the_kernel_batches_of_every_size_match_numpy(cheetah_reward_file, monke
         bad[row, 3] = np.inf
         with pytest.raises(ValueError, match=rf"\[batch, feature\] = \[{row}, 3\]"):
             compiled(bad)
+
+
+def test_the_support_penalty_subtracts_the_distance_outside_the_experts_box(tmp_path, backend):
+    import torch
+
+    from gym_trairl.irl.networks import Encoder, RewardNet, to_reward_model
+
+    torch.manual_seed(0)
+    encoder, reward = Encoder(17, 10), RewardNet(10)
+    plain = to_reward_model(encoder, reward, np.zeros(17), np.ones(17))
+    low, high, scale = -np.ones(17), np.ones(17), np.full(17, 0.5)
+    support = {"low": low, "high": high, "scale": scale, "weight": 2.0}
+    penalized = to_reward_model(encoder, reward, np.zeros(17), np.ones(17), support=support)
+    penalized.save(tmp_path / "r.safetensors")
+    loaded = RewardModel.load(tmp_path / "r.safetensors")
+    assert loaded.has_support_penalty and not plain.has_support_penalty
+    inside = np.linspace(-0.9, 0.9, 17)
+    outside = inside.copy()
+    outside[[1, 5]] = [np.pi, -3.0]  # 2.14 and 2.0 beyond the box, in units of 0.5
+    expected = 2.0 * ((np.pi - 1.0) + (3.0 - 1.0)) / 0.5
+    assert loaded.support_penalty(inside) == 0.0
+    assert loaded.support_penalty(outside) == pytest.approx(expected)
+    for obs in (inside, outside):
+        want = plain(obs) - loaded.support_penalty(obs)
+        assert loaded(obs) == pytest.approx(want, abs=1e-6)
+        assert loaded.score_one(obs) == pytest.approx(want, abs=1e-6)
+    batch = np.stack([inside, outside, outside * 0.5])
+    np.testing.assert_allclose(
+        loaded(batch), plain(batch) - loaded.support_penalty(batch), atol=1e-6
+    )
+    with pytest.raises(ValueError, match="positive 'weight'"):
+        to_reward_model(
+            encoder, reward, np.zeros(17), np.ones(17), support={**support, "weight": 0}
+        )
+
+
+def test_a_version_1_file_without_support_still_loads(tmp_path, cheetah_reward_file):
+    from safetensors import safe_open
+
+    tensors = load_file(str(cheetah_reward_file))
+    with safe_open(str(cheetah_reward_file), "np") as f:
+        meta = dict(f.metadata())
+    config = json.loads(meta["config"])
+    config.pop("support")
+    meta.update(format_version="1", config=json.dumps(config))
+    save_file(tensors, str(tmp_path / "v1.safetensors"), metadata=meta)
+    old = RewardModel.load(tmp_path / "v1.safetensors")
+    obs = np.linspace(-1, 1, 17)
+    assert old(obs) == pytest.approx(RewardModel.load(cheetah_reward_file)(obs))
+    assert not old.has_support_penalty

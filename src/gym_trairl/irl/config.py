@@ -55,6 +55,15 @@ class TraIRLConfig:
             learners' instead of by extrapolation. 0 is the paper (see
             ``TraIRLTrainer._with_background``).
 
+        support_penalty, support_margin: subtract ``support_penalty`` per expert std that
+            a state lies outside the box of all source experts' states, widened by
+            ``support_margin`` expert stds on each side (summed over coordinates), from the
+            learned reward, in training and in every use of the reward file. A learned
+            reward is fitted where experts and learners go and extrapolates elsewhere (on
+            HalfCheetah it kept rising with the torso's pitch past upside down); the penalty
+            makes states no expert comes near worse than any the experts visit. 0 is the
+            paper.
+
     Optimization:
         lr, weight_decay, batch_size: Adam for VAE and critic.
         reward_lr: Adam learning rate of the reward.
@@ -117,6 +126,8 @@ class TraIRLConfig:
     background_scale: float = 10.0
     background_min: float = 0.0
     background_anchor: str = "learner"
+    support_penalty: float = 0.0
+    support_margin: float = 1.0
     # optimization
     lr: float = 3e-4
     reward_lr: float = 3e-4
@@ -157,6 +168,11 @@ class TraIRLConfig:
                 raise ValueError(f"{key} must be one of {allowed}, got {getattr(self, key)!r}")
         if not 0.0 <= self.background_share < 1.0:
             raise ValueError(f"background_share must be in [0, 1), got {self.background_share}")
+        if self.support_penalty < 0 or self.support_margin < 0:
+            raise ValueError(
+                "support_penalty and support_margin must be non-negative, got "
+                f"{self.support_penalty} and {self.support_margin}"
+            )
         if not 0.0 <= self.background_min < self.background_scale:
             raise ValueError(
                 "background_min must be in [0, background_scale), got "

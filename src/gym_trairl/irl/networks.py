@@ -136,11 +136,14 @@ def to_reward_model(
     source_env_ids: Sequence[str] = (),
     training: dict | None = None,
     observation_size: int | None = None,
+    support: dict | None = None,
 ) -> RewardModel:
     """Package a trained encoder and reward (and the normalization before the encoder).
 
     ``encoder=None`` packages a ground-state reward R_theta(normalize(s)) (f-IRL); then
-    ``observation_size`` must be given.
+    ``observation_size`` must be given. ``support`` (``{"low", "high", "scale"}`` arrays
+    and a ``"weight"``) adds the penalty outside the experts' states
+    (:meth:`RewardModel.support_penalty`).
     """
     tensors: dict[str, np.ndarray] = {}
     if obs_mean is not None:
@@ -171,6 +174,9 @@ def to_reward_model(
     for i, layer in enumerate(reward_layers[:-1]):
         put(f"reward.hidden.{i}", layer)
     put("reward.out", reward_layers[-1])
+    if support is not None:
+        for name in ("low", "high", "scale"):
+            tensors[f"support.{name}"] = np.asarray(support[name], dtype=np.float32)
     config = {
         "observation_size": observation_size,
         "latent_size": latent_size,
@@ -184,6 +190,12 @@ def to_reward_model(
             "activation": "tanh",
             "output": reward.output,
             "clip": reward.clip if reward.output == "clip" else None,
+        },
+        "support": None
+        if support is None
+        else {
+            "weight": float(support["weight"]),
+            "formula": "r - weight * sum(max(low - s, s - high, 0) / scale)",
         },
         "source_env_ids": list(source_env_ids),
         "training": training or {},

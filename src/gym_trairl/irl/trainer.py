@@ -151,6 +151,15 @@ class TraIRLTrainer:
         # The normalization before the encoder is fixed from the expert states of all sources.
         self.obs_mean = expert.mean(0)
         self.obs_std = expert.std(0) + 1e-6
+        self.support = None
+        if cfg.support_penalty > 0:
+            margin = cfg.support_margin * self.obs_std
+            self.support = {
+                "low": expert.min(0) - margin,
+                "high": expert.max(0) + margin,
+                "scale": self.obs_std,
+                "weight": cfg.support_penalty,
+            }
         self.expert = [self._tensor(s.expert_states) for s in self.sources]
         self.learner_states: list[deque] = [
             deque(maxlen=cfg.learner_buffer_iterations) for _ in self.sources
@@ -371,6 +380,7 @@ class TraIRLTrainer:
                 "env_steps_per_source": [lrn.env_steps for lrn in getattr(self, "learners", [])],
             },
             observation_size=self.obs_dim,
+            support=self.support,
         )
 
     def train(self, progress: bool = True, stop_after: int | None = None) -> RewardModel:

@@ -18,7 +18,7 @@ from gym_trairl.rewards.safetensors_io import read_safetensors, write_safetensor
 
 REWARD_FORMAT = "gym_trairl.reward"
 #: Newest reward-file format this package reads and the one it writes.
-REWARD_FORMAT_VERSION = 1
+REWARD_FORMAT_VERSION = 2
 WHAT = "a gym_trairl reward file"
 _ACTIVATIONS = ("tanh",)
 _OUTPUTS = ("tanh", "identity", "clip")
@@ -56,6 +56,9 @@ def expected_tensor_shapes(config: dict) -> dict[str, tuple[int, ...]]:
         linear(f"reward.hidden.{i}", size, width)
         width = size
     linear("reward.out", 1, width)
+    if config.get("support") is not None:
+        for name in ("low", "high", "scale"):
+            shapes[f"support.{name}"] = (n,)
     return shapes
 
 
@@ -107,6 +110,14 @@ def check_config(config: dict, where: str) -> None:
         )
     if rew["output"] == "clip" and not isinstance(rew.get("clip"), (int, float)):
         raise ValueError(f"{where}: reward.output 'clip' needs a numeric reward.clip bound")
+    support = config.get("support")
+    if support is not None:
+        weight = support.get("weight") if isinstance(support, dict) else None
+        if not isinstance(weight, (int, float)) or not weight > 0:
+            raise ValueError(
+                f"{where}: support should be null or an object with a positive 'weight', "
+                f"found {support!r}"
+            )
 
 
 def read_reward_file(path: str | os.PathLike) -> tuple[dict[str, np.ndarray], dict]:

@@ -164,6 +164,15 @@ class RewardModel:
         self._widths = [self._input_width] + [a.shape[1] for a in self._tanh_layers]
         self._single = self._make_buffers(None)
         self._batch_cache: dict[int, tuple] = {}
+        support = self.config.get("support")
+        self._support = None
+        if support is not None:
+            self._support = (
+                t["support.low"],
+                t["support.high"],
+                1.0 / t["support.scale"],
+                float(support["weight"]),
+            )
         self._kernel = None
         if _reward_kernel is not None and os.environ.get("GYM_TRAIRL_REWARD_BACKEND") != "numpy":
             self._kernel = self._make_kernel()
@@ -262,6 +271,23 @@ class RewardModel:
             np.tanh(src @ layer, out=dst)
         return h[len(chain) if upto is None else upto]
 
+    @property
+    def has_support_penalty(self) -> bool:
+        """Whether the reward subtracts a penalty outside the experts' states (``support``)."""
+        return self._support is not None
+
+    def support_penalty(self, observations: np.ndarray) -> np.ndarray | float:
+        """``weight * sum_d max(low_d - s_d, s_d - high_d, 0) / scale_d``: how far outside
+        the box of the source experts' states (widened by a margin) an observation lies;
+        0 inside it, and 0 for a reward without ``support``."""
+        x = np.asarray(observations, dtype=np.float64)
+        self._check_shape(x)
+        if self._support is None:
+            return 0.0 if x.ndim == 1 else np.zeros(len(x))
+        low, high, inv_scale, weight = self._support
+        out = weight * ((np.maximum(low - x, 0.0) + np.maximum(x - high, 0.0)) @ inv_scale)
+        return float(out) if x.ndim == 1 else out
+
     def score_one(self, obs: np.ndarray) -> float:
         """The reward of one observation ``(observation_size,)``: a single env's hot path.
 
@@ -269,6 +295,16 @@ class RewardModel:
         observation space once, at construction); a non-finite observation still raises
         ``ValueError``. Preallocated work arrays, one float out.
         """
+        r = self._score_net(obs)
+        if self._support is not None:
+            low, high, inv_scale, weight = self._support
+            r -= weight * float(
+                (np.maximum(low - obs, 0.0) + np.maximum(obs - high, 0.0)) @ inv_scale
+            )
+        return r
+
+    def _score_net(self, obs: np.ndarray) -> float:
+        """R_theta(mu_phi(normalize(s))) of one observation, without the support penalty."""
         if self._kernel is not None:
             try:
                 r = self._kernel.score(obs)
@@ -306,6 +342,14 @@ class RewardModel:
 
         The shape is not checked (as for :meth:`score_one`); a new array comes back.
         """
+        out = self._score_net_batch(x)
+        if self._support is not None:
+            low, high, inv_scale, weight = self._support
+            out -= weight * ((np.maximum(low - x, 0.0) + np.maximum(x - high, 0.0)) @ inv_scale)
+        return out
+
+    def _score_net_batch(self, x: np.ndarray) -> np.ndarray:
+        """The network's rewards of a batch, without the support penalty."""
         if self._kernel is not None:
             if x.dtype != np.float64 or not x.flags.c_contiguous:
                 x = np.ascontiguousarray(x, dtype=np.float64)
