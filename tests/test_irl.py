@@ -142,10 +142,32 @@ def test_ground_state_baseline_has_no_encoder(tmp_path):
     assert not model.has_encoder and model.latent_size == 17
 
 
-@pytest.mark.parametrize("ablation", [{"use_vae_loss": False}, {"use_encoder_wgan": False}])
-def test_ablations_train(tmp_path, ablation):
-    config = get_config("smoke", iterations=2, **ablation)
-    TraIRLTrainer(fake_sources(), config, tmp_path / "run", seed=0).train(progress=False)
+@pytest.mark.parametrize(
+    ("ablation", "encoder_moves", "decoders_move"),
+    [
+        ({}, True, True),
+        ({"use_vae_loss": False}, True, False),  # L_WGAN alone trains the encoder
+        ({"use_encoder_wgan": False}, True, True),
+        ({"use_vae_loss": False, "use_encoder_wgan": False}, False, False),
+    ],
+)
+def test_each_ablation_changes_what_it_claims(tmp_path, ablation, encoder_moves, decoders_move):
+    config = get_config("smoke", iterations=2, encoder_wgan_weight=1.0, **ablation)
+    trainer = TraIRLTrainer(fake_sources(), config, tmp_path / "run", seed=0)
+
+    def snapshot(module):
+        return [p.detach().clone() for p in module.parameters()]
+
+    encoder, decoders = snapshot(trainer.encoder), snapshot(trainer.decoders)
+    critic = snapshot(trainer.critic)
+    trainer.train(progress=False)
+
+    def moved(before, module):
+        return any(not torch.equal(a, b) for a, b in zip(before, module.parameters(), strict=True))
+
+    assert moved(encoder, trainer.encoder) == encoder_moves
+    assert moved(decoders, trainer.decoders) == decoders_move
+    assert moved(critic, trainer.critic)  # the critic and reward always train
     assert (tmp_path / "run" / "reward.safetensors").exists()
 
 

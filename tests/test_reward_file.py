@@ -156,43 +156,40 @@ def test_a_truncated_file_is_rejected(tmp_path, cheetah_reward_file):
         RewardModel.load(path)
 
 
-def test_missing_tensors_are_named(tmp_path, cheetah_reward_file):
-    def drop(t):
-        del t["reward.out.bias"]
+def _drop_reward_bias(t):
+    del t["reward.out.bias"]
+
+
+def _add_tensor(t):
+    t["encoder.backdoor"] = np.zeros(3, dtype=np.float32)
+
+
+def _reshape_hidden(t):
+    t["encoder.hidden.1.weight"] = np.zeros((32, 31), dtype=np.float32)
+
+
+def _int_bias(t):
+    t["reward.out.bias"] = np.zeros(1, dtype=np.int32)
+
+
+@pytest.mark.parametrize(
+    ("corrupt", "message"),
+    [
+        (_drop_reward_bias, r"missing \['reward.out.bias'\]"),
+        (_add_tensor, r"extra \['encoder.backdoor'\]"),
+        (_reshape_hidden, r"should have shape \(32, 32\), found \(32, 31\)"),
+        (_int_bias, "should be float32 or float64, found int32"),
+    ],
+)
+def test_tensors_that_do_not_match_the_config_are_named(
+    tmp_path, cheetah_reward_file, corrupt, message
+):
+    def rewrite(t):
+        corrupt(t)
         return t
 
-    path = _rewrite(cheetah_reward_file, tmp_path / "r.safetensors", tensors=drop)
-    with pytest.raises(ValueError, match=r"missing \['reward.out.bias'\]"):
-        RewardModel.load(path)
-
-
-def test_extra_tensors_are_named(tmp_path, cheetah_reward_file):
-    def add(t):
-        t["encoder.backdoor"] = np.zeros(3, dtype=np.float32)
-        return t
-
-    path = _rewrite(cheetah_reward_file, tmp_path / "r.safetensors", tensors=add)
-    with pytest.raises(ValueError, match=r"extra \['encoder.backdoor'\]"):
-        RewardModel.load(path)
-
-
-def test_wrong_shapes_are_rejected(tmp_path, cheetah_reward_file):
-    def reshape(t):
-        t["encoder.hidden.1.weight"] = np.zeros((32, 31), dtype=np.float32)
-        return t
-
-    path = _rewrite(cheetah_reward_file, tmp_path / "r.safetensors", tensors=reshape)
-    with pytest.raises(ValueError, match=r"should have shape \(32, 32\), found \(32, 31\)"):
-        RewardModel.load(path)
-
-
-def test_wrong_dtypes_are_rejected(tmp_path, cheetah_reward_file):
-    def as_int(t):
-        t["reward.out.bias"] = np.zeros(1, dtype=np.int32)
-        return t
-
-    path = _rewrite(cheetah_reward_file, tmp_path / "r.safetensors", tensors=as_int)
-    with pytest.raises(ValueError, match="should be float32 or float64, found int32"):
+    path = _rewrite(cheetah_reward_file, tmp_path / "r.safetensors", tensors=rewrite)
+    with pytest.raises(ValueError, match=message):
         RewardModel.load(path)
 
 
