@@ -218,25 +218,23 @@ class Learner:
         return self.config.reward_scale * np.asarray(self.reward_fn(states), dtype=np.float64)
 
     # -- Algorithm 1, lines 5 and 10 ---------------------------------------------------------
-    def collect(self) -> np.ndarray:
-        """Run the policy for ``steps`` env steps; return the states reached ``(steps, d)``.
+    @property
+    def rollouts_per_iteration(self) -> int:
+        """Rollouts in an iteration's ``steps``: PPO's ``steps / learner_rollout_steps``
+        (it trains after each one), 1 for SAC."""
+        return self.steps // self.rollout_steps if self.config.learner == "PPO" else 1
 
-        PPO with ``learner_rollout_steps`` below ``steps`` trains after each rollout but the
-        last on the reward in force; the last rollout waits for :meth:`update`, which sees
-        the reward updated in between.
+    def collect_rollout(self) -> np.ndarray:
+        """Run the policy for one rollout; return the states reached ``(n, d)``.
+
+        PPO: ``rollout_steps`` steps into its rollout buffer; SAC: ``steps`` steps into its
+        replay buffer. :meth:`update` then trains on them with the reward in force.
         """
         from stable_baselines3.common.type_aliases import TrainFreq, TrainFrequencyUnit
 
         model = self.model
         if self.config.learner == "PPO":
-            states = []
-            for j in range(self.steps // self.rollout_steps):
-                if j:  # train on the previous rollout before collecting the next
-                    self.update()
-                self._collect_ppo_rollout()
-                self._pending = self.recorders[0].pop()
-                states.append(self._pending[0])
-            return np.concatenate(states)
+            self._collect_ppo_rollout()
         else:
             model.collect_rollouts(
                 model.env,
@@ -246,9 +244,22 @@ class Learner:
                 model.action_noise,
                 model.learning_starts,
             )
-        states, env_rewards = self.recorders[0].pop()
-        self._pending = (states, env_rewards)
-        return states
+        self._pending = self.recorders[0].pop()
+        return self._pending[0]
+
+    def collect(self) -> np.ndarray:
+        """Run the policy for ``steps`` env steps; return the states reached ``(steps, d)``.
+
+        Each rollout but the last is followed by an :meth:`update` on the reward in force
+        (PPO with ``learner_rollout_steps`` below ``steps``); the last waits for the caller's
+        :meth:`update`, which sees the reward as updated in between.
+        """
+        states = []
+        for j in range(self.rollouts_per_iteration):
+            if j:
+                self.update()
+            states.append(self.collect_rollout())
+        return np.concatenate(states)
 
     def _collect_ppo_rollout(self) -> None:
         """Fill PPO's rollout buffer with ``rollout_steps`` steps of the current policy.

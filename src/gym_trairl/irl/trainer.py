@@ -2,11 +2,14 @@
 
 Per iteration (appendix, Algorithm 1):
 
-* line 5-6: each source task's learner collects state-only trajectories into the buffer;
+* line 5-6: each source task's learner collects state-only trajectories into the buffer
+  (a PPO learner in rollouts of ``learner_rollout_steps``, its ``n_steps``, updating its
+  policy after each but the last on the reward in force, as PPO does);
 * line 8-9: the encoder and decoders (L_VAE, plus L_WGAN on the encoder), the critic (L_WGAN
   with a gradient penalty) and, with the encoder frozen, the reward (Theorem 1's covariance
   on expert-mixed samples) are updated;
-* line 10: each learner is updated on R_theta(mu_phi(s')) of the states it reached.
+* line 10: each learner is updated on R_theta(mu_phi(s')) of the states it reached (its
+  last rollout, relabelled with the reward just updated).
 
 The trainer only ever reads the demonstrations of its source tasks: it has no notion of a
 target task, so no target demonstration can reach it. Everything a run needs to continue is
@@ -405,8 +408,13 @@ class TraIRLTrainer:
         while self.iteration < end:
             started = time.monotonic()
             latest = []
-            for i, learner in enumerate(self.learners):  # lines 4-7
-                states = self._tensor(learner.collect())
+            for i, learner in enumerate(self.learners):  # lines 4-7: state-only trajectories
+                rollouts = []
+                for j in range(learner.rollouts_per_iteration):
+                    if j:  # PPO trains after each of its rollouts (line 10, current reward)
+                        learner.update()
+                    rollouts.append(learner.collect_rollout())
+                states = self._tensor(np.concatenate(rollouts))
                 self.learner_states[i].append(states)
                 latest.append(states)
             collected = time.monotonic()
@@ -415,7 +423,7 @@ class TraIRLTrainer:
             for learner in self.learners:
                 learner.set_reward(self.reward_model)
             irl_done = time.monotonic()
-            for learner in self.learners:  # line 10 (PPO relabels inside update)
+            for learner in self.learners:  # line 10: the last rollout, on the updated reward
                 learner.update()
             finished = time.monotonic()
             self.iteration += 1
