@@ -65,18 +65,14 @@ def one_core(core: int | None) -> None:
 class CoreQueue:
     """Hands each worker process of a pool its own core (``initializer=CoreQueue.take``)."""
 
-    def __init__(self, context, workers: int, first_core: int = 0):
+    def __init__(self, context, workers: int):
         self.queue = context.Queue()
         for i in range(workers):
-            self.queue.put(first_core + i)
+            self.queue.put(i)
 
     @staticmethod
     def take(queue) -> None:
-        core = queue.get()
-        one_core(core)
-        # Each worker's progress bars on their own line, refreshed at most twice a minute.
-        os.environ.setdefault("TQDM_POSITION", str(core))
-        os.environ.setdefault("TQDM_MININTERVAL", "30")
+        one_core(queue.get())
 
 
 def write_results(name: str, data: dict, markdown: str) -> tuple[Path, Path]:

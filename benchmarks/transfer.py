@@ -49,7 +49,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import RESULTS_DIR, CoreQueue, machine, machine_line, one_core  # noqa: E402
+from common import RESULTS_DIR, machine, machine_line, one_core  # noqa: E402
 
 from gym_trairl.atomic_files import write_bytes_atomic, write_json_atomic  # noqa: E402
 
@@ -316,6 +316,15 @@ def _timed(fn, *args):
     return output, time.monotonic() - started
 
 
+def _on_core(slot: int, core: int, fn, *args):
+    """A local stage in its own process: pinned to ``core`` with one torch thread, its
+    progress bar on line ``slot`` (refreshed at most twice a minute), timed."""
+    one_core(core)
+    os.environ.setdefault("TQDM_POSITION", str(slot))
+    os.environ.setdefault("TQDM_MININTERVAL", "30")
+    return _timed(fn, *args)
+
+
 def _on_one_thread(fn, *args):
     """A Ray task: one torch thread; Ray's CPU accounting keeps the cores apart."""
     one_core(None)
@@ -371,11 +380,13 @@ def run_stages(
     print(f"[benchmark] {len(todo)} stages to run, {workers} at a time", flush=True)
     own = executor is None
     if own:
-        context = get_context("spawn")
-        cores = CoreQueue(context, workers, first_core)
+        # A fresh process per stage (max_tasks_per_child=1): a stage runs the code as it is
+        # when the stage starts, never a mix of modules imported at different times.
         executor = ProcessPoolExecutor(
-            workers, mp_context=context, initializer=CoreQueue.take, initargs=(cores.queue,)
+            workers, mp_context=get_context("spawn"), max_tasks_per_child=1
         )
+    free_slots = list(range(workers))  # each running local stage holds one slot (a core)
+    slot_of: dict = {}
     running: dict = {}
     if own:
         # Stopped (Ctrl-C, SIGTERM): stop the workers too; their stages resume from their
@@ -393,7 +404,13 @@ def run_stages(
                     break
                 if all(n not in todo and n not in running.values() for n in stage.needs):
                     args = tuple(a() if callable(a) else a for a in stage.args)
-                    running[executor.submit(_timed, stage.fn, *args)] = name
+                    if own:
+                        slot = free_slots.pop(0)
+                        future = executor.submit(_on_core, slot, first_core + slot, stage.fn, *args)
+                        slot_of[future] = slot
+                    else:
+                        future = executor.submit(_timed, stage.fn, *args)
+                    running[future] = name
                     del todo[name]
                     seen = durations.get(_kind(name))
                     eta = f", ETA {np.mean(seen) / 60:.0f} min" if seen else ""
@@ -401,6 +418,8 @@ def run_stages(
             finished, _ = wait(list(running), return_when=FIRST_COMPLETED)
             for future in finished:
                 name = running.pop(future)
+                if future in slot_of:
+                    free_slots.append(slot_of.pop(future))
                 output, elapsed = future.result()
                 stage = next(s for s in stages if s.name == name)
                 stage.save(output, elapsed, meta)
