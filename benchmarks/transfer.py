@@ -52,6 +52,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from common import RESULTS_DIR, machine, machine_line, one_core  # noqa: E402
 
 from gym_trairl.atomic_files import write_bytes_atomic, write_json_atomic  # noqa: E402
+from gym_trairl.experts import PAPER_EXPERT_RETURNS  # noqa: E402
 
 REAR, FRONT, NONE, WEAKENED, STRENGTHENED = (
     "TraIRLHalfCheetah-RearDisabled-v0",
@@ -101,7 +102,7 @@ SUITES: dict[str, Suite] = {
         paper={
             "TraIRL": {REAR: 4404.07, FRONT: 4359.35, NONE: 5835.11},
             "f-IRL (ground)": {REAR: 3252.72, FRONT: 3523.01, NONE: 3582.10},
-            "Expert": {REAR: 5052.25, FRONT: 5499.07, NONE: 6420.38},
+            "Expert": {e: PAPER_EXPERT_RETURNS[e] for e in (REAR, FRONT, NONE)},
         },
     ),
     "halfcheetah-val-weakened": Suite(

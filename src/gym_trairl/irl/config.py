@@ -285,4 +285,6 @@ def latent_size_for(config: TraIRLConfig, env_id: str) -> int:
     """The latent size: the config's, else the paper's per domain (HalfCheetah 10, Ant 16)."""
     if config.latent_size is not None:
         return config.latent_size
-    return 16 if env_id.startswith("TraIRLAnt") else 10
+    from gym_trairl.experts.presets import DOMAIN_PREFIXES
+
+    return 16 if env_id.startswith(DOMAIN_PREFIXES["Ant"]) else 10
