@@ -86,7 +86,7 @@ class Suite:
     description: str
     sources: tuple[str, ...]
     targets: tuple[str, ...]
-    methods: tuple[str, ...] = ("TraIRL", "f-IRL (ground)")
+    methods: tuple[str, ...] = ("TraIRL", "f-IRL (ground)", "AIRL-ME")
     role: str = "test"
     demonstrations: int = 50
     preset: str | None = None
@@ -156,10 +156,12 @@ SUITES: dict[str, Suite] = {
     ),
 }
 
-#: Reward learners: preset fields each changes (TraIRL is the preset itself).
+#: Reward learners: preset fields each changes (TraIRL is the preset itself); ``trainer``
+#: names a baseline's trainer (``TRAINERS``), the learners and budget staying the preset's.
 METHODS: dict[str, dict] = {
     "TraIRL": {},
     "f-IRL (ground)": {"abstraction": "none"},
+    "AIRL-ME": {"trainer": "airl-me"},
 }
 
 #: The config fields that the oracle, which learns from the true reward, depends on.
@@ -214,21 +216,35 @@ def stage_demonstrations(work: str, suite: Suite) -> dict:
     return {"result": out}
 
 
-def stage_train(work: str, run: str, suite: Suite, preset: str, overrides: dict, seed: int):
-    from gym_trairl.irl import SourceTask, TraIRLTrainer
+def _trainer(name: str | None, env_ids, config, run_dir: Path, seed: int, resume: bool):
+    """The reward learner of a method: TraIRL (and f-IRL, a TraIRL ablation) or a baseline."""
+    if name is None:
+        from gym_trairl.irl import SourceTask, TraIRLTrainer
 
+        sources = [SourceTask.from_demonstrations(env_id) for env_id in env_ids]
+        return TraIRLTrainer(sources, config, run_dir, seed=seed, resume=resume)
+    if name == "airl-me":
+        from gym_trairl.baselines import AIRLMESource, AIRLMETrainer
+
+        sources = [AIRLMESource.from_demonstrations(env_id) for env_id in env_ids]
+        return AIRLMETrainer(sources, config, run_dir, seed=seed, resume=resume)
+    raise ValueError(f"unknown reward learner {name!r}")
+
+
+def stage_train(work: str, run: str, suite: Suite, preset: str, overrides: dict, seed: int):
     os.environ["MINARI_DATASETS_PATH"] = str(Path(work) / "datasets")
     run_dir = Path(work) / run
+    overrides = dict(overrides)
+    trainer_name = overrides.pop("trainer", None)
     config = _config(preset, overrides)
-    sources = [SourceTask.from_demonstrations(env_id) for env_id in suite.sources]
     resume = (run_dir / "checkpoint" / "latest.json").exists()
-    trainer = TraIRLTrainer(sources, config, run_dir, seed=seed, resume=resume)
+    trainer = _trainer(trainer_name, suite.sources, config, run_dir, seed, resume)
     trainer.train(progress=_progress())
     evaluation = json.loads((run_dir / "source_evaluation.json").read_text())
     last = trainer.history[-1]
     result = {
         "sources": evaluation,
-        "final_w1": [last[f"w1/source{i}"] for i in range(len(suite.sources))],
+        "final_w1": [last.get(f"w1/source{i}") for i in range(len(suite.sources))],
         "iterations": trainer.iteration,
         "env_steps_per_source": [lrn.env_steps for lrn in trainer.learners],
         "irl_time_s": round(trainer.irl_time, 1),
@@ -253,7 +269,8 @@ def stage_transfer(
     if reward is not None:
         reward_path = run_dir / "reward.safetensors"
         write_bytes_atomic(reward_path, reward)
-    config = _config(preset, overrides)
+    # Every reward goes through the same transfer: the reward learner's name is not used.
+    config = _config(preset, {k: v for k, v in overrides.items() if k != "trainer"})
     resume = (run_dir / "checkpoint").exists() or (run_dir / "result.json").exists()
     _, record = transfer(
         target, reward_path, config, run_dir, seed=seed, resume=resume, progress=_progress()
@@ -695,11 +712,17 @@ def markdown(name: str, suite: Suite, args, config, overrides, summary, stages, 
     irl = summary["timing"]["irl_share_of_training_wall_time"]
     for method in summary["selection"]:
         row = rows[method]
+        w1 = row["final_w1_per_seed"]
         lines.append(
-            f"- {method}: final critic W1 per seed (sources) "
-            + "; ".join(" / ".join(f"{w:.2f}" for w in ws) for ws in row["final_w1_per_seed"])
-            + f"; encoder, critic and reward updates {100 * irl[method]:.1f}% of training "
-            "wall time"
+            f"- {method}: "
+            + (
+                "final critic W1 per seed (sources) "
+                + "; ".join(" / ".join(f"{w:.2f}" for w in ws) for ws in w1)
+                + "; "
+                if all(w is not None for ws in w1 for w in ws)
+                else ""
+            )
+            + f"reward-learner updates {100 * irl[method]:.1f}% of training wall time"
         )
     if suite.paper:
         lines += [

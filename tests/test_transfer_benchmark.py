@@ -37,6 +37,7 @@ def test_the_smoke_suite_writes_its_table_and_every_stage(smoke_run):
     assert set(saved["rows"]) == {
         "TraIRL",
         "f-IRL (ground)",
+        "AIRL-ME",
         "Oracle",
         "Random",
         "Expert (shipped)",

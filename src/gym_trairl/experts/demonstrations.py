@@ -152,3 +152,18 @@ def load_demonstrations(env_id_or_dataset_id: str):
 def demonstration_states(dataset) -> list[np.ndarray]:
     """The state-only trajectories of a dataset: one ``(T + 1, d)`` array per episode."""
     return [np.asarray(episode.observations) for episode in dataset.iterate_episodes()]
+
+
+def demonstration_transitions(dataset) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """``(states, actions, next_states, terminated)`` of every step of a dataset's episodes
+    (for reward learners that need the expert's actions, such as AIRL)."""
+    parts = [
+        (
+            np.asarray(e.observations[:-1]),
+            np.asarray(e.actions),
+            np.asarray(e.observations[1:]),
+            np.asarray(e.terminations, dtype=bool),
+        )
+        for e in dataset.iterate_episodes()
+    ]
+    return tuple(np.concatenate([p[k] for p in parts]) for k in range(4))

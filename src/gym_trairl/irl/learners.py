@@ -41,7 +41,8 @@ RewardFn = Callable[[np.ndarray], np.ndarray]
 
 
 class StateRecorder(gym.Wrapper):
-    """Record the state each step reaches, and the env's reward; emit a reward of 0.
+    """Record each transition (state, action, state reached, termination) and the env's
+    reward; emit a reward of 0.
 
     The learner's reward is filled in later (relabelling), so the reward returned here is
     a placeholder; ``info["env_reward"]`` keeps the env's own reward.
@@ -49,19 +50,44 @@ class StateRecorder(gym.Wrapper):
 
     def __init__(self, env: gym.Env):
         super().__init__(env)
+        self._clear()
+        self._obs = None
+
+    def _clear(self) -> None:
+        self.states: list[np.ndarray] = []
+        self.actions: list[np.ndarray] = []
         self.next_states: list[np.ndarray] = []
+        self.terminated: list[bool] = []
         self.env_rewards: list[float] = []
+
+    def reset(self, **kwargs):
+        obs, info = self.env.reset(**kwargs)
+        self._obs = obs
+        return obs, info
 
     def step(self, action):
         obs, reward, terminated, truncated, info = self.env.step(action)
+        self.states.append(self._obs)
+        self.actions.append(np.asarray(action))
         self.next_states.append(obs)
+        self.terminated.append(bool(terminated))
         self.env_rewards.append(float(reward))
+        self._obs = obs
         info["env_reward"] = reward
         return obs, 0.0, terminated, truncated, info
 
     def pop(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(states reached, env rewards)`` since the last pop; the whole transitions stay
+        in :attr:`last_transitions`."""
         states, rewards = np.asarray(self.next_states), np.asarray(self.env_rewards)
-        self.next_states, self.env_rewards = [], []
+        #: ``(states, actions, next_states, terminated)`` of the transitions last popped.
+        self.last_transitions = (
+            np.asarray(self.states),
+            np.asarray(self.actions),
+            states,
+            np.asarray(self.terminated),
+        )
+        self._clear()
         return states, rewards
 
 
@@ -351,6 +377,32 @@ class Learner:
     def recent_true_returns(self) -> list[float]:
         """True returns of the episodes in SB3's info buffer (the last 100 finished)."""
         return [float(e["r"]) for e in self.model.ep_info_buffer]
+
+    @property
+    def last_transitions(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """``(states, actions, next_states, terminated)`` of the last :meth:`collect_rollout`
+        (raw observations, the actions the env received)."""
+        return self.recorders[0].last_transitions
+
+    def log_prob(self, states: np.ndarray, actions: np.ndarray) -> np.ndarray:
+        """log pi(a | s) of the current PPO policy for raw states and actions ``(n,)``
+        (an adversarial reward learner's discriminator needs them)."""
+        if self.config.learner != "PPO":
+            raise ValueError(f"log_prob needs a PPO learner, this one is {self.config.learner}")
+        obs = np.asarray(states)
+        if hasattr(self.venv, "normalize_obs"):
+            obs = self.venv.normalize_obs(obs)
+        policy = self._actor_critic
+        # Blocks of a fixed size: a large matrix product's rounding can depend on how many
+        # BLAS threads share it; a block's does not.
+        mean = np.concatenate(
+            [
+                policy.actor(np.asarray(obs[i : i + 256], np.float32))
+                for i in range(0, len(obs), 256)
+            ]
+        )
+        noise = (np.asarray(actions, dtype=np.float64) - mean) / policy.std
+        return (-0.5 * noise**2 - policy.log_std - 0.5 * np.log(2 * np.pi)).sum(-1)
 
     def act(self, observation: np.ndarray) -> np.ndarray:
         """The deterministic action for a raw observation (normalized as in training)."""

@@ -188,16 +188,27 @@ class TraIRLTrainer:
             self.reward.parameters(), lr=cfg.reward_lr, weight_decay=cfg.weight_decay
         )
         self.reward_model = self.export()
-        self.learners = [
+        self.learners = self._make_learners()
+
+    def _make_learners(self) -> list[Learner]:
+        """One learner per source, on the current reward (line 10 of Algorithm 1)."""
+        return [
             Learner(
                 s.env,
-                cfg,
+                self.config,
                 seed=1000 * self.seed + i,
                 reward_fn=self.reward_model,
                 log_dir=self.run_dir / "learners" / f"source{i}",
             )
             for i, s in enumerate(self.sources)
         ]
+
+    #: Per-source diagnostics shown on the progress bar.
+    PROGRESS_KEYS: tuple[str, ...] = ("w1",)
+
+    def _collected(self, learner: Learner, states: np.ndarray) -> torch.Tensor:
+        """What the buffer keeps of one rollout: its normalized states."""
+        return self._tensor(states)
 
     def _tensor(self, states: np.ndarray) -> torch.Tensor:
         """Normalized states as a float32 tensor."""
@@ -413,10 +424,10 @@ class TraIRLTrainer:
                 for j in range(learner.rollouts_per_iteration):
                     if j:  # PPO trains after each of its rollouts (line 10, current reward)
                         learner.update()
-                    rollouts.append(learner.collect_rollout())
-                states = self._tensor(np.concatenate(rollouts))
-                self.learner_states[i].append(states)
-                latest.append(states)
+                    rollouts.append(self._collected(learner, learner.collect_rollout()))
+                samples = torch.cat(rollouts)
+                self.learner_states[i].append(samples)
+                latest.append(samples)
             collected = time.monotonic()
             stats = self.update_reward(latest)  # line 9
             self.reward_model = self.export()
@@ -450,7 +461,12 @@ class TraIRLTrainer:
             self.save_checkpoint()
             bar.update(1)
             bar.set_postfix(
-                w1=" ".join(f"{row[f'w1/source{i}']:.2f}" for i in range(len(self.sources))),
+                **{
+                    key: " ".join(
+                        f"{row[f'{key}/source{i}']:.2f}" for i in range(len(self.sources))
+                    )
+                    for key in self.PROGRESS_KEYS
+                },
                 ret=" ".join(str(row[f"true_return/source{i}"]) for i in range(len(self.sources))),
             )
         bar.close()
@@ -500,6 +516,17 @@ class TraIRLTrainer:
             state["decoders"] = self.decoders.state_dict()
             state["vae_opt"] = self.vae_opt.state_dict()
         return state
+
+    def _load_torch_state(self, state: dict) -> None:
+        self.critic.load_state_dict(state["critic"])
+        self.reward.load_state_dict(state["reward"])
+        self.critic_opt.load_state_dict(state["critic_opt"])
+        self.reward_opt.load_state_dict(state["reward_opt"])
+        torch.set_rng_state(state["torch_rng"])
+        if self.encoder is not None:
+            self.encoder.load_state_dict(state["encoder"])
+            self.decoders.load_state_dict(state["decoders"])
+            self.vae_opt.load_state_dict(state["vae_opt"])
 
     def save_checkpoint(self) -> None:
         """Write everything needed to resume into a new folder, then point ``latest`` at it."""
@@ -574,16 +601,7 @@ class TraIRLTrainer:
                 f"{self.run_dir} was trained with another configuration ({saved.name}); only "
                 "the number of iterations may change on resume"
             )
-        state = torch.load(folder / "trainer.pt", weights_only=False)
-        self.critic.load_state_dict(state["critic"])
-        self.reward.load_state_dict(state["reward"])
-        self.critic_opt.load_state_dict(state["critic_opt"])
-        self.reward_opt.load_state_dict(state["reward_opt"])
-        torch.set_rng_state(state["torch_rng"])
-        if self.encoder is not None:
-            self.encoder.load_state_dict(state["encoder"])
-            self.decoders.load_state_dict(state["decoders"])
-            self.vae_opt.load_state_dict(state["vae_opt"])
+        self._load_torch_state(torch.load(folder / "trainer.pt", weights_only=False))
         arrays = np.load(folder / "buffers.npz")
         self.obs_mean, self.obs_std = arrays["obs_mean"], arrays["obs_std"]
         for i, buf in enumerate(self.learner_states):

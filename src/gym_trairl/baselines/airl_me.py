@@ -1,0 +1,268 @@
+"""AIRL with multiple experts (AIRL-ME), the TraIRL paper's first baseline.
+
+A shared state-only reward g(s) and one shaping term h_i(s) per source task form each
+source's AIRL discriminator (Fu et al., 2018, with the multi-expert sharing of g used by
+the environment-design IRL work the paper compares with):
+
+    f_i(s, s') = g(s) + gamma * (1 - done) * h_i(s') - h_i(s)
+    D_i(s, a, s') = exp(f_i) / (exp(f_i) + pi_i(a | s))  =  sigmoid(f_i - log pi_i(a | s))
+
+trained to tell the expert's transitions of source i (label 1) from its learner's (label
+0). Each source's PPO learner trains on g of the states it reaches; g is the reward that
+transfers, written as a ground-state reward file (no encoder). Hyperparameters: the paper's
+table "Hyperparameter setting of AIRL-ME" (:data:`AIRL_ME`); the learners, their budget and
+the iterations are the TraIRL preset's, so rows of a transfer table differ in the reward
+learner only.
+"""
+
+from __future__ import annotations
+
+import os
+from collections import deque
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass
+
+import gymnasium as gym
+import numpy as np
+import torch
+
+from gym_trairl.irl.config import TraIRLConfig
+from gym_trairl.irl.learners import Learner
+from gym_trairl.irl.networks import RewardNet, mlp, to_reward_model
+from gym_trairl.irl.trainer import SourceTask, TraIRLTrainer
+from gym_trairl.rewards import RewardModel
+
+
+@dataclass(frozen=True)
+class AIRLMEConfig:
+    """The AIRL-ME discriminator's settings (paper, table "Hyperparameter setting of AIRL-ME").
+
+    Attributes:
+        reward_hidden: g's Tanh layers.
+        shaping_hidden: each h_i's Tanh layers.
+        lr, weight_decay, batch_size: Adam on g and every h_i; the batch is per source,
+            half expert and half learner transitions.
+        discriminator_steps: discriminator updates per iteration.
+        gamma: the discount in the shaping term.
+    """
+
+    reward_hidden: tuple[int, ...] = (64, 64, 64)
+    shaping_hidden: tuple[int, ...] = (64, 64, 64)
+    lr: float = 3e-4
+    weight_decay: float = 1e-3
+    batch_size: int = 2048
+    discriminator_steps: int = 10
+    gamma: float = 0.99
+
+
+#: The paper's AIRL-ME settings.
+AIRL_ME = AIRLMEConfig()
+
+
+@dataclass(frozen=True)
+class AIRLMESource:
+    """A source task with its expert's transitions (AIRL needs the expert's actions).
+
+    Args:
+        env_id: a registered env ID, or the name of the task ``make_env`` makes.
+        states, actions, next_states, terminated: the expert's transitions, ``(n, d)``,
+            ``(n, a)``, ``(n, d)`` and ``(n,)``.
+        make_env: a callable returning a new env, for an unregistered task.
+    """
+
+    env_id: str
+    states: np.ndarray
+    actions: np.ndarray
+    next_states: np.ndarray
+    terminated: np.ndarray
+    make_env: Callable[[], gym.Env] | None = None
+
+    @classmethod
+    def from_demonstrations(cls, env_id: str, dataset_id: str | None = None) -> AIRLMESource:
+        """The task's local Minari demonstrations; their env must be ``env_id``."""
+        from gym_trairl.experts.demonstrations import (
+            demonstration_transitions,
+            load_demonstrations,
+        )
+
+        dataset = load_demonstrations(dataset_id or env_id)
+        recorded = dataset.spec.env_spec.id if dataset.spec.env_spec is not None else None
+        if recorded != env_id:
+            raise ValueError(
+                f"demonstrations {dataset.spec.dataset_id!r} were recorded in {recorded!r}, "
+                f"not in the source task {env_id!r}"
+            )
+        return cls(env_id, *demonstration_transitions(dataset))
+
+    def as_source_task(self) -> SourceTask:
+        """The states-only view the TraIRL trainer's checks and normalization use."""
+        return SourceTask(
+            self.env_id, np.concatenate([self.states, self.next_states[-1:]]), self.make_env
+        )
+
+
+class AIRLMETrainer(TraIRLTrainer):
+    """Learn a shared state-only reward g with AIRL discriminators in several source tasks.
+
+    The loop, the learners (PPO only: the discriminator needs log pi), checkpoints, logs and
+    the source evaluation are :class:`~gym_trairl.irl.TraIRLTrainer`'s; the reward update is
+    AIRL's. The buffer of each source keeps its learner's transitions of the last
+    ``config.learner_buffer_iterations`` iterations.
+
+    Args:
+        sources: the source tasks with their experts' transitions.
+        config: the learners and their budget (a TraIRL preset; its reward-learner fields
+            are not used).
+        run_dir, seed, resume: as for :class:`~gym_trairl.irl.TraIRLTrainer`.
+        airl: the discriminator's settings (default: the paper's).
+    """
+
+    PROGRESS_KEYS = ("expert_accuracy",)
+
+    def __init__(
+        self,
+        sources: Sequence[AIRLMESource],
+        config: TraIRLConfig,
+        run_dir: str | os.PathLike,
+        seed: int = 0,
+        resume: bool = False,
+        airl: AIRLMEConfig = AIRL_ME,
+    ):
+        if config.learner != "PPO":
+            raise ValueError(
+                f"AIRL-ME needs PPO learners (its discriminator reads log pi), got {config.learner}"
+            )
+        for s in sources:
+            n = len(s.states)
+            shapes = [a.shape[0] for a in (s.actions, s.next_states, s.terminated)]
+            if any(k != n for k in shapes):
+                raise ValueError(
+                    f"source {s.env_id!r}: states, actions, next states and terminations "
+                    f"should have one length, found {[n, *shapes]}"
+                )
+        self.airl = airl
+        self.transitions = list(sources)
+        super().__init__([s.as_source_task() for s in sources], config, run_dir, seed, resume)
+
+    # -- construction ------------------------------------------------------------------------
+    def _build(self) -> None:
+        cfg, airl = self.config, self.airl
+        expert = np.concatenate([s.expert_states for s in self.sources])
+        self.obs_mean = expert.mean(0)
+        self.obs_std = expert.std(0) + 1e-6
+        self.support = None
+        self.encoder = None
+        self.learner_states = [deque(maxlen=cfg.learner_buffer_iterations) for _ in self.sources]
+        d = self.obs_dim
+        self.g = RewardNet(d, airl.reward_hidden, output="identity")
+        self.h = torch.nn.ModuleList([mlp([d, *airl.shaping_hidden, 1]) for _ in self.sources])
+        params = [*self.g.parameters(), *self.h.parameters()]
+        self.opt = torch.optim.Adam(params, lr=airl.lr, weight_decay=airl.weight_decay)
+        self.expert_transitions = [self._transition_tensor(s) for s in self.transitions]
+        self.reward_model = self.export()
+        self.learners = self._make_learners()
+
+    def _transition_tensor(self, s) -> torch.Tensor:
+        """One row per transition: raw ``[s, a, s', done]`` (normalized when scored)."""
+        if isinstance(s, AIRLMESource):
+            parts = (s.states, s.actions, s.next_states, s.terminated)
+        else:
+            parts = s
+        return torch.as_tensor(
+            np.hstack([parts[0], parts[1], parts[2], np.asarray(parts[3], float)[:, None]]),
+            dtype=torch.float64,
+        )
+
+    def _collected(self, learner: Learner, states: np.ndarray) -> torch.Tensor:
+        return self._transition_tensor(learner.last_transitions)
+
+    def _split(self, rows: torch.Tensor):
+        d = self.obs_dim
+        a = rows.shape[1] - 2 * d - 1
+        return rows[:, :d], rows[:, d : d + a], rows[:, d + a : 2 * d + a], rows[:, -1]
+
+    # -- the reward update -------------------------------------------------------------------
+    def update_reward(self, latest: list[torch.Tensor]) -> dict:
+        """The discriminators' updates; returns their loss and accuracies per source.
+
+        Each step draws, per source, ``batch_size / 2`` expert and as many learner
+        transitions; log pi(a | s) is the current policy's (fixed during the update).
+        """
+        airl, steps = self.airl, self.airl.discriminator_steps
+        half = airl.batch_size // 2
+        labels = torch.cat([torch.ones(half), torch.zeros(half)])
+        batches = []
+        for i, learner in enumerate(self.learners):
+            buffer = torch.cat(list(self.learner_states[i]))
+            rows = torch.cat(
+                [
+                    self._sample(self.expert_transitions[i], half * steps).reshape(steps, half, -1),
+                    self._sample(buffer, half * steps).reshape(steps, half, -1),
+                ],
+                dim=1,
+            ).reshape(steps * 2 * half, -1)
+            s, a, s2, done = self._split(rows)
+            logp = torch.as_tensor(learner.log_prob(s.numpy(), a.numpy()), dtype=torch.float32)
+            batch = (self._tensor(s.numpy()), self._tensor(s2.numpy()), done.float(), logp)
+            batches.append([t.reshape(steps, 2 * half, *t.shape[1:]) for t in batch])
+        stats: dict[str, float] = {}
+        for step in range(steps):
+            loss = torch.zeros(())
+            for i, (s, s2, done, logp) in enumerate(batches):
+                logits = self._logits(i, s[step], s2[step], done[step], logp[step])
+                task_loss = torch.nn.functional.binary_cross_entropy_with_logits(logits, labels)
+                loss = loss + task_loss
+                if step == steps - 1:
+                    correct = (logits > 0).float() == labels
+                    stats[f"discriminator_loss/source{i}"] = float(task_loss)
+                    stats[f"expert_accuracy/source{i}"] = float(correct[:half].float().mean())
+                    stats[f"learner_accuracy/source{i}"] = float(correct[half:].float().mean())
+            self.opt.zero_grad()
+            loss.backward()
+            self.opt.step()
+        with torch.no_grad():
+            for i in range(len(self.sources)):
+                ge = self.g(self._tensor(self.transitions[i].next_states[: airl.batch_size]))
+                gl = self.g(self._tensor(self._split(latest[i])[2].numpy()))
+                stats[f"reward_expert_mean/source{i}"] = float(ge.mean())
+                stats[f"reward_learner_mean/source{i}"] = float(gl.mean())
+        return stats
+
+    def _logits(self, i, s, s2, done, logp) -> torch.Tensor:
+        """f_i(s, s') - log pi(a | s): the logit of D_i."""
+        h = self.h[i]
+        f = self.g(s) + self.airl.gamma * (1.0 - done) * h(s2).squeeze(-1) - h(s).squeeze(-1)
+        return f - logp
+
+    # -- export and checkpoints ----------------------------------------------------------------
+    def export(self) -> RewardModel:
+        """g as a ground-state reward file (no encoder), on the experts' normalization."""
+        return to_reward_model(
+            None,
+            self.g,
+            self.obs_mean,
+            self.obs_std,
+            source_env_ids=[s.env_id for s in self.sources],
+            training={
+                "method": "AIRL-ME",
+                "airl": asdict(self.airl),
+                "config": self.config.to_dict(),
+                "seed": self.seed,
+                "iterations_done": self.iteration,
+            },
+            observation_size=self.obs_dim,
+        )
+
+    def _torch_state(self) -> dict:
+        return {
+            "g": self.g.state_dict(),
+            "h": self.h.state_dict(),
+            "opt": self.opt.state_dict(),
+            "torch_rng": torch.get_rng_state(),
+        }
+
+    def _load_torch_state(self, state: dict) -> None:
+        self.g.load_state_dict(state["g"])
+        self.h.load_state_dict(state["h"])
+        self.opt.load_state_dict(state["opt"])
+        torch.set_rng_state(state["torch_rng"])
