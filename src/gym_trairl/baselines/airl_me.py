@@ -214,7 +214,7 @@ class AIRLMETrainer(TraIRLTrainer):
                 loss = loss + task_loss
                 if step == steps - 1:
                     correct = (logits > 0).float() == labels
-                    stats[f"discriminator_loss/source{i}"] = float(task_loss)
+                    stats[f"discriminator_loss/source{i}"] = task_loss.item()
                     stats[f"expert_accuracy/source{i}"] = float(correct[:half].float().mean())
                     stats[f"learner_accuracy/source{i}"] = float(correct[half:].float().mean())
             self.opt.zero_grad()
