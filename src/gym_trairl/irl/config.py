@@ -60,9 +60,9 @@ class TraIRLConfig:
             ``support_margin`` expert stds on each side (summed over coordinates), from the
             learned reward, in training and in every use of the reward file. A learned
             reward is fitted where experts and learners go and extrapolates elsewhere (on
-            HalfCheetah it kept rising with the torso's pitch past upside down); the penalty
+            HalfCheetah it rated an upside-down cheetah like an upright one); the penalty
             makes states no expert comes near worse than any the experts visit. 0 is the
-            paper.
+            paper and ``cpu`` (measured in ``docs/training_notes.md``).
 
     Optimization:
         lr, weight_decay, batch_size: Adam for VAE and critic.
