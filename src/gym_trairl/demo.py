@@ -9,9 +9,10 @@ Run with ``make demo`` (or ``python -m gym_trairl.demo``). It
    random policy's and the expert's;
 4. collects a few demonstrations from the shipped HalfCheetah experts and runs a few TraIRL
    iterations on them (Algorithm 1), printing the critic's W1 estimate per source;
-5. saves a plot of steps 3-4.
+5. saves a plot of steps 3-4, and a GIF of the policy of step 3.
 
-Everything it writes (datasets, runs, the reward file, ``demo.png``) goes to ``demo_output/``.
+Everything it writes (datasets, runs, the reward file, ``demo.png``, ``transferred.gif``)
+goes to ``demo_output/``.
 
 Parts whose inputs are not shipped yet are skipped with a message saying what is missing.
 """
@@ -101,6 +102,16 @@ def transfer_demo(steps: int, work: Path, random_return: float):
     print(f"  learned-reward policy: {evaluation}")
     print(f"  random policy:         {random_return:,.1f}")
     print(f"  shipped expert:        {expert:,.1f}" if expert else "  shipped expert: -")
+    try:
+        from gym_trairl.render import load_policy, record
+
+        policy, _ = load_policy(work / "transfer", TARGET)
+        clip = record(
+            TARGET, policy, work / "transferred.gif", max_steps=200, every=4, width=320, height=200
+        )
+        print(f"  a clip of the learned-reward policy: {clip['file']}")
+    except Exception as error:  # rendering needs an offscreen GL (MUJOCO_GL=egl)
+        print(f"  no clip ({type(error).__name__}: {error}); set MUJOCO_GL=egl to render")
     print()
     return work / "transfer" / "learner" / "monitor.csv"
 

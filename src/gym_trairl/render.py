@@ -75,6 +75,11 @@ def record(
     if episodes < 1 or every < 1:
         raise ValueError(f"episodes and every must be positive, got {episodes} and {every}")
     env = gym.make(env_id, render_mode="rgb_array", width=width, height=height)
+    if _has_camera(env, "track"):  # a locomotion model's camera that follows the body
+        env.close()
+        env = gym.make(
+            env_id, render_mode="rgb_array", width=width, height=height, camera_name="track"
+        )
     env.action_space.seed(seed)
     frames, returns, lengths = [], [], []
     try:
@@ -103,6 +108,15 @@ def record(
     finally:
         tmp.unlink(missing_ok=True)
     return {"returns": returns, "lengths": lengths, "frames": len(frames), "file": str(out)}
+
+
+def _has_camera(env: gym.Env, name: str) -> bool:
+    model = getattr(env.unwrapped, "model", None)
+    if model is None:
+        return False
+    import mujoco
+
+    return mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, name) >= 0
 
 
 def _write(path: Path, frames: list[np.ndarray], fps: int) -> None:
