@@ -94,35 +94,21 @@ def _make_vec_env(env_id: str, preset: ExpertPreset, seed: int, monitor_dir: Pat
 
 
 def _new_model(preset: ExpertPreset, venv, seed: int):
-    import torch.nn as nn
-    from stable_baselines3 import PPO, SAC
-    from stable_baselines3.common.noise import NormalActionNoise
+    """The preset's SB3 model (the factory the IRL learners use too)."""
+    from gym_trairl.irl.learner_backends import build_model
 
-    act = {"tanh": nn.Tanh, "relu": nn.ReLU}[preset.activation]
-    policy_kwargs: dict = {"activation_fn": act}
-    if preset.algorithm == "PPO":
-        arch = list(preset.net_arch)
-        policy_kwargs.update(net_arch={"pi": arch, "vf": arch}, ortho_init=False)
-        if preset.log_std_init is not None:
-            policy_kwargs["log_std_init"] = preset.log_std_init
-        return PPO(
-            "MlpPolicy", venv, seed=seed, policy_kwargs=policy_kwargs, **preset.hyperparameters
-        )
-    if preset.algorithm == "SAC":
-        policy_kwargs["net_arch"] = list(preset.net_arch)
-        noise = None
-        if preset.action_noise_std is not None:
-            dim = venv.action_space.shape[0]
-            noise = NormalActionNoise(np.zeros(dim), preset.action_noise_std * np.ones(dim))
-        return SAC(
-            "MlpPolicy",
-            venv,
-            seed=seed,
-            action_noise=noise,
-            policy_kwargs=policy_kwargs,
-            **preset.hyperparameters,
-        )
-    raise ValueError(f"preset {preset.name!r}: unknown algorithm {preset.algorithm!r}")
+    if preset.algorithm not in ("PPO", "SAC"):
+        raise ValueError(f"preset {preset.name!r}: unknown algorithm {preset.algorithm!r}")
+    return build_model(
+        preset.algorithm,
+        venv,
+        seed,
+        net_arch=preset.net_arch,
+        activation=preset.activation,
+        hyperparameters=preset.hyperparameters,
+        log_std_init=preset.log_std_init if preset.algorithm == "PPO" else None,
+        action_noise_std=preset.action_noise_std if preset.algorithm == "SAC" else None,
+    )
 
 
 def _atomic(save, path: Path) -> None:

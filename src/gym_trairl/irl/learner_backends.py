@@ -52,6 +52,65 @@ def activation_fn(backend: str, name: str):
     return {"relu": nn.relu, "tanh": nn.tanh}[name]
 
 
+def build_model(
+    algorithm: str,
+    venv,
+    seed: int,
+    *,
+    net_arch,
+    activation: str = "relu",
+    hyperparameters: dict | None = None,
+    backend: str = "sb3",
+    ortho_init: bool = False,
+    log_std_init: float | None = None,
+    action_noise_std: float | None = None,
+    replay_buffer_class=None,
+):
+    """The one factory of SB3 / SBX models, for the experts and for the IRL learners.
+
+    Args:
+        algorithm: ``"PPO"`` or ``"SAC"``.
+        venv: the vectorized env.
+        seed: the model's seed.
+        net_arch: hidden layers (PPO: the same for policy and value function).
+        activation: ``"relu"`` or ``"tanh"``.
+        hyperparameters: the algorithm's keyword arguments (``n_steps``, ``batch_size``, ...).
+        backend: ``"sb3"`` (torch, on the CPU) or ``"sbx"`` (JAX).
+        ortho_init, log_std_init: PPO's policy initialization (``None``: SB3's default
+            log std).
+        action_noise_std: SAC: Gaussian action noise of this std (``None``: none).
+        replay_buffer_class: SAC: the replay buffer's class.
+    """
+    classes = algorithms(backend)
+    kwargs = dict(hyperparameters or {})
+    if backend == "sb3":
+        kwargs.setdefault("device", "cpu")
+    arch = list(net_arch)
+    policy_kwargs: dict = {"activation_fn": activation_fn(backend, activation)}
+    if algorithm == "PPO":
+        policy_kwargs.update(net_arch={"pi": arch, "vf": arch}, ortho_init=ortho_init)
+        if log_std_init is not None:
+            policy_kwargs["log_std_init"] = log_std_init
+        if backend == "sbx" and not ortho_init:
+            # SB3's initialization without ortho_init is torch's default; so is SBX's here.
+            policy_kwargs.update(torch_initialized_ppo_networks())
+        return classes["PPO"]("MlpPolicy", venv, seed=seed, policy_kwargs=policy_kwargs, **kwargs)
+    if algorithm == "SAC":
+        from stable_baselines3.common.noise import NormalActionNoise
+
+        policy_kwargs["net_arch"] = arch
+        noise = None
+        if action_noise_std is not None:
+            dim = venv.action_space.shape[0]
+            noise = NormalActionNoise(np.zeros(dim), action_noise_std * np.ones(dim))
+        if replay_buffer_class is not None:
+            kwargs["replay_buffer_class"] = replay_buffer_class
+        return classes["SAC"](
+            "MlpPolicy", venv, seed=seed, action_noise=noise, policy_kwargs=policy_kwargs, **kwargs
+        )
+    raise ValueError(f"algorithm must be 'PPO' or 'SAC', got {algorithm!r}")
+
+
 class GaussianActorCritic:
     """A numpy snapshot of a PPO policy: the Gaussian actor's mean and std, and the value.
 

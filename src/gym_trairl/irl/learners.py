@@ -31,9 +31,8 @@ from gym_trairl.irl.learner_backends import (
     GaussianActorCritic,
     LeanDummyVecEnv,
     LeanVecNormalize,
-    activation_fn,
     algorithms,
-    torch_initialized_ppo_networks,
+    build_model,
 )
 from gym_trairl.irl.tasks import EnvLike, make_env, task_name
 
@@ -178,46 +177,24 @@ class Learner:
 
     # -- construction ------------------------------------------------------------------------
     def _new_model(self, seed: int):
-        """The SB3 or SBX model of ``config.learner`` (one factory for both backends)."""
+        """The SB3 or SBX model of ``config.learner`` (the factory the experts use too)."""
         cfg = self.config
-        classes = algorithms(cfg.learner_backend)
         kwargs = dict(cfg.learner_kwargs)
-        arch = list(cfg.learner_net_arch)
-        activation = activation_fn(cfg.learner_backend, cfg.learner_activation)
-        backend_kwargs = {"device": "cpu"} if cfg.learner_backend == "sb3" else {}
         if cfg.learner == "PPO":
             kwargs["n_steps"] = self.rollout_steps
             kwargs["batch_size"] = min(kwargs.get("batch_size", 64), self.rollout_steps)
-            policy_kwargs = {
-                "net_arch": {"pi": arch, "vf": arch},
-                "activation_fn": activation,
-                "ortho_init": cfg.learner_ortho_init,
-                "log_std_init": cfg.learner_log_std_init,
-            }
-            if cfg.learner_backend == "sbx" and not cfg.learner_ortho_init:
-                # SB3's initialization without ortho_init is torch's default; so is SBX's here.
-                policy_kwargs.update(torch_initialized_ppo_networks())
-            return classes["PPO"](
-                "MlpPolicy",
-                self.venv,
-                seed=seed,
-                policy_kwargs=policy_kwargs,
-                **backend_kwargs,
-                **kwargs,
-            )
-        from stable_baselines3.common.noise import NormalActionNoise
-
-        dim = self.venv.action_space.shape[0]
-        noise = NormalActionNoise(np.zeros(dim), PAPER_SAC_ACTION_NOISE * np.ones(dim))
-        return classes["SAC"](
-            "MlpPolicy",
+        return build_model(
+            cfg.learner,
             self.venv,
-            seed=seed,
-            action_noise=noise,
-            policy_kwargs={"net_arch": arch, "activation_fn": activation},
-            replay_buffer_class=RelabelingReplayBuffer,
-            **backend_kwargs,
-            **kwargs,
+            seed,
+            net_arch=cfg.learner_net_arch,
+            activation=cfg.learner_activation,
+            hyperparameters=kwargs,
+            backend=cfg.learner_backend,
+            ortho_init=cfg.learner_ortho_init,
+            log_std_init=cfg.learner_log_std_init,
+            action_noise_std=PAPER_SAC_ACTION_NOISE if cfg.learner == "SAC" else None,
+            replay_buffer_class=RelabelingReplayBuffer if cfg.learner == "SAC" else None,
         )
 
     def _setup(self) -> None:
