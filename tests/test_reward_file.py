@@ -310,6 +310,10 @@ def test_the_support_penalty_subtracts_the_distance_outside_the_experts_box(tmp_
     np.testing.assert_allclose(
         loaded(batch), plain(batch) - loaded.support_penalty(batch), atol=1e-6
     )
+    with pytest.raises(ValueError, match="support.scale must be positive"):
+        to_reward_model(
+            encoder, reward, np.zeros(17), np.ones(17), support={**support, "scale": 0 * scale}
+        )
     with pytest.raises(ValueError, match="positive 'weight'"):
         to_reward_model(
             encoder, reward, np.zeros(17), np.ones(17), support={**support, "weight": 0}

@@ -73,6 +73,11 @@ class RewardModel:
         std = tensors.get("obs_norm.std")
         if std is not None and np.any(std <= 0):
             raise ValueError(f"{where}: obs_norm.std must be positive")
+        if "support.scale" in tensors and (
+            np.any(tensors["support.scale"] <= 0)
+            or np.any(tensors["support.low"] > tensors["support.high"])
+        ):
+            raise ValueError(f"{where}: support.scale must be positive and support.low <= high")
         self.config = json.loads(json.dumps(config))
         self.tensors = {k: np.array(v, dtype=np.float64) for k, v in tensors.items()}
         self._compile()
