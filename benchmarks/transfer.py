@@ -107,7 +107,7 @@ SUITES: dict[str, Suite] = {
     ),
     "halfcheetah-val-weakened": Suite(
         "validation split: the test split's sources and rewards -> a cheetah with every "
-        "actuator at 75% (not a test target; like the test target it can flip itself)",
+        "actuator at 75% (not a test target; all six actuators, as in the test target)",
         (REAR, FRONT),
         (WEAKENED,),
         methods=("TraIRL",),
