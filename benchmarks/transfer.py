@@ -734,7 +734,17 @@ def markdown(name: str, suite: Suite, args, config, overrides, summary, stages, 
             ),
         ]
     walls = ", ".join(f"{s.name} {s.load()['wall_clock_s'] / 60:.1f}" for s in stages)
-    lines += ["", f"Stage wall-clock (min): {walls}.", "", machine_line(meta), ""]
+    commits = sorted({s.load().get("git_commit") or "unknown" for s in stages})
+    lines += [
+        "",
+        f"Stage wall-clock (min): {walls}.",
+        "",
+        "The stages ran at commit(s) " + ", ".join(commits) + " (each stage file names its own); "
+        "this table was written by:",
+        "",
+        machine_line(meta),
+        "",
+    ]
     return "\n".join(lines)
 
 
