@@ -21,7 +21,8 @@ KERNEL_BUILT = gym_trairl.rewards.model._reward_kernel is not None
 
 @pytest.fixture(params=["c", "numpy"])
 def backend(request, monkeypatch):
-    """Run a test with the compiled kernel and with numpy (models built inside the test)."""
+    """Each test using it runs twice: with the compiled kernel and with numpy (for models
+    built inside the test)."""
     if request.param == "c" and not KERNEL_BUILT:
         pytest.skip("the compiled reward kernel is not built (no C compiler at install)")
     monkeypatch.setenv("GYM_TRAIRL_REWARD_BACKEND", request.param)

@@ -18,7 +18,6 @@ learner only.
 from __future__ import annotations
 
 import os
-from collections import deque
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass
 
@@ -146,13 +145,9 @@ class AIRLMETrainer(TraIRLTrainer):
 
     # -- construction ------------------------------------------------------------------------
     def _build(self) -> None:
-        cfg, airl = self.config, self.airl
-        expert = np.concatenate([s.expert_states for s in self.sources])
-        self.obs_mean = expert.mean(0)
-        self.obs_std = expert.std(0) + 1e-6
-        self.support = None
+        airl = self.airl
+        self._build_buffers()  # the reward file of g carries no support penalty (export)
         self.encoder = None
-        self.learner_states = [deque(maxlen=cfg.learner_buffer_iterations) for _ in self.sources]
         d = self.obs_dim
         self.g = RewardNet(d, airl.reward_hidden, output="identity")
         self.h = torch.nn.ModuleList([mlp([d, *airl.shaping_hidden, 1]) for _ in self.sources])

@@ -148,10 +148,11 @@ class TraIRLTrainer:
             self._load_checkpoint(json.loads(latest.read_text())["dir"])
 
     # -- construction ------------------------------------------------------------------------
-    def _build(self) -> None:
+    def _build_buffers(self) -> None:
+        """The normalization fixed from the expert states of all sources, the support box
+        (with ``support_penalty``) and an empty learner buffer per source."""
         cfg = self.config
         expert = np.concatenate([s.expert_states for s in self.sources])
-        # The normalization before the encoder is fixed from the expert states of all sources.
         self.obs_mean = expert.mean(0)
         self.obs_std = expert.std(0) + 1e-6
         self.support = None
@@ -163,10 +164,14 @@ class TraIRLTrainer:
                 "scale": self.obs_std,
                 "weight": cfg.support_penalty,
             }
-        self.expert = [self._tensor(s.expert_states) for s in self.sources]
         self.learner_states: list[deque] = [
             deque(maxlen=cfg.learner_buffer_iterations) for _ in self.sources
         ]
+
+    def _build(self) -> None:
+        cfg = self.config
+        self._build_buffers()
+        self.expert = [self._tensor(s.expert_states) for s in self.sources]
         if cfg.abstraction == "vae":
             latent = latent_size_for(cfg, self.sources[0].env_id)
             self.encoder = Encoder(self.obs_dim, latent, cfg.encoder_hidden)
