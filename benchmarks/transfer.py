@@ -86,7 +86,7 @@ class Suite:
     description: str
     sources: tuple[str, ...]
     targets: tuple[str, ...]
-    methods: tuple[str, ...] = ("TraIRL", "f-IRL (ground)", "AIRL-ME")
+    methods: tuple[str, ...] = ("TraIRL", "f-IRL (ground)", "AIRL-ME", "RIME")
     role: str = "test"
     demonstrations: int = 50
     preset: str | None = None
@@ -157,11 +157,13 @@ SUITES: dict[str, Suite] = {
 }
 
 #: Reward learners: preset fields each changes (TraIRL is the preset itself); ``trainer``
-#: names a baseline's trainer (``TRAINERS``), the learners and budget staying the preset's.
+#: names a baseline's trainer (``gym_trairl.baselines.REWARD_LEARNERS``), the learners and
+#: budget staying the preset's.
 METHODS: dict[str, dict] = {
     "TraIRL": {},
     "f-IRL (ground)": {"abstraction": "none"},
     "AIRL-ME": {"trainer": "airl-me"},
+    "RIME": {"trainer": "rime"},
 }
 
 #: The config fields that the oracle, which learns from the true reward, depends on.
@@ -218,17 +220,9 @@ def stage_demonstrations(work: str, suite: Suite) -> dict:
 
 def _trainer(name: str | None, env_ids, config, run_dir: Path, seed: int, resume: bool):
     """The reward learner of a method: TraIRL (and f-IRL, a TraIRL ablation) or a baseline."""
-    if name is None:
-        from gym_trairl.irl import SourceTask, TraIRLTrainer
+    from gym_trairl.baselines import trainer_for
 
-        sources = [SourceTask.from_demonstrations(env_id) for env_id in env_ids]
-        return TraIRLTrainer(sources, config, run_dir, seed=seed, resume=resume)
-    if name == "airl-me":
-        from gym_trairl.baselines import AIRLMESource, AIRLMETrainer
-
-        sources = [AIRLMESource.from_demonstrations(env_id) for env_id in env_ids]
-        return AIRLMETrainer(sources, config, run_dir, seed=seed, resume=resume)
-    raise ValueError(f"unknown reward learner {name!r}")
+    return trainer_for(name or "trairl", env_ids, config, run_dir, seed=seed, resume=resume)
 
 
 def stage_train(work: str, run: str, suite: Suite, preset: str, overrides: dict, seed: int):

@@ -1,4 +1,4 @@
-"""The baselines' reward learners: AIRL-ME on the smoke preset."""
+"""The baselines' reward learners on the smoke preset: AIRL-ME and RIME."""
 
 from __future__ import annotations
 
@@ -6,8 +6,15 @@ import numpy as np
 import pytest
 import torch
 
-from gym_trairl.baselines import AIRLMEConfig, AIRLMESource, AIRLMETrainer
-from gym_trairl.irl import get_config
+from gym_trairl.baselines import (
+    AIRLMEConfig,
+    AIRLMESource,
+    AIRLMETrainer,
+    RIMEConfig,
+    RIMETrainer,
+)
+from gym_trairl.irl import SourceTask, get_config
+from gym_trairl.irl.objectives import gradient_penalty
 from gym_trairl.rewards import RewardModel
 from gym_trairl.wrappers import AbstractRewardWrapper
 
@@ -48,6 +55,33 @@ def test_airl_me_writes_a_state_only_reward_the_wrapper_applies(tmp_path):
     assert np.isfinite(env.step(env.action_space.sample())[1])
 
 
+def test_airl_me_discriminator_reaches_its_optimum_on_two_fixed_transition_sets(tmp_path):
+    """Expert transitions are a (3/4) and b (1/4), the learner's a (1/4) and b (3/4), with
+    log pi = 0: the optimal D = sigmoid(f) has f(a) = log 3 and f(b) = -log 3."""
+    airl = AIRLMEConfig(batch_size=512, discriminator_steps=200, lr=3e-3, weight_decay=0.0)
+    trainer = AIRLMETrainer(
+        [fake_transitions(REAR)], get_config("smoke"), tmp_path / "r", airl=airl
+    )
+
+    def rows(sign: float, n: int) -> torch.Tensor:
+        s = np.full((n, 17), 0.5 * sign)
+        return trainer._transition_tensor((s, np.zeros((n, 6)), s, np.zeros(n)))
+
+    expert = torch.cat([rows(1, 300), rows(-1, 100)])
+    learner = torch.cat([rows(1, 100), rows(-1, 300)])
+    trainer.expert_transitions = [expert]
+    trainer.learner_states[0].append(learner)
+    trainer.learners[0].log_prob = lambda states, actions: np.zeros(len(states))
+    trainer.update_reward([learner])
+    both = torch.cat([rows(1, 1), rows(-1, 1)])
+    s, _, s2, done = trainer._split(both)
+    with torch.no_grad():
+        f = trainer._logits(
+            0, trainer._tensor(s.numpy()), trainer._tensor(s2.numpy()), done.float(), 0
+        )
+    np.testing.assert_allclose(f.numpy(), [np.log(3), -np.log(3)], atol=0.2)
+
+
 def test_airl_me_resumes_where_it_stopped(tmp_path):
     sources = [fake_transitions(REAR), fake_transitions(FRONT, seed=1)]
     config = get_config("smoke", iterations=2)
@@ -73,3 +107,126 @@ def test_airl_me_needs_ppo_and_aligned_transitions(tmp_path):
     bad = AIRLMESource(FRONT, bad.states, bad.actions[:-1], bad.next_states, bad.terminated)
     with pytest.raises(ValueError, match="should have one length"):
         AIRLMETrainer([bad], get_config("smoke"), tmp_path / "b")
+
+
+# -- RIME --------------------------------------------------------------------------------------
+RIME_SMALL = RIMEConfig(batch_size=128, discriminator_steps=2)
+
+
+def fake_states(env_id: str, n: int = 300, seed: int = 0) -> SourceTask:
+    return SourceTask(env_id, np.random.default_rng(seed).normal(size=(n, 17)))
+
+
+def test_gradient_penalty_of_a_linear_net_is_its_slope_minus_one_squared():
+    net = torch.nn.Linear(3, 1, bias=False)
+    with torch.no_grad():
+        net.weight.copy_(torch.tensor([[3.0, 0.0, 4.0]]))  # slope 5 everywhere
+    x, y = torch.randn(64, 3), torch.randn(64, 3)
+    assert gradient_penalty(net, x, y).item() == pytest.approx(16.0)
+
+
+def test_rime_discriminator_reaches_the_gan_optimum_on_two_fixed_state_sets(tmp_path):
+    """Expert states are a (3/4) and b (1/4), the learner's a (1/4) and b (3/4): the optimal
+    discriminator (no gradient penalty) has sigmoid(D(a)) = 3/4 and sigmoid(D(b)) = 1/4."""
+    sources = [fake_states(REAR)]
+    rime = RIMEConfig(batch_size=512, discriminator_steps=300, gradient_penalty=0.0, lr=3e-3)
+    trainer = RIMETrainer(sources, get_config("smoke"), tmp_path / "run", rime=rime)
+    a, b = torch.full((1, 17), 0.5), torch.full((1, 17), -0.5)
+    expert = torch.cat([a.repeat(300, 1), b.repeat(100, 1)])
+    learner = torch.cat([a.repeat(100, 1), b.repeat(300, 1)])
+    trainer.expert = [expert]
+    trainer.learner_states[0].append(learner)
+    trainer.update_reward([learner])
+    with torch.no_grad():
+        for d in trainer.discriminators:
+            for head in d.heads:
+                p = torch.sigmoid(head(torch.cat([a, b]))).squeeze(-1)
+                np.testing.assert_allclose(p.numpy(), [0.75, 0.25], atol=0.05)
+
+
+def test_rime_learners_train_on_the_min_over_experts_and_the_export_on_the_min_of_all(tmp_path):
+    import gymnasium as gym
+
+    sources = [fake_states(REAR), fake_states(FRONT, seed=1)]
+    trainer = RIMETrainer(
+        sources, get_config("smoke", iterations=2), tmp_path / "run", rime=RIME_SMALL
+    )
+    before = [p.detach().clone() for p in trainer.discriminators.parameters()]
+    trainer.train(progress=False)
+    after = list(trainer.discriminators.parameters())
+    assert any(not torch.equal(x, y) for x, y in zip(before, after, strict=True))
+    row = trainer.history[-1]
+    assert 0.0 <= row["expert_accuracy/source1"] <= 1.0 and "discriminator_loss/source0" in row
+    model = RewardModel.load(tmp_path / "run" / "reward.safetensors")
+    assert not model.has_encoder and model.config["training"]["method"] == "RIME"
+    assert model.config["reward"]["heads"] == 4 and model.config["reward"]["combine"] == "min"
+    obs = np.random.default_rng(2).normal(size=(6, 17))
+    with torch.no_grad():
+        logits = torch.cat([d.logits(trainer._tensor(obs)) for d in trainer.discriminators], 1)
+        per_learner = [
+            torch.nn.functional.softplus(d.logits(trainer._tensor(obs)))
+            for d in trainer.discriminators
+        ]
+    np.testing.assert_allclose(
+        model(obs), torch.nn.functional.softplus(logits.min(1).values).numpy(), atol=1e-5
+    )
+    for j, rewards in enumerate(per_learner):
+        np.testing.assert_allclose(
+            trainer.learner_reward(j)(obs), rewards.min(1).values.numpy(), atol=1e-5
+        )
+        assert trainer.learners[j].reward_fn is not None
+    env = AbstractRewardWrapper(gym.make("TraIRLHalfCheetah-NoDisability-v0"), model)
+    env.reset(seed=0)
+    reward = env.step(env.action_space.sample())[1]
+    assert np.isfinite(reward) and reward > 0  # a softplus
+
+
+def test_rime_resumes_where_it_stopped(tmp_path):
+    sources = [fake_states(REAR), fake_states(FRONT, seed=1)]
+    config = get_config("smoke", iterations=2)
+    part = RIMETrainer(sources, config, tmp_path / "run", rime=RIME_SMALL)
+    part.train(progress=False, stop_after=1)
+    resumed = RIMETrainer(sources, config, tmp_path / "run", resume=True, rime=RIME_SMALL)
+    obs = np.random.default_rng(3).normal(size=(5, 17))
+    np.testing.assert_allclose(resumed.export()(obs), part.export()(obs), atol=1e-7)
+    np.testing.assert_allclose(
+        resumed.learner_reward(1)(obs), part.learner_reward(1)(obs), atol=1e-7
+    )
+    resumed.train(progress=False)
+    assert resumed.iteration == 2 and [r["iteration"] for r in resumed.history] == [1, 2]
+    assert (tmp_path / "run" / "reward.safetensors").exists()
+
+
+def test_rime_rejects_an_empty_batch(tmp_path):
+    with pytest.raises(ValueError, match="positive batch size"):
+        RIMETrainer(
+            [fake_states(REAR)], get_config("smoke"), tmp_path / "a", rime=RIMEConfig(batch_size=0)
+        )
+
+
+@pytest.mark.parametrize("method", ["rime", "airl-me"])
+def test_trairl_train_method_runs_a_baseline_from_local_demonstrations(
+    tmp_path, monkeypatch, method, capsys
+):
+    from gym_trairl.cli import main
+    from gym_trairl.experts.demonstrations import collect_demonstrations
+
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path / "datasets"))
+    rng = np.random.default_rng(0)
+    for env_id in (REAR, FRONT):
+        collect_demonstrations(
+            env_id, episodes=1, expert=lambda obs: rng.uniform(-1, 1, 6).astype(np.float32)
+        )
+    run = tmp_path / "run"
+    argv = ["train", REAR, FRONT, "--method", method, "--preset", "smoke", "--iterations", "1"]
+    assert main([*argv, "--run-dir", str(run), "--no-progress"]) == 0
+    model = RewardModel.load(run / "reward.safetensors")
+    assert model.config["training"]["method"] == {"rime": "RIME", "airl-me": "AIRL-ME"}[method]
+    assert "reward file" in capsys.readouterr().out
+
+
+def test_an_unknown_reward_learner_is_named(tmp_path):
+    from gym_trairl.baselines import trainer_for
+
+    with pytest.raises(ValueError, match="unknown reward learner 'gail'"):
+        trainer_for("gail", [REAR], get_config("smoke"), tmp_path)

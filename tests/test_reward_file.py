@@ -13,6 +13,7 @@ from safetensors.numpy import load_file, save_file
 
 import gym_trairl
 import gym_trairl.rewards.model
+from gym_trairl.irl.networks import to_reward_model
 from gym_trairl.rewards import REWARD_FORMAT_VERSION, RewardModel
 from tests.conftest import make_reward_model
 
@@ -51,7 +52,7 @@ def test_numpy_forward_equals_the_torch_modules(output, backend):
 
 @pytest.mark.parametrize("output", ["tanh", "clip"])
 def test_ground_state_reward_equals_the_torch_module(output, backend):
-    from gym_trairl.irl.networks import RewardNet, to_reward_model
+    from gym_trairl.irl.networks import RewardNet
 
     torch.manual_seed(3)
     reward = RewardNet(17, output=output, clip=0.3)
@@ -286,7 +287,7 @@ def test_the_kernel_batches_of_every_size_match_numpy(cheetah_reward_file, monke
 def test_the_support_penalty_subtracts_the_distance_outside_the_experts_box(tmp_path, backend):
     import torch
 
-    from gym_trairl.irl.networks import Encoder, RewardNet, to_reward_model
+    from gym_trairl.irl.networks import Encoder, RewardNet
 
     torch.manual_seed(0)
     encoder, reward = Encoder(17, 10), RewardNet(10)
@@ -335,3 +336,40 @@ def test_a_version_1_file_without_support_still_loads(tmp_path, cheetah_reward_f
     obs = np.linspace(-1, 1, 17)
     assert old(obs) == pytest.approx(RewardModel.load(cheetah_reward_file)(obs))
     assert not old.has_support_penalty
+
+
+def test_a_reward_with_several_heads_is_their_minimum_through_the_output(tmp_path):
+    from gym_trairl.irl.networks import MinRewardNet
+
+    torch.manual_seed(4)
+    net = MinRewardNet(17, 3, (8, 6))
+    mean, std = np.linspace(-1, 1, 17), np.full(17, 0.7)
+    model = to_reward_model(None, net, mean, std, observation_size=17)
+    model.save(tmp_path / "heads.safetensors")
+    loaded = RewardModel.load(tmp_path / "heads.safetensors")
+    assert loaded.backend == "numpy" and loaded.config["reward"]["hidden_sizes"] == [24, 18]
+    obs = np.random.default_rng(5).normal(size=(9, 17))
+    with torch.no_grad():
+        logits = net.logits(torch.as_tensor((obs - mean) / std, dtype=torch.float32))
+    want = torch.nn.functional.softplus(logits.min(1).values).numpy()
+    np.testing.assert_allclose(loaded(obs), want, atol=1e-5)
+    assert loaded(obs[2]) == pytest.approx(float(want[2]), abs=1e-5)
+    np.testing.assert_allclose(loaded.score_batch(obs), want, atol=1e-5)
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        ({"heads": 0}, "reward.heads should be a positive int"),
+        ({"heads": 2, "combine": None}, "needs reward.combine"),
+        ({"heads": 2, "combine": "mean"}, "needs reward.combine"),
+    ],
+)
+def test_a_bad_heads_config_is_named(change, message):
+    from gym_trairl.irl.networks import MinRewardNet
+
+    model = to_reward_model(None, MinRewardNet(17, 2, (4,)), observation_size=17)
+    config = json.loads(json.dumps(model.config))
+    config["reward"].update(change)
+    with pytest.raises(ValueError, match=message):
+        RewardModel(model.tensors, config)

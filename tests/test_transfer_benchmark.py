@@ -38,6 +38,7 @@ def test_the_smoke_suite_writes_its_table_and_every_stage(smoke_run):
         "TraIRL",
         "f-IRL (ground)",
         "AIRL-ME",
+        "RIME",
         "Oracle",
         "Random",
         "Expert (shipped)",

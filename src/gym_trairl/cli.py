@@ -1,7 +1,8 @@
 """The ``trairl`` command line: experts and demonstrations, TraIRL training, and transfer.
 
 trairl expert train|eval|collect|ship|plot ...
-trairl train SOURCE_ID [SOURCE_ID ...] --preset cpu --run-dir DIR [--resume]
+trairl train SOURCE_ID [SOURCE_ID ...] [--method trairl|f-irl|airl-me|rime] --preset cpu
+             --run-dir DIR [--resume]
 trairl transfer TARGET_ID --reward FILE --preset cpu --run-dir DIR [--resume]
 trairl render ENV_ID (--expert | --policy FILE_OR_RUN_DIR | --random) --out FILE.gif|.mp4
 """
@@ -108,17 +109,22 @@ def _config_from(args):
 
 
 def _train(args) -> int:
-    from gym_trairl.irl.trainer import SourceTask, TraIRLTrainer
+    from gym_trairl.baselines import trainer_for
 
     demos = args.demos or [None] * len(args.sources)
     if len(demos) != len(args.sources):
         raise ValueError(
             f"--demos needs one dataset ID per source ({len(args.sources)}), got {len(demos)}"
         )
-    sources = [
-        SourceTask.from_demonstrations(e, d) for e, d in zip(args.sources, demos, strict=True)
-    ]
-    trainer = TraIRLTrainer(sources, _config_from(args), args.run_dir, args.seed, args.resume)
+    trainer = trainer_for(
+        args.method,
+        args.sources,
+        _config_from(args),
+        args.run_dir,
+        seed=args.seed,
+        resume=args.resume,
+        dataset_ids=demos,
+    )
     model = trainer.train(progress=not args.no_progress, stop_after=args.stop_after)
     if trainer.iteration >= trainer.config.iterations:
         print(f"reward file: {trainer.run_dir / 'reward.safetensors'} ({model})")
@@ -223,12 +229,20 @@ def build_parser() -> argparse.ArgumentParser:
     collect.add_argument("--overwrite", action="store_true")
     collect.set_defaults(func=_expert_collect)
 
+    from gym_trairl.baselines import REWARD_LEARNERS
     from gym_trairl.irl.config import PRESETS
 
     presets = list(PRESETS)
     backend_help = "the RL learners' implementation: sb3 (torch) or sbx (JAX, gym_trairl[jax])"
     train = sub.add_parser("train", help="learn a transferable reward (Algorithm 1)")
     train.add_argument("sources", nargs="+", help="source task IDs")
+    train.add_argument(
+        "--method",
+        choices=list(REWARD_LEARNERS),
+        default="trairl",
+        help="the reward learner: TraIRL (default), ground-state f-IRL, or a baseline "
+        "(AIRL-ME, RIME); all train the preset's RL learners",
+    )
     train.add_argument(
         "--demos",
         nargs="+",

@@ -4,8 +4,66 @@ learners, checkpoints and resumes the same way, and writes a state-only reward f
 :class:`~gym_trairl.wrappers.AbstractRewardWrapper` applies unchanged.
 
 * :class:`~gym_trairl.baselines.airl_me.AIRLMETrainer`: AIRL with multiple experts.
+* :class:`~gym_trairl.baselines.rime.RIMETrainer`: RIME's robust minimum over per-expert
+  state-only discriminators.
 """
 
 from gym_trairl.baselines.airl_me import AIRL_ME, AIRLMEConfig, AIRLMESource, AIRLMETrainer
+from gym_trairl.baselines.rime import RIME, RIMEConfig, RIMETrainer
 
-__all__ = ["AIRL_ME", "AIRLMEConfig", "AIRLMESource", "AIRLMETrainer"]
+#: Reward learners by name: ``trainer_for(name, ...)`` builds one from local demonstrations.
+#: ``"trairl"`` is Algorithm 1; ``"f-irl"`` the same trainer without the abstraction.
+REWARD_LEARNERS = ("trairl", "f-irl", "airl-me", "rime")
+
+
+def trainer_for(
+    name: str,
+    env_ids,
+    config,
+    run_dir,
+    seed: int = 0,
+    resume: bool = False,
+    dataset_ids=None,
+):
+    """The trainer of reward learner ``name`` on the local demonstrations of ``env_ids``.
+
+    Every learner shares the preset's RL learners and budget (``config``); ``"f-irl"``
+    replaces ``config.abstraction`` by ``"none"``. ``dataset_ids`` (one per source, default
+    each source's own) names the Minari datasets.
+
+    Raises:
+        ValueError: an unknown name, or not one dataset ID per source.
+    """
+    from gym_trairl.irl import SourceTask, TraIRLTrainer
+
+    if name not in REWARD_LEARNERS:
+        raise ValueError(f"unknown reward learner {name!r}; expected one of {REWARD_LEARNERS}")
+    env_ids = list(env_ids)
+    datasets = list(dataset_ids) if dataset_ids is not None else [None] * len(env_ids)
+    if len(datasets) != len(env_ids):
+        raise ValueError(
+            f"one dataset ID per source ({len(env_ids)}) expected, got {len(datasets)}"
+        )
+    pairs = list(zip(env_ids, datasets, strict=True))
+    if name == "airl-me":
+        sources = [AIRLMESource.from_demonstrations(e, d) for e, d in pairs]
+        return AIRLMETrainer(sources, config, run_dir, seed=seed, resume=resume)
+    sources = [SourceTask.from_demonstrations(e, d) for e, d in pairs]
+    if name == "rime":
+        return RIMETrainer(sources, config, run_dir, seed=seed, resume=resume)
+    if name == "f-irl":
+        config = config.replace(abstraction="none")
+    return TraIRLTrainer(sources, config, run_dir, seed=seed, resume=resume)
+
+
+__all__ = [
+    "REWARD_LEARNERS",
+    "trainer_for",
+    "AIRL_ME",
+    "RIME",
+    "AIRLMEConfig",
+    "AIRLMESource",
+    "AIRLMETrainer",
+    "RIMEConfig",
+    "RIMETrainer",
+]

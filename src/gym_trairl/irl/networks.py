@@ -5,6 +5,7 @@
 * :class:`Decoder` q_psi_i(s|z): one per source task, a Tanh MLP to the state's mean.
 * :class:`Critic` D_omega(z): the WGAN critic, a Tanh MLP to a scalar.
 * :class:`RewardNet` R_theta(z): a Tanh MLP to a scalar with a Tanh output (or a clip).
+* :class:`MinRewardNet`: the minimum of several Tanh MLP heads (RIME's robust reward).
 
 :func:`mlp` is the one MLP builder. :func:`to_reward_model` turns a trained encoder and
 reward into a :class:`gym_trairl.rewards.RewardModel` (a reward file).
@@ -124,13 +125,66 @@ class RewardNet(nn.Module):
         return r
 
 
+class MinRewardNet(nn.Module):
+    """The minimum of several Tanh MLP heads on one input, then a softplus (or identity).
+
+    RIME's robust reward ``min_k softplus(D_k(s))``: ``logits`` gives every head's value
+    ``(n, heads)``, ``forward`` the combined reward. Exported as one reward file with
+    ``reward.heads`` (the heads stacked block-diagonally, :func:`to_reward_model`).
+    """
+
+    def __init__(
+        self, input_size: int, heads: int, hidden_sizes=(100, 100), output: str = "softplus"
+    ):
+        super().__init__()
+        if heads < 1:
+            raise ValueError(f"a MinRewardNet needs at least one head, got {heads}")
+        if output not in ("softplus", "identity"):
+            raise ValueError(f"output must be 'softplus' or 'identity', got {output!r}")
+        if not hidden_sizes:
+            raise ValueError("a MinRewardNet needs at least one hidden layer")
+        self.hidden_sizes, self.output = tuple(hidden_sizes), output
+        self.heads = nn.ModuleList([mlp([input_size, *hidden_sizes, 1]) for _ in range(heads)])
+
+    def logits(self, x: torch.Tensor) -> torch.Tensor:
+        return torch.cat([head(x) for head in self.heads], dim=-1)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        r = self.logits(x).min(dim=-1).values
+        return nn.functional.softplus(r) if self.output == "softplus" else r
+
+
+def _stacked_layers(nets: Sequence[nn.Sequential]) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Several MLPs of one shape on one input as one MLP with one output per net.
+
+    The first layers are stacked (every head reads the input), the later ones placed on the
+    block diagonal, so the wide network's outputs are exactly the heads' outputs.
+    """
+    per_net = [[(_np(x.weight), _np(x.bias)) for x in _linears(net)] for net in nets]
+    layers = []
+    for depth in range(len(per_net[0])):
+        ws = [layers_[depth][0] for layers_ in per_net]
+        bs = [layers_[depth][1] for layers_ in per_net]
+        if depth == 0:
+            w = np.vstack(ws)
+        else:
+            rows, cols = sum(x.shape[0] for x in ws), sum(x.shape[1] for x in ws)
+            w = np.zeros((rows, cols), dtype=np.float32)
+            r = c = 0
+            for x in ws:
+                w[r : r + x.shape[0], c : c + x.shape[1]] = x
+                r, c = r + x.shape[0], c + x.shape[1]
+        layers.append((w, np.concatenate(bs)))
+    return layers
+
+
 def _np(t: torch.Tensor) -> np.ndarray:
     return t.detach().cpu().numpy().astype(np.float32)
 
 
 def to_reward_model(
     encoder: Encoder | None,
-    reward: RewardNet,
+    reward: RewardNet | MinRewardNet,
     obs_mean: np.ndarray | None = None,
     obs_std: np.ndarray | None = None,
     source_env_ids: Sequence[str] = (),
@@ -170,10 +224,21 @@ def to_reward_model(
         raise ValueError("a ground-state reward (encoder=None) needs observation_size")
     else:
         latent_size = observation_size
-    reward_layers = _linears(reward.net)
-    for i, layer in enumerate(reward_layers[:-1]):
-        put(f"reward.hidden.{i}", layer)
-    put("reward.out", reward_layers[-1])
+    if isinstance(reward, MinRewardNet):
+        stacked = _stacked_layers(list(reward.heads))
+        heads = len(reward.heads)
+        hidden_sizes = [heads * size for size in reward.hidden_sizes]
+        reward_config = {"heads": heads, "combine": "min", "output": reward.output}
+    else:
+        stacked = [(_np(x.weight), _np(x.bias)) for x in _linears(reward.net)]
+        hidden_sizes = list(reward.hidden_sizes)
+        reward_config = {
+            "output": reward.output,
+            "clip": reward.clip if reward.output == "clip" else None,
+        }
+    for i, (w, b) in enumerate(stacked[:-1]):
+        tensors[f"reward.hidden.{i}.weight"], tensors[f"reward.hidden.{i}.bias"] = w, b
+    tensors["reward.out.weight"], tensors["reward.out.bias"] = stacked[-1]
     if support is not None:
         for name in ("low", "high", "scale"):
             tensors[f"support.{name}"] = np.asarray(support[name], dtype=np.float32)
@@ -185,12 +250,7 @@ def to_reward_model(
         if obs_mean is None
         else {"type": "standardize", "formula": "(s - mean) / std"},
         "encoder": encoder_config,
-        "reward": {
-            "hidden_sizes": list(reward.hidden_sizes),
-            "activation": "tanh",
-            "output": reward.output,
-            "clip": reward.clip if reward.output == "clip" else None,
-        },
+        "reward": {"hidden_sizes": hidden_sizes, "activation": "tanh", **reward_config},
         "support": None
         if support is None
         else {

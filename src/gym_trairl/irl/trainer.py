@@ -202,11 +202,17 @@ class TraIRLTrainer:
                 s.env,
                 self.config,
                 seed=1000 * self.seed + i,
-                reward_fn=self.reward_model,
+                reward_fn=self.learner_reward(i),
                 log_dir=self.run_dir / "learners" / f"source{i}",
             )
             for i, s in enumerate(self.sources)
         ]
+
+    def learner_reward(self, i: int) -> RewardModel:
+        """The reward the learner of source ``i`` trains on: the exported reward (TraIRL's
+        R(phi(s)) for every source; a method whose learners train on a per-source reward
+        overrides this)."""
+        return self.reward_model
 
     #: Per-source diagnostics shown on the progress bar.
     PROGRESS_KEYS: tuple[str, ...] = ("w1",)
@@ -436,8 +442,8 @@ class TraIRLTrainer:
             collected = time.monotonic()
             stats = self.update_reward(latest)  # line 9
             self.reward_model = self.export()
-            for learner in self.learners:
-                learner.set_reward(self.reward_model)
+            for i, learner in enumerate(self.learners):
+                learner.set_reward(self.learner_reward(i))
             irl_done = time.monotonic()
             for learner in self.learners:  # line 10: the last rollout, on the updated reward
                 learner.update()
@@ -623,4 +629,4 @@ class TraIRLTrainer:
         self.reward_model = self.export()
         for i, learner in enumerate(self.learners):
             learner.load(folder / f"learner{i}")
-            learner.set_reward(self.reward_model)
+            learner.set_reward(self.learner_reward(i))

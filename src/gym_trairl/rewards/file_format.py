@@ -18,10 +18,11 @@ from gym_trairl.rewards.safetensors_io import read_safetensors, write_safetensor
 
 REWARD_FORMAT = "gym_trairl.reward"
 #: Newest reward-file format this package reads and the one it writes.
-REWARD_FORMAT_VERSION = 2
+REWARD_FORMAT_VERSION = 3
 WHAT = "a gym_trairl reward file"
 _ACTIVATIONS = ("tanh",)
-_OUTPUTS = ("tanh", "identity", "clip")
+_OUTPUTS = ("tanh", "identity", "clip", "softplus")
+_COMBINES = ("min",)
 
 
 def _linear_names(prefix: str) -> tuple[str, str]:
@@ -55,11 +56,17 @@ def expected_tensor_shapes(config: dict) -> dict[str, tuple[int, ...]]:
     for i, size in enumerate(rew["hidden_sizes"]):
         linear(f"reward.hidden.{i}", size, width)
         width = size
-    linear("reward.out", 1, width)
+    linear("reward.out", reward_heads(config), width)
     if config.get("support") is not None:
         for name in ("low", "high", "scale"):
             shapes[f"support.{name}"] = (n,)
     return shapes
+
+
+def reward_heads(config: dict) -> int:
+    """How many outputs the reward network has (``reward.heads``, 1 when absent); with more
+    than one, the reward is their ``reward.combine`` (the minimum) before the output."""
+    return int(config["reward"].get("heads", 1))
 
 
 def check_config(config: dict, where: str) -> None:
@@ -107,6 +114,14 @@ def check_config(config: dict, where: str) -> None:
     if rew.get("output") not in _OUTPUTS:
         raise ValueError(
             f"{where}: reward.output should be one of {_OUTPUTS}, found {rew.get('output')!r}"
+        )
+    heads = rew.get("heads", 1)
+    if not (isinstance(heads, int) and not isinstance(heads, bool) and heads >= 1):
+        raise ValueError(f"{where}: reward.heads should be a positive int, found {heads!r}")
+    if heads > 1 and rew.get("combine") not in _COMBINES:
+        raise ValueError(
+            f"{where}: a reward with {heads} heads needs reward.combine, one of {_COMBINES}, "
+            f"found {rew.get('combine')!r}"
         )
     if rew["output"] == "clip" and not isinstance(rew.get("clip"), (int, float)):
         raise ValueError(f"{where}: reward.output 'clip' needs a numeric reward.clip bound")

@@ -20,6 +20,7 @@ from gym_trairl.rewards.file_format import (
     check_config,
     expected_tensor_shapes,
     read_reward_file,
+    reward_heads,
     write_reward_file,
 )
 
@@ -160,7 +161,10 @@ class RewardModel:
             if not reward_layers:  # no hidden layer: the input layer is the output
                 raise ValueError("a ground-state reward needs at least one hidden layer")
         self._reward_tanh_layers = reward_layers[:-1]
-        self._reward_out = reward_layers[-1][:, 0]
+        self._heads = reward_heads(self.config)
+        # One head: a vector (one float per observation); several: a matrix whose columns
+        # are the heads, combined by their minimum.
+        self._reward_out = reward_layers[-1][:, 0] if self._heads == 1 else reward_layers[-1]
         self._tanh_layers = [*self._encoder_layers, *self._reward_tanh_layers]
         out = self.config["reward"]
         self._output = out["output"]
@@ -179,7 +183,13 @@ class RewardModel:
                 float(support["weight"]),
             )
         self._kernel = None
-        if _reward_kernel is not None and os.environ.get("GYM_TRAIRL_REWARD_BACKEND") != "numpy":
+        # The kernel computes one head with the tanh, clip or identity output.
+        kernel_fits = self._heads == 1 and self._output != "softplus"
+        if (
+            kernel_fits
+            and _reward_kernel is not None
+            and os.environ.get("GYM_TRAIRL_REWARD_BACKEND") != "numpy"
+        ):
             self._kernel = self._make_kernel()
 
     def _make_kernel(self):
@@ -220,7 +230,8 @@ class RewardModel:
         """``"c"`` (the compiled kernel) or ``"numpy"``; both give the same rewards.
 
         Set the environment variable ``GYM_TRAIRL_REWARD_BACKEND=numpy`` before loading a
-        reward to use numpy even where the kernel is built.
+        reward to use numpy even where the kernel is built. A reward with several heads
+        (``reward.heads``) or the softplus output always uses numpy.
         """
         return "numpy" if self._kernel is None else "c"
 
@@ -250,10 +261,14 @@ class RewardModel:
         )
 
     def _output_of(self, r):
+        if self._heads > 1:
+            r = r.min(axis=-1)
         if self._output == "tanh":
             return np.tanh(r)
         if self._output == "clip":
             return np.clip(r, -self._clip, self._clip)
+        if self._output == "softplus":
+            return np.logaddexp(0.0, r)
         return r
 
     def _forward(self, obs: np.ndarray, buffers: tuple, upto: int | None = None) -> np.ndarray:
@@ -318,12 +333,15 @@ class RewardModel:
             if r is None:  # the kernel's sign of a non-finite observation
                 raise self._non_finite(obs)
             return r
-        r = float(self._forward(obs, self._single) @ self._reward_out)
+        v = self._forward(obs, self._single) @ self._reward_out
+        r = float(v) if self._heads == 1 else float(v.min())
         # Python's math on a float: numpy's ufuncs on a scalar cost microseconds here.
         if self._output == "tanh":
             return math.tanh(r)
         if self._output == "clip":
             return min(max(r, -self._clip), self._clip)
+        if self._output == "softplus":
+            return max(r, 0.0) + math.log1p(math.exp(-abs(r)))
         return r
 
     def _buffers_for(self, n: int) -> tuple:
