@@ -4,47 +4,12 @@ from __future__ import annotations
 
 import json
 import os
-import platform
-import subprocess
-from datetime import datetime, timezone
 from pathlib import Path
 
 from gym_trairl.atomic_files import write_bytes_atomic, write_json_atomic
+from gym_trairl.provenance import machine, machine_line
 
 RESULTS_DIR = Path(__file__).resolve().parent / "results"
-
-
-def machine() -> dict:
-    """A short description of where a benchmark ran."""
-    try:
-        commit = subprocess.run(
-            ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=False
-        ).stdout.strip()
-        changed = subprocess.run(
-            [
-                "git",
-                "status",
-                "--porcelain",
-                "--untracked-files=no",
-                "src",
-                ":(glob)benchmarks/*.py",
-            ],
-            capture_output=True,
-            text=True,
-            check=False,
-        ).stdout.strip()
-        if commit and changed:
-            commit += "+uncommitted changes"
-    except OSError:
-        commit = ""
-    return {
-        "platform": platform.platform(),
-        "processor": platform.processor() or platform.machine(),
-        "cpu_count": os.cpu_count(),
-        "python": platform.python_version(),
-        "git_commit": commit,
-        "date_utc": datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M"),
-    }
 
 
 def one_core(core: int | None) -> None:
@@ -82,13 +47,6 @@ def write_results(name: str, data: dict, markdown: str) -> tuple[Path, Path]:
     write_json_atomic(json_path, data)
     write_bytes_atomic(md_path, markdown.encode())
     return json_path, md_path
-
-
-def machine_line(m: dict) -> str:
-    return (
-        f"Machine: {m['platform']}, {m['cpu_count']} CPUs, Python {m['python']}; "
-        f"commit {m['git_commit']}; {m['date_utc']} UTC."
-    )
 
 
 __all__ = [
