@@ -425,3 +425,20 @@ def test_transfer_trains_on_the_learned_reward_and_evaluates_on_the_true_one(
 def test_transfer_rejects_a_reward_of_another_domain(tmp_path, cheetah_reward_file):
     with pytest.raises(ValueError, match=r"shape \(17,\)"):
         transfer("TraIRLAnt-Legs13Disabled-v0", cheetah_reward_file, get_config("smoke"), tmp_path)
+
+
+def test_a_shared_decoder_is_one_module_that_every_source_trains(tmp_path):
+    config = get_config("smoke", iterations=1, shared_decoder=True)
+    trainer = TraIRLTrainer(fake_sources(), config, tmp_path / "run")
+    assert trainer.decoders[0] is trainer.decoders[1]
+    before = [p.detach().clone() for p in trainer.decoders[0].parameters()]
+    trainer.train(progress=False)
+    assert any(
+        not torch.equal(a, b) for a, b in zip(before, trainer.decoders[1].parameters(), strict=True)
+    )
+    resumed = TraIRLTrainer(fake_sources(), config, tmp_path / "run", resume=True)
+    assert resumed.decoders[0] is resumed.decoders[1]
+    for a, b in zip(
+        trainer.decoders[0].parameters(), resumed.decoders[1].parameters(), strict=True
+    ):
+        assert torch.equal(a, b)

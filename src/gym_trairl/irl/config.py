@@ -28,6 +28,11 @@ class TraIRLConfig:
         reward_clip: bound of the clipped reward.
         critic_spectral_norm: spectral normalization in the critic (Section 4.2 mentions it;
             the appendix proof uses a gradient penalty; both can be combined).
+        shared_decoder: one decoder for every source instead of one per source (the paper).
+            A per-task decoder can reconstruct what is constant within its task (on
+            HalfCheetah, the rear-disabled expert's ~1 rad pitch) without z holding it, so z
+            may drop it; a shared decoder makes z keep whatever tells the tasks' states
+            apart.
 
     Objective (the equation for L in Section 4.3):
         kl_weight: lambda_D, the KL weight inside L_VAE (appendix "Hyperparameter lambda_D").
@@ -110,6 +115,7 @@ class TraIRLConfig:
     reward_output: str = "tanh"
     reward_clip: float = 10.0
     critic_spectral_norm: bool = False
+    shared_decoder: bool = False
     # objective
     kl_weight: float = 0.1
     vae_weight: float = 1.0

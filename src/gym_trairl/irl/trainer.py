@@ -175,9 +175,13 @@ class TraIRLTrainer:
         if cfg.abstraction == "vae":
             latent = latent_size_for(cfg, self.sources[0].env_id)
             self.encoder = Encoder(self.obs_dim, latent, cfg.encoder_hidden)
-            self.decoders = torch.nn.ModuleList(
-                [Decoder(latent, self.obs_dim, cfg.decoder_hidden) for _ in self.sources]
-            )
+            if cfg.shared_decoder:  # one module at every source's index
+                shared = Decoder(latent, self.obs_dim, cfg.decoder_hidden)
+                self.decoders = torch.nn.ModuleList([shared for _ in self.sources])
+            else:
+                self.decoders = torch.nn.ModuleList(
+                    [Decoder(latent, self.obs_dim, cfg.decoder_hidden) for _ in self.sources]
+                )
             vae_params = [*self.encoder.parameters(), *self.decoders.parameters()]
             self.vae_opt = torch.optim.Adam(vae_params, lr=cfg.lr, weight_decay=cfg.weight_decay)
         else:  # ground-state f-IRL: z is the normalized state
