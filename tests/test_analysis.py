@@ -1,8 +1,9 @@
-"""The reward sensitivity analysis."""
+"""The analyses of a learned reward and its abstraction."""
 
 from __future__ import annotations
 
 import numpy as np
+import pytest
 import torch
 
 from gym_trairl.analysis.sensitivity import reward_sensitivity
@@ -35,3 +36,82 @@ def test_transfer_check_compares_the_policy_with_the_expert_and_random(
     assert rows["expert"]["true_return"] > 3000 > rows["random"]["true_return"]
     for row in rows.values():
         assert np.isfinite(row["learned_reward_per_step"]) and "torso_angle" in row
+
+
+# -- the abstraction analyses (trairl analyze) -------------------------------------------------
+def test_algorithm_3_similarity_is_one_exactly_where_the_encoder_ignores_a_dimension():
+    from gym_trairl.analysis.abstraction import sensitivity_profile
+    from tests.conftest import make_reward_model
+
+    model, encoder, reward = make_reward_model()
+    with torch.no_grad():
+        encoder.glu.gate.weight[:, 3] = 0.0
+        encoder.glu.linear.weight[:, 3] = 0.0  # phi does not read dimension 3
+    model = to_reward_model(encoder, reward, np.zeros(17), np.ones(17))
+    states = np.random.default_rng(1).normal(size=(40, 17))
+    profile = sensitivity_profile(model, states, eps=0.1)
+    assert profile[3] == pytest.approx(1.0, abs=1e-12)
+    assert np.all(profile[np.arange(17) != 3] < 1.0)
+    per_dimension = sensitivity_profile(model, states, eps=np.full(17, 0.1))
+    np.testing.assert_allclose(per_dimension, profile)
+    with pytest.raises(ValueError, match=r"shape \(n >= 1, 17\)"):
+        sensitivity_profile(model, states[:, :5])
+
+
+def test_exact_w1_of_a_shifted_sample_is_the_shift():
+    from gym_trairl.analysis.abstraction import exact_w1
+
+    x = np.random.default_rng(2).normal(size=(300, 3))
+    shift = np.array([3.0, 0.0, 4.0])
+    assert exact_w1(x, x + shift) == pytest.approx(5.0, rel=1e-9)
+    assert exact_w1(x, x[::-1]) == pytest.approx(0.0, abs=1e-12)
+    with pytest.raises(ValueError, match="one d"):
+        exact_w1(x, x[:, :2])
+
+
+def test_critic_w1_estimates_the_distance_of_two_shifted_gaussians():
+    from gym_trairl.analysis.abstraction import critic_w1
+
+    rng = np.random.default_rng(3)
+    x, y = rng.normal(size=(2000, 3)), rng.normal(size=(2000, 3)) + np.array([2.0, 0.0, 0.0])
+    assert critic_w1(x, y, steps=300, seed=0) == pytest.approx(2.0, abs=0.35)
+
+
+def test_pearson_r_of_an_affine_function_of_the_learned_reward_is_one():
+    from gym_trairl.analysis.abstraction import reward_correlation
+    from tests.conftest import make_reward_model
+
+    model, _, _ = make_reward_model(output="identity")
+    states = np.random.default_rng(4).normal(size=(100, 17))
+    out = reward_correlation(model, states, 2.0 * model(states) + 1.0)
+    assert out["r"] == pytest.approx(1.0) and out["p"] < 1e-10 and out["n"] == 100
+    with pytest.raises(ValueError, match="one true reward per state"):
+        reward_correlation(model, states, np.zeros(99))
+
+
+def test_trairl_analyze_writes_json_markdown_and_png(tmp_path, cheetah_reward_file):
+    import json
+
+    from gym_trairl.cli import main
+
+    out = tmp_path / "analysis"
+    reward = str(cheetah_reward_file)
+    common = ["--episodes", "1", "--out-dir", str(out)]
+    assert main(["analyze", "sensitivity", reward, *common, "--name", "s", "--relative"]) == 0
+    w1 = ["analyze", "w1", reward, *common, "--name", "w", "--sample", "100"]
+    tasks = ["TraIRLHalfCheetah-RearDisabled-v0", "TraIRLHalfCheetah-NoDisability-v0"]
+    assert main([*w1, "--critic-steps", "20", "--tasks", *tasks]) == 0
+    target = "TraIRLHalfCheetah-NoDisability-v0"
+    pearson = ["analyze", "pearson", reward, *common, "--name", "p", "--target", target]
+    assert main([*pearson, "--policy", "random"]) == 0
+    for name in ("s", "w", "p"):
+        for ext in ("json", "md", "png"):
+            assert (out / f"{name}.{ext}").stat().st_size > 0
+    s = json.loads((out / "s.json").read_text())
+    assert len(s["similarity"]) == 17 and s["names"][8] == "rootx velocity (forward)"
+    assert s["command"].startswith("trairl analyze sensitivity")
+    w = json.loads((out / "w.json").read_text())
+    assert [row["tasks"] for row in w["pairs"]] == [tasks]
+    p = json.loads((out / "p.json").read_text())
+    assert set(p["correlation"]) == {"expert", "random", "all of them"}
+    assert "Machine:" in (out / "p.md").read_text()

@@ -5,12 +5,14 @@ trairl train SOURCE_ID [SOURCE_ID ...] [--method trairl|f-irl|airl-me|rime] --pr
              --run-dir DIR [--resume]
 trairl transfer TARGET_ID --reward FILE --preset cpu --run-dir DIR [--resume]
 trairl render ENV_ID (--expert | --policy FILE_OR_RUN_DIR | --random) --out FILE.gif|.mp4
+trairl analyze sensitivity|w1|pearson REWARD ...
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import shlex
 import sys
 
 
@@ -301,6 +303,10 @@ def build_parser() -> argparse.ArgumentParser:
     rd.add_argument("--width", type=int, default=480)
     rd.add_argument("--height", type=int, default=320)
     rd.set_defaults(func=_render)
+
+    from gym_trairl.analysis.commands import add_parser as add_analyze
+
+    add_analyze(sub)
     return parser
 
 
@@ -331,14 +337,17 @@ def _render(args) -> int:
 def main(argv: list[str] | None = None) -> int:
     # Offscreen rendering without a display, unless the user chose a GL backend.
     os.environ.setdefault("MUJOCO_GL", "egl")
+    argv = sys.argv[1:] if argv is None else list(argv)
     args = build_parser().parse_args(argv)
+    args.command_line = "trairl " + shlex.join(argv)  # recorded by commands that write results
     if args.command in ("train", "transfer"):
         import torch
 
         # Small networks: one thread each lets runs share the cores without contention.
         torch.set_num_threads(1)
     try:
-        return args.func(args)
+        status = args.func(args)
+        return status if isinstance(status, int) else 0
     except (ValueError, FileNotFoundError, FileExistsError, ImportError) as exc:
         print(f"trairl: error: {exc}", file=sys.stderr)
         return 2

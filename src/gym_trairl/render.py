@@ -19,12 +19,13 @@ Policy = Callable[[np.ndarray], np.ndarray]
 
 
 def load_policy(spec: str | os.PathLike | None, env_id: str) -> tuple[Policy | None, str]:
-    """A policy and its label from ``spec``: ``None`` (random actions), ``"expert"`` (the
+    """A policy and its label from ``spec``: ``None`` or ``"random"`` (random actions),
+    ``"expert"`` (the
     shipped expert of ``env_id``), a policy file (``.safetensors``, e.g. a transfer's
     ``policy.safetensors``), or a transfer run folder holding ``policy.safetensors``."""
     from gym_trairl.experts import load_expert
 
-    if spec is None:
+    if spec is None or str(spec) == "random":
         return None, "random"
     if str(spec) == "expert":
         return load_expert(env_id), "expert"

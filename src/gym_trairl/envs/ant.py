@@ -13,6 +13,25 @@ from gym_trairl.envs.disability import disable_limbs, disabled_joint_ids, quiet_
 ANT_NUM_LEGS = 4
 
 
+#: What each of the 27 observation dimensions is (Gymnasium's Ant-v5 table, without the
+#: contact forces); leg k's hip and ankle are Gymnasium's ``hip_{k+1}`` and ``ankle_{k+1}``.
+ANT_OBSERVATION_NAMES: tuple[str, ...] = (
+    "torso z",
+    "torso orientation w",
+    "torso orientation x",
+    "torso orientation y",
+    "torso orientation z",
+    *(f"leg {k} {part} angle" for k in range(4) for part in ("hip", "ankle")),
+    "torso x velocity (forward)",
+    "torso y velocity",
+    "torso z velocity",
+    "torso x angular velocity",
+    "torso y angular velocity",
+    "torso z angular velocity",
+    *(f"leg {k} {part} angular velocity" for k in range(4) for part in ("hip", "ankle")),
+)
+
+
 class TraIRLAntEnv(AntEnv):
     r"""Gymnasium's ``Ant-v5`` in which any set of legs can be disabled.
 

@@ -18,6 +18,28 @@ HALF_CHEETAH_LEGS: dict[str, tuple[str, ...]] = {
 }
 
 
+#: What each of the 17 observation dimensions is (Gymnasium's HalfCheetah-v5 table).
+HALF_CHEETAH_OBSERVATION_NAMES: tuple[str, ...] = (
+    "rootz (front tip height)",
+    "rooty (torso angle)",
+    "bthigh angle",
+    "bshin angle",
+    "bfoot angle",
+    "fthigh angle",
+    "fshin angle",
+    "ffoot angle",
+    "rootx velocity (forward)",
+    "rootz velocity",
+    "rooty angular velocity",
+    "bthigh angular velocity",
+    "bshin angular velocity",
+    "bfoot angular velocity",
+    "fthigh angular velocity",
+    "fshin angular velocity",
+    "ffoot angular velocity",
+)
+
+
 class TraIRLHalfCheetahEnv(HalfCheetahEnv):
     r"""Gymnasium's ``HalfCheetah-v5`` in which whole legs can be disabled.
 
