@@ -94,6 +94,10 @@ class Suite:
     train_suite: str | None = None
 
 
+ANT12, ANT03, ANT13, ANT02, ANT01 = (
+    f"TraIRLAnt-Legs{legs}Disabled-v0" for legs in ("12", "03", "13", "02", "01")
+)
+
 SUITES: dict[str, Suite] = {
     "halfcheetah": Suite(
         "paper Table 1a: rear or front leg disabled -> no disability",
@@ -104,6 +108,25 @@ SUITES: dict[str, Suite] = {
             "f-IRL (ground)": {REAR: 3252.72, FRONT: 3523.01, NONE: 3582.10},
             "Expert": {e: PAPER_EXPERT_RETURNS[e] for e in (REAR, FRONT, NONE)},
         },
+    ),
+    "ant": Suite(
+        "paper Table 2: legs 1, 2 or legs 0, 3 disabled -> legs 1, 3 and legs 0, 2 disabled",
+        (ANT12, ANT03),
+        (ANT13, ANT02),
+        paper={
+            "TraIRL": {ANT13: 2918.0, ANT02: 3157.0},
+            "f-IRL (ground)": {ANT13: 1598.0, ANT02: 1653.0},
+            "Expert": {e: PAPER_EXPERT_RETURNS[e] for e in (ANT12, ANT03, ANT13, ANT02)},
+        },
+    ),
+    "ant-val": Suite(
+        "validation split: the ant suite's sources and rewards -> legs 0, 1 disabled (not a "
+        "test target)",
+        (ANT12, ANT03),
+        (ANT01,),
+        methods=("TraIRL",),
+        role="validation",
+        train_suite="ant",
     ),
     "halfcheetah-val-weakened": Suite(
         "validation split: the test split's sources and rewards -> a cheetah with every "
@@ -179,6 +202,7 @@ LEARNER_FIELDS = (
     "learner_kwargs",
     "learner_normalize_reward",
     "transfer_steps",
+    "learner_termination",
     "eval_episodes",
 )
 
@@ -274,7 +298,7 @@ def stage_transfer(
     if monitor.exists():
         rows = list(csv.reader(monitor.read_text().splitlines()[2:]))
         curve = [[round(float(r[0]), 1), int(r[1])] for r in rows]
-    learner = {k: config.to_dict()[k] for k in LEARNER_FIELDS}
+    learner = {k: config.for_task(target).to_dict()[k] for k in LEARNER_FIELDS}
     return {"result": {**record, "training_episodes": curve, "learner_settings": learner}}
 
 
@@ -482,8 +506,9 @@ def plan(suite_name: str, preset: str, seeds: int, methods, overrides: dict, tag
     stages = [
         Stage("demonstrations", train_base, stage_demonstrations, (train_work, suite), budget="")
     ]
-    train_budget = f"{config.iterations} iterations x {config.learner_steps_per_iteration:,} steps"
-    transfer_budget = f"{config.transfer_steps:,} steps"
+    domain = config.for_task(suite.sources[0])  # the suite's domain values (domain_values)
+    train_budget = f"{domain.iterations} iterations x {domain.learner_steps_per_iteration:,} steps"
+    transfer_budget = f"{domain.transfer_steps:,} steps"
     for method in methods:
         m_over = {**METHODS[method], **overrides}
         for seed in range(seeds):
@@ -551,11 +576,14 @@ def plan(suite_name: str, preset: str, seeds: int, methods, overrides: dict, tag
 
 def check_oracles(stages: list[Stage], config) -> None:
     """A committed oracle stage must have been trained with the current learner settings."""
-    wanted = {k: config.to_dict()[k] for k in LEARNER_FIELDS}
-    wanted = json.loads(json.dumps(wanted))
     for stage in stages:
         if stage.name.startswith("transfer-oracle") and stage.done():
-            saved = stage.load()["result"].get("learner_settings")
+            target = stage.args[2]  # stage_transfer(work, run, target, ...)
+            wanted = {k: config.for_task(target).to_dict()[k] for k in LEARNER_FIELDS}
+            wanted = json.loads(json.dumps(wanted))
+            saved = dict(stage.load()["result"].get("learner_settings") or {})
+            # Files written before learners could ignore terminations used the env's.
+            saved.setdefault("learner_termination", "env")
             if saved != wanted:
                 raise SystemExit(
                     f"{stage.path} was trained with other learner settings ({saved}); this run "
@@ -659,7 +687,8 @@ def markdown(name: str, suite: Suite, args, config, overrides, summary, stages, 
         "True return, mean of the per-seed means (each over "
         f"{config.eval_episodes} evaluation episodes). Sources: the reward learners' own RL "
         "learners; targets: a fresh learner trained on the learned reward alone "
-        f"({config.transfer_steps:,} steps, {config.learner} / {config.learner_backend}).",
+        f"({config.for_task(suite.targets[0]).transfer_steps:,} steps, {config.learner} / "
+        f"{config.learner_backend}).",
         "",
         "| | "
         + " | ".join(f"{short(c)}{' (target)' if c in suite.targets else ''}" for c in columns)

@@ -15,7 +15,7 @@ import torch
 
 import gym_trairl  # noqa: F401
 from gym_trairl.irl import SourceTask, TraIRLTrainer, get_config
-from gym_trairl.irl.config import CPU_DEVIATIONS, PAPER, PRESETS
+from gym_trairl.irl.config import CPU_DEVIATIONS, PAPER, PRESETS, TraIRLConfig
 from gym_trairl.irl.networks import Critic, RewardNet
 from gym_trairl.irl.objectives import critic_value, gradient_penalty, reward_covariance_loss
 from gym_trairl.irl.transfer import transfer
@@ -442,3 +442,50 @@ def test_a_shared_decoder_is_one_module_that_every_source_trains(tmp_path):
         trainer.decoders[0].parameters(), resumed.decoders[1].parameters(), strict=True
     ):
         assert torch.equal(a, b)
+
+
+def test_domain_values_apply_to_their_domain_only():
+    cpu = get_config("cpu")
+    ant = cpu.for_task("TraIRLAnt-Legs12Disabled-v0")
+    assert (ant.iterations, ant.transfer_steps, ant.learner_termination) == (
+        250,
+        1_000_000,
+        "ignore",
+    )
+    assert cpu.for_task("TraIRLHalfCheetah-RearDisabled-v0") == cpu
+    assert cpu.for_task("Hopper-v5") == cpu and ant.for_task("TraIRLAnt-NoDisability-v0") == ant
+    assert TraIRLConfig.from_dict(ant.to_dict()) == ant
+    with pytest.raises(ValueError, match="not TraIRLConfig fields"):
+        get_config("cpu", domain_values={"Ant": {"iteratons": 3}})
+
+
+def test_ignored_terminations_reach_the_time_limit_and_keep_the_env_terminations_in_info():
+    import gymnasium as gym
+
+    from gym_trairl.irl.learners import IgnoreTermination
+
+    env = IgnoreTermination(gym.make("TraIRLAnt-NoDisability-v0", max_episode_steps=60))
+    env.reset(seed=0)
+    env.unwrapped.data.qpos[2] = 3.0  # far above the healthy torso height
+    steps, flagged = 0, False
+    while True:
+        _, _, terminated, truncated, info = env.step(env.action_space.sample())
+        steps += 1
+        flagged |= info.get("terminated_by_env", False)
+        assert not terminated
+        if truncated:
+            break
+    assert steps == 60 and flagged
+    env.close()
+
+
+def test_a_learner_that_ignores_terminations_wraps_its_env(tmp_path):
+    from gym_trairl.irl.learners import IgnoreTermination, Learner
+
+    config = get_config("smoke", learner_termination="ignore")
+    learner = Learner("TraIRLAnt-NoDisability-v0", config, seed=0, reward_fn=None)
+    assert isinstance(learner.recorders[0].env.env, IgnoreTermination)
+    plain = Learner("TraIRLAnt-NoDisability-v0", get_config("smoke"), seed=0, reward_fn=None)
+    assert not isinstance(plain.recorders[0].env.env, IgnoreTermination)
+    learner.close()
+    plain.close()

@@ -131,3 +131,24 @@ def test_a_stopped_runner_stops_its_workers(tmp_path):
     finally:
         if runner.poll() is None:
             os.kill(runner.pid, signal.SIGKILL)
+
+
+def test_the_ant_suite_plans_both_targets_with_the_ant_budget(tmp_path):
+    runner = load_runner()
+    suite, config, stages = runner.plan(
+        "ant", "cpu", 1, ("TraIRL",), {}, None, tmp_path / "work", tmp_path / "results"
+    )
+    names = {s.name: s for s in stages}
+    assert {
+        "train-trairl-seed0",
+        "transfer-trairl-ant-legs13disabled-seed0",
+        "transfer-trairl-ant-legs02disabled-seed0",
+        "transfer-oracle-ant-legs13disabled-seed0",
+    } <= set(names)
+    assert names["train-trairl-seed0"].budget.startswith("250 iterations")
+    assert names["transfer-oracle-ant-legs02disabled-seed0"].budget == "1,000,000 steps"
+    _, _, val = runner.plan(
+        "ant-val", "cpu", 1, ("TraIRL",), {}, None, tmp_path / "work", tmp_path / "results"
+    )
+    train = next(s for s in val if s.name == "train-trairl-seed0")
+    assert train.folder == names["train-trairl-seed0"].folder  # the ant suite's own rewards

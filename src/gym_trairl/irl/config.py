@@ -102,7 +102,18 @@ class TraIRLConfig:
             ``0.01 * x_velocity`` reached a return of 143 after 61k steps, on ``x_velocity``
             525; the learned reward's scale should not decide how fast the learner learns.
         transfer_steps: env steps of Algorithm 2's fresh learner in the target.
+        learner_termination: ``"env"`` (the env's own terminations) or ``"ignore"``: every
+            learner (source, transfer and oracle) trains in an env whose episodes end only
+            at the time limit, so a learned reward that is negative on most states cannot
+            teach it to end episodes early (Ant's unhealthy torso height). Evaluations use
+            the unchanged env.
         eval_episodes: episodes of each true-return evaluation (paper, Section 5: 25).
+
+    Domains:
+        domain_values: ``{domain: {field: value}}`` (domains of
+            :data:`gym_trairl.experts.presets.DOMAIN_PREFIXES`): the values a task of that
+            domain uses instead of the preset's (:meth:`for_task`); the trainer and the
+            transfer apply them.
     """
 
     name: str = "custom"
@@ -158,7 +169,9 @@ class TraIRLConfig:
     reward_scale: float = 1.0
     learner_normalize_reward: bool = True
     transfer_steps: int = 1_000_000
+    learner_termination: str = "env"
     eval_episodes: int = 25
+    domain_values: dict = field(default_factory=dict)
 
     def __post_init__(self):
         choices = {
@@ -168,6 +181,7 @@ class TraIRLConfig:
             "learner_backend": ("sb3", "sbx"),
             "learner_activation": ("relu", "tanh"),
             "background_anchor": ("learner", "expert"),
+            "learner_termination": ("env", "ignore"),
         }
         for key, allowed in choices.items():
             if getattr(self, key) not in allowed:
@@ -187,6 +201,28 @@ class TraIRLConfig:
         for key in ("iterations", "learner_steps_per_iteration", "batch_size", "transfer_steps"):
             if getattr(self, key) < 1:
                 raise ValueError(f"{key} must be positive, got {getattr(self, key)}")
+
+        known = {f for f in asdict(self) if f not in ("name", "domain_values")}
+        for domain, values in self.domain_values.items():
+            unknown = sorted(set(values) - known)
+            if unknown:
+                raise ValueError(
+                    f"domain_values[{domain!r}] names fields that are not TraIRLConfig "
+                    f"fields (or cannot vary by domain): {unknown}"
+                )
+
+    def for_task(self, env_id: str) -> TraIRLConfig:
+        """This config with the values of ``env_id``'s domain (``domain_values``) applied;
+        the config itself for a task of no listed domain (or no TraIRL domain)."""
+        from gym_trairl.experts.presets import DOMAIN_PREFIXES
+
+        tuples = {k for k, v in asdict(self).items() if isinstance(v, tuple)}
+        for domain, values in self.domain_values.items():
+            if str(env_id).startswith(DOMAIN_PREFIXES.get(domain, (domain,))):
+                return self.replace(
+                    **{k: tuple(v) if k in tuples else v for k, v in values.items()}
+                )
+        return self
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -236,6 +272,13 @@ CPU_DEVIATIONS: dict[str, str] = {
     "reward rated like the expert's (target 384); with them in the critic and reward only, "
     "still (163); with them in the VAE too, the encoder maps such states apart: 3,160 ± 86, "
     "upright",
+    "domain_values": "Ant: iterations 250 (512k steps per source, half the 1M the Ant "
+    "experts trained for; HalfCheetah's 75 are 154k), transfer_steps 1M (this PPO reached "
+    "1,744-3,041 on the Ant tasks in 1M steps as experts, docs/locomotion_experts.md), and "
+    "learner_termination 'ignore' (the learners' Ant episodes end only at the time limit: a "
+    "learned reward below zero on unhealthy states would otherwise teach them to fall; "
+    "evaluation keeps the env's termination). Not yet measured on Ant: the ant suite "
+    "(benchmarks/transfer.py ant) records it",
     "warmup_steps": "500 VAE and critic steps before the first reward step: without them the "
     "young critic's W1 had a random sign for ~10 iterations and the reward learned the wrong "
     "direction",
@@ -256,6 +299,9 @@ CPU = PAPER.replace(
     reward_variance_penalty=1.0,
     background_share=0.2,
     warmup_steps=500,
+    domain_values={
+        "Ant": {"iterations": 250, "transfer_steps": 1_000_000, "learner_termination": "ignore"}
+    },
 )
 
 SMOKE = CPU.replace(
@@ -275,6 +321,7 @@ SMOKE = CPU.replace(
     warmup_steps=2,
     transfer_steps=512,
     eval_episodes=2,
+    domain_values={"Ant": {"learner_termination": "ignore"}},  # cpu's, without its budget
 )
 
 PRESETS: dict[str, TraIRLConfig] = {"paper": PAPER, "cpu": CPU, "smoke": SMOKE}

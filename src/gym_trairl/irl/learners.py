@@ -57,6 +57,7 @@ class StateRecorder(gym.Wrapper):
         self.actions: list[np.ndarray] = []
         self.next_states: list[np.ndarray] = []
         self.terminated: list[bool] = []
+        self.ended: list[bool] = []
         self.env_rewards: list[float] = []
 
     def reset(self, **kwargs):
@@ -70,6 +71,7 @@ class StateRecorder(gym.Wrapper):
         self.actions.append(np.asarray(action))
         self.next_states.append(obs)
         self.terminated.append(bool(terminated))
+        self.ended.append(bool(terminated or truncated))
         self.env_rewards.append(float(reward))
         self._obs = obs
         info["env_reward"] = reward
@@ -86,6 +88,8 @@ class StateRecorder(gym.Wrapper):
             states,
             np.asarray(self.terminated),
         )
+        #: Whether each of those transitions ended its episode (terminated or truncated).
+        self.last_episode_ends = np.asarray(self.ended, dtype=bool)
         self._clear()
         return states, rewards
 
@@ -112,6 +116,18 @@ class RelabelingReplayBuffer(ReplayBuffer):
         state = dict(self.__dict__)
         state.pop("reward_fn", None)  # a learner's bound method: not part of the data
         return state
+
+
+class IgnoreTermination(gym.Wrapper):
+    """Episodes that end only when truncated (the time limit): ``terminated`` is always
+    False, and ``info["terminated_by_env"]`` says when the env would have ended it
+    (``learner_termination="ignore"``)."""
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        if terminated:
+            info = {**info, "terminated_by_env": True}
+        return obs, reward, False, truncated, info
 
 
 class Learner:
@@ -156,7 +172,10 @@ class Learner:
             monitor_file = str(Path(log_dir) / "monitor.csv")
 
         def make() -> gym.Env:
-            recorder = StateRecorder(Monitor(make_env(env), monitor_file))
+            base = make_env(env)
+            if config.learner_termination == "ignore":
+                base = IgnoreTermination(base)
+            recorder = StateRecorder(Monitor(base, monitor_file))
             self.recorders.append(recorder)
             return recorder
 
@@ -360,6 +379,12 @@ class Learner:
         """``(states, actions, next_states, terminated)`` of the last :meth:`collect_rollout`
         (raw observations, the actions the env received)."""
         return self.recorders[0].last_transitions
+
+    @property
+    def last_episode_ends(self) -> np.ndarray:
+        """Per transition of :attr:`last_transitions`: whether it ended its episode
+        (terminated or truncated), so rollouts can be cut into episodes."""
+        return self.recorders[0].last_episode_ends
 
     def log_prob(self, states: np.ndarray, actions: np.ndarray) -> np.ndarray:
         """log pi(a | s) of the current PPO policy for raw states and actions ``(n,)``

@@ -129,6 +129,8 @@ class TraIRLTrainer:
         ids = [s.env_id for s in sources]
         if len(set(ids)) != len(ids):
             raise ValueError(f"source tasks must be distinct, got {ids}")
+        # The values of the sources' domain (config.domain_values) replace the preset's.
+        config = config.for_task(sources[0].env_id)
         self.sources, self.config, self.seed = list(sources), config, seed
         self.run_dir = Path(run_dir)
         self.obs_dim = dims.pop()

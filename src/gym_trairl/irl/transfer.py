@@ -60,6 +60,7 @@ def transfer(
         raise FileExistsError(f"{run_dir} already holds a finished transfer; use resume=True")
     model = None if reward is None else as_reward_model(reward)
     target_id = task_name(target)
+    config = config.for_task(target_id)  # the target domain's values (config.domain_values)
     env = make_env(target)
     if model is not None:
         model.check_observation_space(env.observation_space, f"target task {target_id}'s")
