@@ -86,7 +86,7 @@ class Suite:
     description: str
     sources: tuple[str, ...]
     targets: tuple[str, ...]
-    methods: tuple[str, ...] = ("TraIRL", "f-IRL (ground)", "AIRL-ME", "RIME")
+    methods: tuple[str, ...] = ("TraIRL", "f-IRL (ground)", "AIRL-ME", "RIME", "I2L")
     role: str = "test"
     demonstrations: int = 50
     preset: str | None = None
@@ -187,6 +187,7 @@ METHODS: dict[str, dict] = {
     "f-IRL (ground)": {"abstraction": "none"},
     "AIRL-ME": {"trainer": "airl-me"},
     "RIME": {"trainer": "rime"},
+    "I2L": {"trainer": "i2l"},
 }
 
 #: The config fields that the oracle, which learns from the true reward, depends on.

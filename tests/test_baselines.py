@@ -1,4 +1,4 @@
-"""The baselines' reward learners on the smoke preset: AIRL-ME and RIME."""
+"""The baselines' reward learners on the smoke preset: AIRL-ME, RIME and I2L."""
 
 from __future__ import annotations
 
@@ -10,6 +10,9 @@ from gym_trairl.baselines import (
     AIRLMEConfig,
     AIRLMESource,
     AIRLMETrainer,
+    I2LConfig,
+    I2LTrainer,
+    PriorityBuffer,
     RIMEConfig,
     RIMETrainer,
 )
@@ -204,7 +207,7 @@ def test_rime_rejects_an_empty_batch(tmp_path):
         )
 
 
-@pytest.mark.parametrize("method", ["rime", "airl-me"])
+@pytest.mark.parametrize("method", ["rime", "airl-me", "i2l"])
 def test_trairl_train_method_runs_a_baseline_from_local_demonstrations(
     tmp_path, monkeypatch, method, capsys
 ):
@@ -221,7 +224,8 @@ def test_trairl_train_method_runs_a_baseline_from_local_demonstrations(
     argv = ["train", REAR, FRONT, "--method", method, "--preset", "smoke", "--iterations", "1"]
     assert main([*argv, "--run-dir", str(run), "--no-progress"]) == 0
     model = RewardModel.load(run / "reward.safetensors")
-    assert model.config["training"]["method"] == {"rime": "RIME", "airl-me": "AIRL-ME"}[method]
+    names = {"rime": "RIME", "airl-me": "AIRL-ME", "i2l": "I2L"}
+    assert model.config["training"]["method"] == names[method]
     assert "reward file" in capsys.readouterr().out
 
 
@@ -230,3 +234,90 @@ def test_an_unknown_reward_learner_is_named(tmp_path):
 
     with pytest.raises(ValueError, match="unknown reward learner 'gail'"):
         trainer_for("gail", [REAR], get_config("smoke"), tmp_path)
+
+
+# -- I2L ---------------------------------------------------------------------------------------
+def short_episode_sources(steps: int = 100) -> list[SourceTask]:
+    """Sources whose episodes end after ``steps`` steps, so the smoke preset finishes some."""
+    import gymnasium as gym
+
+    return [
+        SourceTask(
+            e,
+            fake_states(e, seed=k).expert_states,
+            lambda e=e: gym.make(e, max_episode_steps=steps),
+        )
+        for k, e in enumerate((REAR, FRONT))
+    ]
+
+
+I2L_SMALL = I2LConfig(batch_size=64, critic_steps=2, discriminator_steps=2, critic_warmup=1)
+
+
+def test_the_priority_buffer_keeps_the_best_episodes_and_rescoring_reorders_them():
+    buffer = PriorityBuffer(2)
+    rows = [torch.full((3, 4), float(k)) for k in range(4)]
+    assert buffer.offer(1.0, rows[1]) and buffer.offer(0.0, rows[0])
+    assert buffer.offer(2.0, rows[2])  # the worst (0.0) leaves
+    assert not buffer.offer(0.5, rows[3])
+    assert sorted(score for score, _ in buffer.entries) == [1.0, 2.0] and len(buffer) == 2
+    buffer.rescore(lambda r: -float(r[0, 0]))  # now episode 1 is the best
+    assert buffer.offer(-1.5, rows[3])  # beats episode 2's new score -2
+    assert sorted(float(r[0, 0]) for _, r in buffer.entries) == [1.0, 3.0]
+    with pytest.raises(ValueError, match="positive capacity"):
+        PriorityBuffer(0)
+
+
+def test_i2l_cuts_rollouts_into_episodes_across_iterations(tmp_path):
+    trainer = I2LTrainer(
+        short_episode_sources(), get_config("smoke"), tmp_path / "r", i2l=I2L_SMALL
+    )
+    width = 2 * 17 + 6 + 1
+    rows = torch.zeros(10, width)
+    rows[[3, 6], -1] = 1.0  # episodes end at rows 3 and 6
+    first = trainer._episodes(0, rows)
+    assert [len(e) for e in first] == [4, 3] and len(trainer.partial[0]) == 3
+    more = torch.zeros(2, width)
+    more[1, -1] = 1.0
+    assert [len(e) for e in trainer._episodes(0, more)] == [5] and trainer.partial[0] is None
+
+
+def test_i2l_critic_rates_the_expert_above_the_buffer_within_its_weight_clip(tmp_path):
+    i2l = I2LConfig(critic_steps=200, critic_warmup=0, batch_size=128, critic_lr=1e-3)
+    trainer = I2LTrainer(short_episode_sources(), get_config("smoke"), tmp_path / "r", i2l=i2l)
+    trainer.expert[0] = torch.full((200, 17), 1.0)
+    s = np.full((100, 17), -1.0) * trainer.obs_std + trainer.obs_mean  # normalized: -1
+    rows = torch.as_tensor(np.hstack([s, np.zeros((100, 6)), s, np.zeros((100, 1))]))
+    trainer.buffers[0].offer(0.0, rows)
+    trainer._update_critic(0)
+    critic = trainer.critics[0]
+    with torch.no_grad():
+        assert critic(torch.full((1, 17), 1.0)).item() > critic(torch.full((1, 17), -1.0)).item()
+    assert all(float(p.detach().abs().max()) <= 0.05 + 1e-7 for p in critic.parameters())
+
+
+def test_i2l_fills_its_buffers_trains_its_discriminator_and_resumes(tmp_path):
+    import gymnasium as gym
+
+    config = get_config("smoke", iterations=2)
+    part = I2LTrainer(short_episode_sources(), config, tmp_path / "run", i2l=I2L_SMALL)
+    f_before = [p.detach().clone() for p in part.f.parameters()]
+    part.train(progress=False, stop_after=1)
+    assert all(len(b) >= 1 for b in part.buffers)  # 256 steps: two 100-step episodes each
+    assert any(not torch.equal(a, b) for a, b in zip(f_before, part.f.parameters(), strict=True))
+    assert "discriminator_loss/source1" in part.history[-1]
+    resumed = I2LTrainer(
+        short_episode_sources(), config, tmp_path / "run", resume=True, i2l=I2L_SMALL
+    )
+    obs = np.random.default_rng(5).normal(size=(4, 17))
+    np.testing.assert_allclose(resumed.export()(obs), part.export()(obs), atol=1e-7)
+    assert [len(b) for b in resumed.buffers] == [len(b) for b in part.buffers]
+    assert resumed.log_z.item() == pytest.approx(part.log_z.item())
+    resumed.train(progress=False)
+    model = RewardModel.load(tmp_path / "run" / "reward.safetensors")
+    assert model.config["training"]["method"] == "I2L" and not model.has_encoder
+    env = AbstractRewardWrapper(gym.make("TraIRLHalfCheetah-NoDisability-v0"), model)
+    env.reset(seed=0)
+    assert np.isfinite(env.step(env.action_space.sample())[1])
+    with pytest.raises(ValueError, match="I2L needs PPO learners"):
+        I2LTrainer(short_episode_sources(), get_config("smoke", learner="SAC"), tmp_path / "s")

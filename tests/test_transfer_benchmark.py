@@ -39,6 +39,7 @@ def test_the_smoke_suite_writes_its_table_and_every_stage(smoke_run):
         "f-IRL (ground)",
         "AIRL-ME",
         "RIME",
+        "I2L",
         "Oracle",
         "Random",
         "Expert (shipped)",

@@ -1,7 +1,7 @@
 """The ``trairl`` command line: experts and demonstrations, TraIRL training, and transfer.
 
 trairl expert train|eval|collect|ship|plot ...
-trairl train SOURCE_ID [SOURCE_ID ...] [--method trairl|f-irl|airl-me|rime] --preset cpu
+trairl train SOURCE_ID [SOURCE_ID ...] [--method trairl|f-irl|airl-me|rime|i2l] --preset cpu
              --run-dir DIR [--resume]
 trairl transfer TARGET_ID --reward FILE --preset cpu --run-dir DIR [--resume]
 trairl render ENV_ID (--expert | --policy FILE_OR_RUN_DIR | --random) --out FILE.gif|.mp4
@@ -243,7 +243,7 @@ def build_parser() -> argparse.ArgumentParser:
         choices=list(REWARD_LEARNERS),
         default="trairl",
         help="the reward learner: TraIRL (default), ground-state f-IRL, or a baseline "
-        "(AIRL-ME, RIME); all train the preset's RL learners",
+        "(AIRL-ME, RIME, I2L); all train the preset's RL learners",
     )
     train.add_argument(
         "--demos",

@@ -6,14 +6,17 @@ learners, checkpoints and resumes the same way, and writes a state-only reward f
 * :class:`~gym_trairl.baselines.airl_me.AIRLMETrainer`: AIRL with multiple experts.
 * :class:`~gym_trairl.baselines.rime.RIMETrainer`: RIME's robust minimum over per-expert
   state-only discriminators.
+* :class:`~gym_trairl.baselines.i2l.I2LTrainer`: I2L's Wasserstein critic, priority buffer
+  and AIRL-style discriminator, with a state-only reward.
 """
 
 from gym_trairl.baselines.airl_me import AIRL_ME, AIRLMEConfig, AIRLMESource, AIRLMETrainer
+from gym_trairl.baselines.i2l import I2L, I2LConfig, I2LTrainer, PriorityBuffer
 from gym_trairl.baselines.rime import RIME, RIMEConfig, RIMETrainer
 
 #: Reward learners by name: ``trainer_for(name, ...)`` builds one from local demonstrations.
 #: ``"trairl"`` is Algorithm 1; ``"f-irl"`` the same trainer without the abstraction.
-REWARD_LEARNERS = ("trairl", "f-irl", "airl-me", "rime")
+REWARD_LEARNERS = ("trairl", "f-irl", "airl-me", "rime", "i2l")
 
 
 def trainer_for(
@@ -51,6 +54,8 @@ def trainer_for(
     sources = [SourceTask.from_demonstrations(e, d) for e, d in pairs]
     if name == "rime":
         return RIMETrainer(sources, config, run_dir, seed=seed, resume=resume)
+    if name == "i2l":
+        return I2LTrainer(sources, config, run_dir, seed=seed, resume=resume)
     if name == "f-irl":
         config = config.replace(abstraction="none")
     return TraIRLTrainer(sources, config, run_dir, seed=seed, resume=resume)
@@ -60,10 +65,14 @@ __all__ = [
     "REWARD_LEARNERS",
     "trainer_for",
     "AIRL_ME",
+    "I2L",
     "RIME",
     "AIRLMEConfig",
     "AIRLMESource",
     "AIRLMETrainer",
+    "I2LConfig",
+    "I2LTrainer",
+    "PriorityBuffer",
     "RIMEConfig",
     "RIMETrainer",
 ]
