@@ -480,6 +480,9 @@ def parse_set(items: list[str] | None) -> dict:
         key, sep, raw = item.partition("=")
         if not sep:
             raise SystemExit(f"--set expects FIELD=VALUE, got {item!r}")
+        if raw.lower() in ("true", "false"):
+            out[key] = raw.lower() == "true"
+            continue
         try:
             out[key] = ast.literal_eval(raw)
         except (ValueError, SyntaxError):
@@ -573,6 +576,47 @@ def plan(suite_name: str, preset: str, seeds: int, methods, overrides: dict, tag
             Stage(f"evaluate-{policy}", base, stage_evaluate, (suite, policy, config.eval_episodes))
         )
     return suite, config, stages
+
+
+#: Config fields that do not change what a reward learner trains: where its results go,
+#: the transfer's budget and evaluation, and the per-domain table (already applied).
+NOT_TRAINING_FIELDS = ("name", "transfer_steps", "eval_episodes", "domain_values")
+
+
+def check_trainings(stages: list[Stage]) -> None:
+    """A committed training stage must have been trained with the recipe asked for now:
+    its reward file's training config against this invocation's (fields a method does not
+    use, such as the VAE's for f-IRL and the baselines, aside)."""
+    from gym_trairl.rewards import RewardModel
+
+    for stage in stages:
+        if not (stage.name.startswith("train-") and stage.done()):
+            continue
+        reward = stage.folder / f"{stage.name}.reward.safetensors"
+        if not reward.exists():
+            continue
+        _, _, suite, preset, m_over, _ = stage.args
+        over = {k: v for k, v in m_over.items() if k != "trainer"}
+        wanted = _config(preset, over).for_task(suite.sources[0]).to_dict()
+        saved = RewardModel.load(reward).config.get("training", {}).get("config")
+        if saved is None:
+            continue
+        known = {k: v for k, v in saved.items() if k in wanted}
+        for k, v in known.items():  # --set FIELD=true was once kept as the string "true"
+            if isinstance(wanted[k], bool) and v in ("true", "false"):
+                known[k] = v == "true"
+        saved = json.loads(json.dumps(type(_config(preset, {})).from_dict(known).to_dict()))
+        wanted = json.loads(json.dumps(wanted))
+        ignore = set(NOT_TRAINING_FIELDS)
+        if "trainer" in m_over or wanted.get("abstraction") == "none":
+            ignore |= {"shared_decoder"}  # no VAE, no decoder
+        diff = sorted(k for k in wanted if k not in ignore and saved.get(k) != wanted[k])
+        if diff:
+            raise SystemExit(
+                f"{stage.path} was trained with another recipe (differs in {diff}: "
+                f"{ {k: saved.get(k) for k in diff} } vs { ({k: wanted[k] for k in diff}) }); "
+                "rerun it under another --tag, or move that stage's files away"
+            )
 
 
 def check_oracles(stages: list[Stage], config) -> None:
@@ -883,6 +927,7 @@ def main(argv: list[str] | None = None, executor=None) -> dict:
         args.results_dir,
     )
     check_oracles(stages, config)
+    check_trainings(stages)
     meta = machine()
     if executor is None and args.ray_address:
         executor = RayExecutor(args.ray_address)

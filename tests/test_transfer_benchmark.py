@@ -153,3 +153,29 @@ def test_the_ant_suite_plans_both_targets_with_the_ant_budget(tmp_path):
     )
     train = next(s for s in val if s.name == "train-trairl-seed0")
     assert train.folder == names["train-trairl-seed0"].folder  # the ant suite's own rewards
+
+
+def test_a_committed_training_of_another_recipe_is_refused(smoke_run):
+    runner, root, _, _ = smoke_run
+    work, results = root / "work", root / "results"
+    _, _, same = runner.plan("smoke", "smoke", 1, ("TraIRL", "AIRL-ME"), {}, None, work, results)
+    runner.check_trainings(same)  # the recipe that trained them
+    _, _, other = runner.plan(
+        "smoke", "smoke", 1, ("TraIRL",), {"kl_weight": 0.5}, None, work, results
+    )
+    with pytest.raises(SystemExit, match=r"another recipe \(differs in \['kl_weight'\]"):
+        runner.check_trainings(other)
+    # A baseline builds no VAE: the decoder's sharing does not concern its stage.
+    _, _, baseline = runner.plan(
+        "smoke", "smoke", 1, ("AIRL-ME",), {"shared_decoder": True}, None, work, results
+    )
+    runner.check_trainings(baseline)
+
+
+def test_set_parses_booleans_numbers_and_words():
+    runner = load_runner()
+    assert runner.parse_set(["shared_decoder=true", "kl_weight=0.01", "anchor=expert"]) == {
+        "shared_decoder": True,
+        "kl_weight": 0.01,
+        "anchor": "expert",
+    }

@@ -8,7 +8,7 @@ of ``cpu`` that differs from ``paper`` is listed in :data:`CPU_DEVIATIONS` with 
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, field, fields, replace
 
 from gym_trairl.experts.presets import PAPER_SAC as PAPER_SAC_SETTINGS
 from gym_trairl.experts.presets import PAPER_SAC_NET_ARCH, RL_ZOO_HALFCHEETAH_PPO
@@ -183,6 +183,9 @@ class TraIRLConfig:
             "background_anchor": ("learner", "expert"),
             "learner_termination": ("env", "ignore"),
         }
+        for f in fields(self):
+            if f.type == "bool" and not isinstance(getattr(self, f.name), bool):
+                raise ValueError(f"{f.name} must be True or False, got {getattr(self, f.name)!r}")
         for key, allowed in choices.items():
             if getattr(self, key) not in allowed:
                 raise ValueError(f"{key} must be one of {allowed}, got {getattr(self, key)!r}")
