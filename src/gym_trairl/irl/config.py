@@ -28,7 +28,8 @@ class TraIRLConfig:
         reward_clip: bound of the clipped reward.
         critic_spectral_norm: spectral normalization in the critic (Section 4.2 mentions it;
             the appendix proof uses a gradient penalty; both can be combined).
-        shared_decoder: one decoder for every source instead of one per source (the paper).
+        shared_decoder: one decoder for every source instead of one per source (the paper;
+            ``cpu`` shares it, see :data:`CPU_DEVIATIONS`).
             A per-task decoder can reconstruct what is constant within its task (on
             HalfCheetah, the rear-disabled expert's ~1 rad pitch) without z holding it, so z
             may drop it; a shared decoder makes z keep whatever tells the tasks' states
@@ -275,6 +276,13 @@ CPU_DEVIATIONS: dict[str, str] = {
     "reward rated like the expert's (target 384); with them in the critic and reward only, "
     "still (163); with them in the VAE too, the encoder maps such states apart: 3,160 ± 86, "
     "upright",
+    "shared_decoder": "one decoder for both sources instead of one per source: with per-task "
+    "decoders the abstraction dropped what is constant within a task (the rear-disabled "
+    "expert's ~1 rad pitch), the learned rewards rated an upside-down cheetah like an upright "
+    "one and transferred policies flipped. On the validation targets (3 seeds each, the "
+    "test split's sources): HalfCheetah-Strengthened 0.42 -> 0.81 of the oracle (flipped "
+    "0.82/0.54/0 -> 0/0/0), HalfCheetah-Weakened 0.79 -> 0.73 (flipped <= 0.08); mean "
+    "0.61 -> 0.77 (docs/training_notes.md)",
     "domain_values": "Ant: iterations 250 (512k steps per source, half the 1M the Ant "
     "experts trained for; HalfCheetah's 75 are 154k), transfer_steps 1M (this PPO reached "
     "1,744-3,041 on the Ant tasks in 1M steps as experts, docs/locomotion_experts.md), and "
@@ -302,6 +310,7 @@ CPU = PAPER.replace(
     reward_variance_penalty=1.0,
     background_share=0.2,
     warmup_steps=500,
+    shared_decoder=True,
     domain_values={
         "Ant": {"iterations": 250, "transfer_steps": 1_000_000, "learner_termination": "ignore"}
     },
