@@ -337,6 +337,9 @@ class Stage:
     def save(self, output: dict, elapsed: float, meta: dict) -> None:
         for fname, data in output.get("files", {}).items():
             write_bytes_atomic(self.folder / f"{self.name}.{fname}", data)
+        # A stage resumed from a checkpoint ran partly in an earlier process: its own
+        # cumulative wall time (trainings and transfers record it) counts that part too.
+        elapsed = max(elapsed, float(output["result"].get("wall_time_s") or 0.0))
         record = {
             "stage": self.name,
             "result": output["result"],

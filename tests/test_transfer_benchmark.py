@@ -179,3 +179,12 @@ def test_set_parses_booleans_numbers_and_words():
         "kl_weight": 0.01,
         "anchor": "expert",
     }
+
+
+def test_a_resumed_stage_records_its_whole_wall_time(tmp_path):
+    runner = load_runner()
+    stage = runner.Stage("train-x-seed0", tmp_path, None, ())
+    stage.save({"result": {"wall_time_s": 300.0}}, elapsed=12.0, meta={})
+    assert stage.load()["wall_clock_s"] == 300.0
+    stage.save({"result": {}}, elapsed=12.0, meta={})
+    assert stage.load()["wall_clock_s"] == 12.0
