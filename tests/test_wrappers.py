@@ -257,3 +257,79 @@ def test_sb3_ppo_trains_on_a_wrapped_env(cheetah_reward_file):
     assert model.num_timesteps == 256
     action, _ = model.predict(env.reset(seed=0)[0], deterministic=True)
     assert env.action_space.contains(action)
+
+
+# -- goal shaping: R(phi(s')) + c * 1[s' in G] ---------------------------------------------
+class GoalOnOddSteps(gym.Wrapper):
+    """Reports ``info["goal_reached"]`` on every odd step of an episode."""
+
+    def reset(self, **kwargs):
+        self.t = 0
+        return self.env.reset(**kwargs)
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        self.t += 1
+        return obs, reward, terminated, truncated, {**info, "goal_reached": self.t % 2 == 1}
+
+
+def goal_cheetah(steps: int = 5):
+    return GoalOnOddSteps(short_cheetah(steps))
+
+
+def test_goal_bonus_adds_c_on_goal_steps_in_a_single_env(cheetah_reward_file):
+    model = RewardModel.load(cheetah_reward_file)
+    env = AbstractRewardWrapper(goal_cheetah(), cheetah_reward_file, goal_bonus=2.5)
+    env.reset(seed=0)
+    for t in range(1, 5):
+        obs, reward, *_ = env.step(np.zeros(6, dtype=np.float32))
+        assert reward == pytest.approx(model(obs) + 2.5 * (t % 2), abs=1e-6)
+    everywhere = AbstractRewardWrapper(
+        short_cheetah(), cheetah_reward_file, goal_bonus=1.0, goal=lambda obs: True
+    )
+    everywhere.reset(seed=0)
+    obs, reward, *_ = everywhere.step(np.zeros(6, dtype=np.float32))
+    assert reward == pytest.approx(model(obs) + 1.0, abs=1e-6)
+
+
+def test_goal_bonus_without_a_goal_signal_is_an_error_and_is_off_by_default(cheetah_reward_file):
+    env = AbstractRewardWrapper(short_cheetah(), cheetah_reward_file, goal_bonus=1.0)
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="goal_reached"):
+        env.step(np.zeros(6, dtype=np.float32))
+    plain = AbstractRewardWrapper(goal_cheetah(), cheetah_reward_file)
+    plain.reset(seed=0)
+    obs, reward, *_ = plain.step(np.zeros(6, dtype=np.float32))
+    assert reward == pytest.approx(RewardModel.load(cheetah_reward_file)(obs), abs=1e-6)
+    with pytest.raises(ValueError, match="goal_bonus should be a finite number >= 0"):
+        AbstractRewardWrapper(short_cheetah(), cheetah_reward_file, goal_bonus=-1.0)
+    with pytest.raises(ValueError, match="goal should be a callable"):
+        AbstractRewardWrapper(short_cheetah(), cheetah_reward_file, goal_bonus=1.0, goal=3)
+
+
+def test_goal_bonus_in_vector_and_sb3_envs(cheetah_reward_file):
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    model = RewardModel.load(cheetah_reward_file)
+    venv = VectorAbstractRewardWrapper(
+        gym.vector.SyncVectorEnv([lambda: goal_cheetah(3), lambda: goal_cheetah(4)]),
+        cheetah_reward_file,
+        goal_bonus=2.0,
+    )
+    venv.reset(seed=0)
+    for t in range(1, 4):
+        obs, rewards, *_ = venv.step(np.zeros((2, 6), dtype=np.float32))
+        np.testing.assert_allclose(rewards, model(obs) + 2.0 * (t % 2), atol=1e-5)
+    obs, rewards, *_ = venv.step(np.zeros((2, 6), dtype=np.float32))  # env 0 resets: 0
+    assert rewards[0] == 0.0 and rewards[1] == pytest.approx(model(obs[1]), abs=1e-5)
+    sb3 = AbstractRewardVecEnvWrapper(
+        DummyVecEnv([lambda: goal_cheetah(3), lambda: goal_cheetah(4)]),
+        cheetah_reward_file,
+        goal_bonus=2.0,
+    )
+    sb3.seed(0)
+    sb3.reset()
+    obs, rewards, dones, infos = sb3.step(np.zeros((2, 6), dtype=np.float32))
+    np.testing.assert_allclose(rewards, model(obs) + 2.0, atol=1e-5)
+    obs, rewards, dones, infos = sb3.step(np.zeros((2, 6), dtype=np.float32))
+    np.testing.assert_allclose(rewards, model(obs), atol=1e-5)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+from collections.abc import Callable
 
 import gymnasium as gym
 import numpy as np
@@ -10,11 +11,19 @@ from gymnasium.vector import AutoresetMode, VectorEnv, VectorWrapper
 
 from gym_trairl.rewards import RewardModel, as_reward_model
 
+GoalFn = Callable[[np.ndarray], bool]
+
 
 def prepare_reward(
-    reward: RewardModel | str | os.PathLike, observation_space, where: str, scale: float
+    reward: RewardModel | str | os.PathLike,
+    observation_space,
+    where: str,
+    scale: float,
+    goal_bonus: float = 0.0,
+    goal: GoalFn | None = None,
 ) -> tuple[RewardModel, float]:
-    """Load the reward, check it against ``observation_space`` and check ``scale``.
+    """Load the reward, check it against ``observation_space`` and check ``scale`` and the
+    goal shaping.
 
     Shared by the three wrappers, so each rejects bad input the same way, at construction.
     """
@@ -23,7 +32,24 @@ def prepare_reward(
     scale = float(scale)
     if not np.isfinite(scale):
         raise ValueError(f"scale should be a finite number, found {scale}")
+    if not (np.isfinite(goal_bonus) and goal_bonus >= 0):
+        raise ValueError(f"goal_bonus should be a finite number >= 0, found {goal_bonus}")
+    if goal is not None and not callable(goal):
+        raise ValueError(f"goal should be a callable obs -> bool, found {type(goal).__name__}")
     return model, scale
+
+
+def goal_flags(goal: GoalFn | None, observations: np.ndarray, info_flags) -> np.ndarray:
+    """Per observation, whether it is a goal state: ``goal(obs)`` if given, else the env's
+    ``info["goal_reached"]`` (``info_flags``, None when the env reports none)."""
+    if goal is not None:
+        return np.array([bool(goal(o)) for o in np.atleast_2d(observations)])
+    if info_flags is None:
+        raise ValueError(
+            "goal_bonus needs info['goal_reached'] from the env, which this env does not "
+            "report; pass goal=<a function of the observation> instead"
+        )
+    return np.asarray(info_flags, dtype=bool).reshape(-1)
 
 
 class AbstractRewardWrapper(gym.Wrapper):
@@ -38,6 +64,10 @@ class AbstractRewardWrapper(gym.Wrapper):
         reward: a :class:`~gym_trairl.rewards.RewardModel` or the path of a reward file.
         scale: multiplies the learned reward.
         add_env_reward: return ``scale * learned + env_reward`` instead of replacing it.
+        goal_bonus: c of the paper's goal shaping ``R(phi(s')) + c * 1[s' in G]`` (appendix,
+            "reward shaping"); 0 (the default) is off.
+        goal: the goal predicate ``obs -> bool`` on the state reached; by default the env's
+            ``info["goal_reached"]`` (the assistive tasks report it).
 
     Raises:
         FileNotFoundError, ValueError: at construction, for a missing or malformed reward
@@ -56,11 +86,16 @@ class AbstractRewardWrapper(gym.Wrapper):
         reward: RewardModel | str | os.PathLike,
         scale: float = 1.0,
         add_env_reward: bool = False,
+        goal_bonus: float = 0.0,
+        goal: GoalFn | None = None,
     ):
-        model, self.scale = prepare_reward(reward, env.observation_space, "environment", scale)
+        model, self.scale = prepare_reward(
+            reward, env.observation_space, "environment", scale, goal_bonus, goal
+        )
         super().__init__(env)
         self.reward_model = model
         self.add_env_reward = bool(add_env_reward)
+        self.goal_bonus, self.goal = float(goal_bonus), goal
         self._score = model.score_one
 
     def step(self, action):
@@ -69,6 +104,10 @@ class AbstractRewardWrapper(gym.Wrapper):
         reward = self.scale * self._score(obs)
         if self.add_env_reward:
             reward += env_reward
+        if self.goal_bonus:
+            reward += self.goal_bonus * float(
+                goal_flags(self.goal, obs, info.get("goal_reached"))[0]
+            )
         return obs, reward, terminated, truncated, info
 
 
@@ -93,13 +132,16 @@ class VectorAbstractRewardWrapper(VectorWrapper):
         reward: RewardModel | str | os.PathLike,
         scale: float = 1.0,
         add_env_reward: bool = False,
+        goal_bonus: float = 0.0,
+        goal: GoalFn | None = None,
     ):
         model, self.scale = prepare_reward(
-            reward, env.single_observation_space, "vector env's single", scale
+            reward, env.single_observation_space, "vector env's single", scale, goal_bonus, goal
         )
         super().__init__(env)
         self.reward_model = model
         self.add_env_reward = bool(add_env_reward)
+        self.goal_bonus, self.goal = float(goal_bonus), goal
         self.autoreset_mode = AutoresetMode(
             env.metadata.get("autoreset_mode", AutoresetMode.NEXT_STEP)
         )
@@ -136,6 +178,8 @@ class VectorAbstractRewardWrapper(VectorWrapper):
             rewards *= self.scale
         if self.add_env_reward:
             rewards += env_rewards
+        if self.goal_bonus:
+            rewards += self.goal_bonus * self._goals(scored, info)
         if self._next_step:
             # The sub-envs resetting were only reset by this call: no transition, no
             # reward. Then the ones that finished now reset on the next step.
@@ -145,3 +189,14 @@ class VectorAbstractRewardWrapper(VectorWrapper):
         info["env_reward"] = env_rewards
         info["_env_reward"] = self._all_envs
         return obs, rewards, terminations, truncations, info
+
+    def _goals(self, scored: np.ndarray, info: dict) -> np.ndarray:
+        """Goal flags of the states scored (with SAME_STEP autoreset, a finished episode's
+        flag is in ``info["final_info"]``)."""
+        flags = info.get("goal_reached")
+        if self.goal is None and flags is not None and self._same_step and "final_info" in info:
+            final = info["final_info"]
+            if "goal_reached" in final:
+                mask = np.asarray(final.get("_goal_reached", np.ones(self.num_envs)), bool)
+                flags = np.where(mask, np.asarray(final["goal_reached"], bool), flags)
+        return goal_flags(self.goal, scored, flags).astype(np.float64)

@@ -8,7 +8,7 @@ import numpy as np
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
 from gym_trairl.rewards import RewardModel
-from gym_trairl.wrappers.abstract_reward import prepare_reward
+from gym_trairl.wrappers.abstract_reward import GoalFn, goal_flags, prepare_reward
 
 
 class AbstractRewardVecEnvWrapper(VecEnvWrapper):
@@ -28,11 +28,16 @@ class AbstractRewardVecEnvWrapper(VecEnvWrapper):
         reward: RewardModel | str | os.PathLike,
         scale: float = 1.0,
         add_env_reward: bool = False,
+        goal_bonus: float = 0.0,
+        goal: GoalFn | None = None,
     ):
-        model, scale = prepare_reward(reward, venv.observation_space, "VecEnv's", scale)
+        model, scale = prepare_reward(
+            reward, venv.observation_space, "VecEnv's", scale, goal_bonus, goal
+        )
         super().__init__(venv)
         self.reward_model, self.scale = model, scale
         self.add_env_reward = bool(add_env_reward)
+        self.goal_bonus, self.goal = float(goal_bonus), goal
 
     def reset(self):
         return self.venv.reset()
@@ -48,6 +53,10 @@ class AbstractRewardVecEnvWrapper(VecEnvWrapper):
         rewards = self.scale * self.reward_model(scored)
         if self.add_env_reward:
             rewards = rewards + env_rewards
+        if self.goal_bonus:
+            reported = [info.get("goal_reached") for info in infos]
+            flags = None if any(f is None for f in reported) else reported
+            rewards = rewards + self.goal_bonus * goal_flags(self.goal, scored, flags)
         for info, r in zip(infos, env_rewards, strict=True):
             info["env_reward"] = float(r)
         return obs, rewards.astype(np.float32), dones, infos
