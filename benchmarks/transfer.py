@@ -128,6 +128,16 @@ SUITES: dict[str, Suite] = {
         role="validation",
         train_suite="ant",
     ),
+    "assistive": Suite(
+        "paper Table 3: feeding a static and a tremoring patient -> scratching an itch",
+        ("TraIRLFeeding-Static-v0", "TraIRLFeeding-Tremor-v0"),
+        ("TraIRLScratchItch-Static-v0",),
+        paper={
+            "TraIRL": {"TraIRLScratchItch-Static-v0": -3.82},
+            "f-IRL (ground)": {"TraIRLScratchItch-Static-v0": -21.35},
+            "Expert": {"TraIRLScratchItch-Static-v0": -1.18},
+        },
+    ),
     "halfcheetah-val-weakened": Suite(
         "validation split: the test split's sources and rewards -> a cheetah with every "
         "actuator at 75% (not a test target; all six actuators, as in the test target)",

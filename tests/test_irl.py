@@ -489,3 +489,12 @@ def test_a_learner_that_ignores_terminations_wraps_its_env(tmp_path):
     assert not isinstance(plain.recorders[0].env.env, IgnoreTermination)
     learner.close()
     plain.close()
+
+
+def test_the_assistive_domain_uses_the_papers_feeding_sawyer_column():
+    for preset in ("paper", "cpu"):
+        feeding = get_config(preset).for_task("TraIRLFeeding-Static-v0")
+        assert (feeding.latent_size, feeding.encoder_hidden) == (4, (16, 16))
+        assert (feeding.decoder_hidden, feeding.critic_hidden) == ((16, 16, 16), (16, 16))
+        assert feeding.lr == feeding.reward_lr == 5e-4
+    assert get_config("paper").for_task("TraIRLAnt-Legs12Disabled-v0") == PAPER

@@ -188,3 +188,12 @@ def test_a_resumed_stage_records_its_whole_wall_time(tmp_path):
     assert stage.load()["wall_clock_s"] == 300.0
     stage.save({"result": {}}, elapsed=12.0, meta={})
     assert stage.load()["wall_clock_s"] == 12.0
+
+
+def test_the_assistive_suite_plans_its_target_with_the_feeding_sawyer_sizes(tmp_path):
+    runner = load_runner()
+    suite, config, stages = runner.plan(
+        "assistive", "cpu", 1, ("TraIRL",), {}, None, tmp_path / "w", tmp_path / "r"
+    )
+    assert "transfer-trairl-scratchitch-static-seed0" in {s.name for s in stages}
+    assert config.for_task(suite.sources[0]).latent_size == 4

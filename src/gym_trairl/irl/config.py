@@ -245,7 +245,23 @@ class TraIRLConfig:
 PAPER_SAC = PAPER_SAC_SETTINGS
 CPU_PPO = RL_ZOO_HALFCHEETAH_PPO
 
-PAPER = TraIRLConfig(name="paper", learner="SAC", learner_kwargs=PAPER_SAC)
+#: The paper's FeedingSawyer column (appendix table "Hyperparameter setting of TraIRL"): the
+#: assistive domain's smaller networks and learning rates.
+ASSISTIVE_PAPER: dict = {
+    "latent_size": 4,
+    "encoder_hidden": (16, 16),
+    "decoder_hidden": (16, 16, 16),
+    "critic_hidden": (16, 16),
+    "lr": 5e-4,
+    "reward_lr": 5e-4,
+}
+
+PAPER = TraIRLConfig(
+    name="paper",
+    learner="SAC",
+    learner_kwargs=PAPER_SAC,
+    domain_values={"Assistive": ASSISTIVE_PAPER},
+)
 
 #: Each deviation of ``cpu`` from ``paper``, with the reason and what was measured
 #: (``docs/training_notes.md`` has the measurements and their commands).
@@ -289,7 +305,8 @@ CPU_DEVIATIONS: dict[str, str] = {
     "learner_termination 'ignore' (the learners' Ant episodes end only at the time limit: a "
     "learned reward below zero on unhealthy states would otherwise teach them to fall; "
     "evaluation keeps the env's termination). Not yet measured on Ant: the ant suite "
-    "(benchmarks/transfer.py ant) records it",
+    "(benchmarks/transfer.py ant) records it. Assistive: the paper's FeedingSawyer sizes "
+    "and learning rates (ASSISTIVE_PAPER), as in paper, not yet validated for cpu",
     "warmup_steps": "500 VAE and critic steps before the first reward step: without them the "
     "young critic's W1 had a random sign for ~10 iterations and the reward learned the wrong "
     "direction",
@@ -312,7 +329,8 @@ CPU = PAPER.replace(
     warmup_steps=500,
     shared_decoder=True,
     domain_values={
-        "Ant": {"iterations": 250, "transfer_steps": 1_000_000, "learner_termination": "ignore"}
+        "Ant": {"iterations": 250, "transfer_steps": 1_000_000, "learner_termination": "ignore"},
+        "Assistive": ASSISTIVE_PAPER,
     },
 )
 
@@ -333,7 +351,8 @@ SMOKE = CPU.replace(
     warmup_steps=2,
     transfer_steps=512,
     eval_episodes=2,
-    domain_values={"Ant": {"learner_termination": "ignore"}},  # cpu's, without its budget
+    # cpu's, without its budget
+    domain_values={"Ant": {"learner_termination": "ignore"}, "Assistive": ASSISTIVE_PAPER},
 )
 
 PRESETS: dict[str, TraIRLConfig] = {"paper": PAPER, "cpu": CPU, "smoke": SMOKE}
