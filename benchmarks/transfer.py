@@ -310,7 +310,35 @@ def stage_transfer(
         rows = list(csv.reader(monitor.read_text().splitlines()[2:]))
         curve = [[round(float(r[0]), 1), int(r[1])] for r in rows]
     learner = {k: config.for_task(target).to_dict()[k] for k in LEARNER_FIELDS}
-    return {"result": {**record, "training_episodes": curve, "learner_settings": learner}}
+    out = {**record, "training_episodes": curve, "learner_settings": learner}
+    if reward_path is not None:
+        episodes = min(5, config.eval_episodes)
+        policy = run_dir / "policy.safetensors"
+        out["pearson"] = _pearson(reward_path, target, policy, seed, episodes)
+    return {"result": out}
+
+
+def _pearson(reward_path: Path, target: str, policy_path: Path, seed: int, episodes: int = 5):
+    """Pearson r of the learned and the true reward on the target states of the
+    transferred policy and of the target's shipped expert (when there is one; rolled out
+    for this figure only), and on both together."""
+    from gym_trairl.analysis.abstraction import reward_correlation, rollout_states
+    from gym_trairl.experts import SHIPPED_EXPERT_IDS, load_expert
+    from gym_trairl.rewards import RewardModel
+
+    model = RewardModel.load(reward_path)
+    policies = {"transferred": load_expert(policy_path)}
+    if target in SHIPPED_EXPERT_IDS:
+        policies["expert"] = load_expert(target)
+    rows, states, rewards = {}, [], []
+    for name, policy in policies.items():
+        s, r = rollout_states(target, policy, episodes, seed=10_000 + seed)
+        rows[name] = reward_correlation(model, s, r)
+        states.append(s)
+        rewards.append(r)
+    if len(states) > 1:
+        rows["both"] = reward_correlation(model, np.concatenate(states), np.concatenate(rewards))
+    return {"episodes": episodes, **rows}
 
 
 def stage_evaluate(suite: Suite, policy: str, episodes: int) -> dict:

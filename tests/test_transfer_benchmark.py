@@ -50,6 +50,17 @@ def test_the_smoke_suite_writes_its_table_and_every_stage(smoke_run):
     target = saved["targets"][0]
     assert len(saved["rows"]["TraIRL"]["targets"][target]["flipped_per_seed"]) == 1
     assert saved["selection"]["TraIRL"]["chosen_seed"] == 0
+    transfer = json.loads(
+        (
+            results
+            / "smoke-smoke"
+            / "stages"
+            / "transfer-trairl-halfcheetah-nodisability-seed0.json"
+        ).read_text()
+    )["result"]
+    pearson = transfer["pearson"]
+    assert set(pearson) == {"episodes", "transferred", "expert", "both"}
+    assert -1.0 <= pearson["both"]["r"] <= 1.0 and pearson["expert"]["n"] == 2 * 1000
 
 
 def test_a_rerun_skips_every_finished_stage(smoke_run, capsys):
