@@ -498,3 +498,10 @@ def test_the_assistive_domain_uses_the_papers_feeding_sawyer_column():
         assert (feeding.decoder_hidden, feeding.critic_hidden) == ((16, 16, 16), (16, 16))
         assert feeding.lr == feeding.reward_lr == 5e-4
     assert get_config("paper").for_task("TraIRLAnt-Legs12Disabled-v0") == PAPER
+
+
+def test_every_preset_survives_a_json_round_trip():
+    import json
+
+    for preset in PRESETS.values():
+        assert TraIRLConfig.from_dict(json.loads(json.dumps(preset.to_dict()))) == preset

@@ -234,7 +234,14 @@ class TraIRLConfig:
     @classmethod
     def from_dict(cls, data: dict) -> TraIRLConfig:
         tuples = {k for k, v in asdict(cls()).items() if isinstance(v, tuple)}
-        return cls(**{k: tuple(v) if k in tuples else v for k, v in data.items()})
+
+        def restore(values: dict) -> dict:  # JSON turned the tuples into lists
+            return {k: tuple(v) if k in tuples else v for k, v in values.items()}
+
+        data = restore(data)
+        if "domain_values" in data:
+            data["domain_values"] = {d: restore(v) for d, v in data["domain_values"].items()}
+        return cls(**data)
 
     def replace(self, **changes) -> TraIRLConfig:
         return replace(self, **changes)
