@@ -107,12 +107,15 @@ def test_ray_runs_the_smoke_suite_to_the_same_table(smoke_run, tmp_path):
     runner, root, argv, data = smoke_run
     ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
     try:
+        # Two methods (a TraIRL trainer and a baseline's) test the executor; the local run
+        # covers every method.
         argv = ["smoke", "--seeds", "1", "--workers", "2", "--work-dir", str(tmp_path / "work")]
         argv += ["--results-dir", str(tmp_path / "results"), "--ray-address", "local"]
-        on_ray = runner.main(argv)
+        on_ray = runner.main([*argv, "--methods", "TraIRL", "RIME"])
     finally:
         ray.shutdown()
-    assert on_ray["rows"] == data["rows"]
+    assert set(on_ray["rows"]) == {"TraIRL", "RIME", "Oracle", "Random", "Expert (shipped)"}
+    assert all(on_ray["rows"][k] == data["rows"][k] for k in on_ray["rows"])
 
 
 @pytest.mark.skipif(sys.platform != "linux", reason="reads /proc for the worker processes")
