@@ -25,9 +25,10 @@ import gymnasium as gym
 import numpy as np
 import torch
 
+from gym_trairl.baselines.common import ground_reward_model, split_transitions
 from gym_trairl.irl.config import TraIRLConfig
 from gym_trairl.irl.learners import Learner
-from gym_trairl.irl.networks import RewardNet, mlp, to_reward_model
+from gym_trairl.irl.networks import RewardNet, mlp
 from gym_trairl.irl.trainer import SourceTask, TraIRLTrainer
 from gym_trairl.rewards import RewardModel
 
@@ -172,9 +173,7 @@ class AIRLMETrainer(TraIRLTrainer):
         return self._transition_tensor(learner.last_transitions)
 
     def _split(self, rows: torch.Tensor):
-        d = self.obs_dim
-        a = rows.shape[1] - 2 * d - 1
-        return rows[:, :d], rows[:, d : d + a], rows[:, d + a : 2 * d + a], rows[:, -1]
+        return split_transitions(rows, self.obs_dim)
 
     # -- the reward update -------------------------------------------------------------------
     def update_reward(self, latest: list[torch.Tensor]) -> dict:
@@ -232,21 +231,7 @@ class AIRLMETrainer(TraIRLTrainer):
     # -- export and checkpoints ----------------------------------------------------------------
     def export(self) -> RewardModel:
         """g as a ground-state reward file (no encoder), on the experts' normalization."""
-        return to_reward_model(
-            None,
-            self.g,
-            self.obs_mean,
-            self.obs_std,
-            source_env_ids=[s.env_id for s in self.sources],
-            training={
-                "method": "AIRL-ME",
-                "airl": asdict(self.airl),
-                "config": self.config.to_dict(),
-                "seed": self.seed,
-                "iterations_done": self.iteration,
-            },
-            observation_size=self.obs_dim,
-        )
+        return ground_reward_model(self, self.g, {"method": "AIRL-ME", "airl": asdict(self.airl)})
 
     def _torch_state(self) -> dict:
         return {

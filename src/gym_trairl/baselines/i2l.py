@@ -44,9 +44,10 @@ from dataclasses import asdict, dataclass
 import numpy as np
 import torch
 
+from gym_trairl.baselines.common import ground_reward_model, split_transitions
 from gym_trairl.irl.config import TraIRLConfig
 from gym_trairl.irl.learners import Learner
-from gym_trairl.irl.networks import RewardNet, mlp, to_reward_model
+from gym_trairl.irl.networks import RewardNet, mlp
 from gym_trairl.irl.trainer import SourceTask, TraIRLTrainer
 from gym_trairl.rewards import RewardModel
 
@@ -170,9 +171,7 @@ class I2LTrainer(TraIRLTrainer):
         return torch.as_tensor(np.hstack([s, a, s2, ends]), dtype=torch.float64)
 
     def _split(self, rows: torch.Tensor):
-        d = self.obs_dim
-        a = rows.shape[1] - 2 * d - 1
-        return rows[:, :d], rows[:, d : d + a], rows[:, d + a : 2 * d + a], rows[:, -1]
+        return split_transitions(rows, self.obs_dim)
 
     def _episodes(self, i: int, rows: torch.Tensor) -> list[torch.Tensor]:
         """The episodes of source ``i`` that end in ``rows`` (with the part of the one that
@@ -263,21 +262,7 @@ class I2LTrainer(TraIRLTrainer):
     # -- export and checkpoints ----------------------------------------------------------------
     def export(self) -> RewardModel:
         """f as a ground-state reward file (no encoder), on the experts' normalization."""
-        return to_reward_model(
-            None,
-            self.f,
-            self.obs_mean,
-            self.obs_std,
-            source_env_ids=[s.env_id for s in self.sources],
-            training={
-                "method": "I2L",
-                "i2l": asdict(self.i2l),
-                "config": self.config.to_dict(),
-                "seed": self.seed,
-                "iterations_done": self.iteration,
-            },
-            observation_size=self.obs_dim,
-        )
+        return ground_reward_model(self, self.f, {"method": "I2L", "i2l": asdict(self.i2l)})
 
     def _torch_state(self) -> dict:
         return {

@@ -38,8 +38,9 @@ from dataclasses import asdict, dataclass
 
 import torch
 
+from gym_trairl.baselines.common import ground_reward_model
 from gym_trairl.irl.config import TraIRLConfig
-from gym_trairl.irl.networks import MinRewardNet, to_reward_model
+from gym_trairl.irl.networks import MinRewardNet
 from gym_trairl.irl.objectives import gradient_penalty
 from gym_trairl.irl.trainer import SourceTask, TraIRLTrainer
 from gym_trairl.rewards import RewardModel
@@ -155,22 +156,8 @@ class RIMETrainer(TraIRLTrainer):
 
     # -- rewards, export and checkpoints ---------------------------------------------------------
     def _model(self, net: MinRewardNet, what: str) -> RewardModel:
-        return to_reward_model(
-            None,
-            net,
-            self.obs_mean,
-            self.obs_std,
-            source_env_ids=[s.env_id for s in self.sources],
-            training={
-                "method": "RIME",
-                "reward": what,
-                "rime": asdict(self.rime),
-                "config": self.config.to_dict(),
-                "seed": self.seed,
-                "iterations_done": self.iteration,
-            },
-            observation_size=self.obs_dim,
-        )
+        training = {"method": "RIME", "reward": what, "rime": asdict(self.rime)}
+        return ground_reward_model(self, net, training)
 
     def learner_reward(self, i: int) -> RewardModel:
         """Learner ``i``'s robust reward: the minimum over the experts e of

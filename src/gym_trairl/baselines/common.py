@@ -1,0 +1,35 @@
+"""What the baselines' trainers share: transition rows and their export as a reward file."""
+
+from __future__ import annotations
+
+import torch
+
+from gym_trairl.irl.networks import to_reward_model
+from gym_trairl.rewards import RewardModel
+
+
+def split_transitions(rows: torch.Tensor, obs_dim: int):
+    """``(s, a, s', flag)`` of rows ``[s, a, s', flag]`` (the flag: done, or episode end)."""
+    d = obs_dim
+    a = rows.shape[1] - 2 * d - 1
+    return rows[:, :d], rows[:, d : d + a], rows[:, d + a : 2 * d + a], rows[:, -1]
+
+
+def ground_reward_model(trainer, net, training: dict) -> RewardModel:
+    """``net`` as a ground-state reward file (no encoder) on ``trainer``'s fixed expert-state
+    normalization; ``training`` (the method and its settings) is stored with the trainer's
+    config, seed and iterations."""
+    return to_reward_model(
+        None,
+        net,
+        trainer.obs_mean,
+        trainer.obs_std,
+        source_env_ids=[s.env_id for s in trainer.sources],
+        training={
+            **training,
+            "config": trainer.config.to_dict(),
+            "seed": trainer.seed,
+            "iterations_done": trainer.iteration,
+        },
+        observation_size=trainer.obs_dim,
+    )
