@@ -54,9 +54,8 @@ def _write(args, name: str, data: dict, markdown: str, figure) -> list[Path]:
     """``<out_dir>/<name>.{json,md,png}``, each atomically, with the command and machine."""
     out_dir = Path(args.out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    data = {**data, "command": getattr(args, "command_line", "")}
     m = machine()
-    data = {**data, "machine": m}
+    data = {**data, "command": getattr(args, "command_line", ""), "machine": m}
     footer = f"\n`{data['command']}`\n\n{machine_line(m)}\n"
     paths = [out_dir / f"{name}.json", out_dir / f"{name}.md", out_dir / f"{name}.png"]
     write_json_atomic(paths[0], data)

@@ -25,7 +25,12 @@ import gymnasium as gym
 import numpy as np
 import torch
 
-from gym_trairl.baselines.common import ground_reward_model, split_transitions
+from gym_trairl.baselines.common import (
+    ground_reward_model,
+    require_ppo,
+    split_transitions,
+    transition_rows,
+)
 from gym_trairl.irl.config import TraIRLConfig
 from gym_trairl.irl.learners import Learner
 from gym_trairl.irl.networks import RewardNet, mlp
@@ -128,10 +133,7 @@ class AIRLMETrainer(TraIRLTrainer):
         resume: bool = False,
         airl: AIRLMEConfig = AIRL_ME,
     ):
-        if config.learner != "PPO":
-            raise ValueError(
-                f"AIRL-ME needs PPO learners (its discriminator reads log pi), got {config.learner}"
-            )
+        require_ppo("AIRL-ME", config)
         for s in sources:
             n = len(s.states)
             shapes = [a.shape[0] for a in (s.actions, s.next_states, s.terminated)]
@@ -161,13 +163,8 @@ class AIRLMETrainer(TraIRLTrainer):
     def _transition_tensor(self, s) -> torch.Tensor:
         """One row per transition: raw ``[s, a, s', done]`` (normalized when scored)."""
         if isinstance(s, AIRLMESource):
-            parts = (s.states, s.actions, s.next_states, s.terminated)
-        else:
-            parts = s
-        return torch.as_tensor(
-            np.hstack([parts[0], parts[1], parts[2], np.asarray(parts[3], float)[:, None]]),
-            dtype=torch.float64,
-        )
+            return transition_rows(s.states, s.actions, s.next_states, s.terminated)
+        return transition_rows(*s)
 
     def _collected(self, learner: Learner, states: np.ndarray) -> torch.Tensor:
         return self._transition_tensor(learner.last_transitions)

@@ -2,10 +2,26 @@
 
 from __future__ import annotations
 
+import numpy as np
 import torch
 
 from gym_trairl.irl.networks import to_reward_model
 from gym_trairl.rewards import RewardModel
+
+
+def require_ppo(method: str, config) -> None:
+    """An adversarial baseline's discriminator reads log pi: its learners must be PPO."""
+    if config.learner != "PPO":
+        raise ValueError(
+            f"{method} needs PPO learners (its discriminator reads log pi), got {config.learner}"
+        )
+
+
+def transition_rows(states, actions, next_states, flags) -> torch.Tensor:
+    """Raw rows ``[s, a, s', flag]`` (float64), one per transition; :func:`split_transitions`
+    takes them apart."""
+    flags = np.asarray(flags, dtype=float)[:, None]
+    return torch.as_tensor(np.hstack([states, actions, next_states, flags]), dtype=torch.float64)
 
 
 def split_transitions(rows: torch.Tensor, obs_dim: int):

@@ -44,7 +44,12 @@ from dataclasses import asdict, dataclass
 import numpy as np
 import torch
 
-from gym_trairl.baselines.common import ground_reward_model, split_transitions
+from gym_trairl.baselines.common import (
+    ground_reward_model,
+    require_ppo,
+    split_transitions,
+    transition_rows,
+)
 from gym_trairl.irl.config import TraIRLConfig
 from gym_trairl.irl.learners import Learner
 from gym_trairl.irl.networks import RewardNet, mlp
@@ -138,10 +143,7 @@ class I2LTrainer(TraIRLTrainer):
         resume: bool = False,
         i2l: I2LConfig = I2L,
     ):
-        if config.learner != "PPO":
-            raise ValueError(
-                f"I2L needs PPO learners (its discriminator reads log pi), got {config.learner}"
-            )
+        require_ppo("I2L", config)
         self.i2l = i2l
         super().__init__(sources, config, run_dir, seed, resume)
 
@@ -167,8 +169,7 @@ class I2LTrainer(TraIRLTrainer):
     def _collected(self, learner: Learner, states: np.ndarray) -> torch.Tensor:
         """One row per transition: raw ``[s, a, s', episode ended]``."""
         s, a, s2, _ = learner.last_transitions
-        ends = learner.last_episode_ends.astype(float)[:, None]
-        return torch.as_tensor(np.hstack([s, a, s2, ends]), dtype=torch.float64)
+        return transition_rows(s, a, s2, learner.last_episode_ends)
 
     def _split(self, rows: torch.Tensor):
         return split_transitions(rows, self.obs_dim)
@@ -244,10 +245,11 @@ class I2LTrainer(TraIRLTrainer):
     def _update_discriminator(self, latest: list[torch.Tensor], n: int) -> dict:
         bce = torch.nn.functional.binary_cross_entropy_with_logits
         stats = {}
+        buffers = [b.rows() for b in self.buffers]  # fixed during the update
         for _ in range(self.i2l.discriminator_steps):
             loss = torch.zeros(())
             for i in range(len(self.sources)):
-                buffer_logits, f_buffer = self._logits(i, self._sample(self.buffers[i].rows(), n))
+                buffer_logits, f_buffer = self._logits(i, self._sample(buffers[i], n))
                 learner_logits, f_learner = self._logits(i, self._sample(latest[i], n))
                 task = bce(buffer_logits, torch.ones(n)) + bce(learner_logits, torch.zeros(n))
                 bias = torch.cat([f_buffer, f_learner]).neg().clamp(min=0).mean()
