@@ -249,7 +249,16 @@ def stage_demonstrations(work: str, suite: Suite) -> dict:
         dataset = collect_demonstrations(
             env_id, episodes=suite.demonstrations, seed=0, overwrite=True
         )
-        out[env_id] = {"dataset_id": dataset_id_for(env_id), "steps": int(dataset.total_steps)}
+        episodes = list(dataset.iterate_episodes())
+        out[env_id] = {
+            "dataset_id": dataset_id_for(env_id),
+            "steps": int(dataset.total_steps),
+            "episodes": len(episodes),
+            # An episode that ended before the time limit (Ant: the torso left the healthy
+            # height range); the demonstrations keep such episodes as they are.
+            "ended_early": int(sum(bool(np.any(e.terminations)) for e in episodes)),
+            "mean_return": float(np.mean([np.sum(e.rewards) for e in episodes])),
+        }
     return {"result": out}
 
 
@@ -481,6 +490,9 @@ def run_stages(
                 if len(running) >= workers:
                     break
                 if all(n not in todo and n not in running.values() for n in stage.needs):
+                    if stage.done():  # finished meanwhile by an invocation beside this one
+                        del todo[name]
+                        continue
                     args = tuple(a() if callable(a) else a for a in stage.args)
                     if own:
                         slot = free_slots.pop(0)
@@ -513,6 +525,12 @@ def run_stages(
         if own:
             executor.shutdown(cancel_futures=True)
             signal.signal(signal.SIGTERM, previous)
+
+
+def method_stage_names(stages: list[Stage], methods) -> set[str]:
+    """The names of the stages that train or transfer one of ``methods``."""
+    prefixes = tuple(f"{kind}-{slug(m)}-" for m in methods for kind in ("train", "transfer"))
+    return {s.name for s in stages if s.name.startswith(prefixes)}
 
 
 def parse_set(items: list[str] | None) -> dict:
@@ -762,6 +780,8 @@ def markdown(name: str, suite: Suite, args, config, overrides, summary, stages, 
     rows = summary["rows"]
     columns = [*suite.sources, *suite.targets]
     command = f"python benchmarks/transfer.py {name} --preset {args.preset} --seeds {args.seeds}"
+    if args.methods and tuple(args.methods) != tuple(suite.methods):
+        command += " --methods " + " ".join(f"'{m}'" if " " in m else m for m in args.methods)
     command += "".join(f" --set {k}={v!r}" for k, v in overrides.items())
     command += f" --tag {args.tag}" if args.tag else ""
     lines = [
@@ -798,6 +818,21 @@ def markdown(name: str, suite: Suite, args, config, overrides, summary, stages, 
                 per_seed = ", ".join(f"{x:,.0f}" for x in cell["per_seed"])
                 flips = ", ".join(f"{x:.2f}" for x in cell.get("flipped_per_seed", []))
         lines.append(f"| {label} | " + " | ".join(cells) + f" | {per_seed} | {flips} |")
+    demos = next(s for s in stages if s.name == "demonstrations").load()["result"]
+    lines += [
+        "",
+        "Demonstrations (the shipped experts' episodes as they are): "
+        + "; ".join(
+            f"{short(e)} {d['episodes']} episodes, {d['steps']:,} steps"
+            + (
+                f", {d['ended_early']} ended early, mean return {d['mean_return']:,.0f}"
+                if "ended_early" in d
+                else ""
+            )
+            for e, d in demos.items()
+        )
+        + ".",
+    ]
     lines += ["", "Against the oracle (same learner, budget and seed on the true reward):", ""]
     for key, v in summary["verdicts"].items():
         lines.append(
@@ -933,6 +968,12 @@ def main(argv: list[str] | None = None, executor=None) -> dict:
         "expert) and write no table: they can run while a recipe is still being chosen",
     )
     parser.add_argument(
+        "--methods-only",
+        action="store_true",
+        help="run only the methods' stages (demonstrations, training, transfer) and write no "
+        "table: the counterpart of --shared-only, for two invocations side by side",
+    )
+    parser.add_argument(
         "--ship",
         action="store_true",
         help="copy the TraIRL reward chosen on the sources into the package "
@@ -967,13 +1008,18 @@ def main(argv: list[str] | None = None, executor=None) -> dict:
         args.work_dir,
         args.results_dir,
     )
+    if args.shared_only and args.methods_only:
+        parser.error("--shared-only and --methods-only exclude each other")
+    if args.methods_only:
+        own = method_stage_names(stages, methods)
+        stages = [s for s in stages if s.name == "demonstrations" or s.name in own]
     check_oracles(stages, config)
     check_trainings(stages)
     meta = machine()
     if executor is None and args.ray_address:
         executor = RayExecutor(args.ray_address)
     run_stages(stages, args.workers, meta, executor, args.first_core)
-    if args.shared_only:
+    if args.shared_only or args.methods_only:
         return {}
     summary = summarize(suite, config, args.seeds, methods, stages)
     name = f"{args.suite}_transfer" + (f"-{args.tag}" if args.tag else "") + f"_{args.preset}"

@@ -211,3 +211,18 @@ def test_the_assistive_suite_plans_its_target_with_the_feeding_sawyer_sizes(tmp_
     )
     assert "transfer-trairl-scratchitch-static-seed0" in {s.name for s in stages}
     assert config.for_task(suite.sources[0]).latent_size == 4
+
+
+def test_methods_only_and_shared_only_split_a_suite_between_two_invocations(tmp_path):
+    runner = load_runner()
+    methods = ("TraIRL", "f-IRL (ground)")
+    _, _, stages = runner.plan(
+        "ant", "cpu", 2, methods, {}, None, tmp_path / "work", tmp_path / "results"
+    )
+    own = runner.method_stage_names(stages, methods)
+    assert "train-f-irl-ground-seed1" in own and "transfer-trairl-ant-legs02disabled-seed0" in own
+    assert not any("oracle" in n or n.startswith("evaluate") or n == "demonstrations" for n in own)
+    assert len(own) == 2 * 2 * (1 + 2)  # methods x seeds x (a training and two transfers)
+    assert runner.method_stage_names(stages, ("TraIRL",)) < own
+    with pytest.raises(SystemExit):
+        runner.main(["ant", "--shared-only", "--methods-only", "--work-dir", str(tmp_path)])
