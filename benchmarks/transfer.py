@@ -262,6 +262,14 @@ def stage_demonstrations(work: str, suite: Suite) -> dict:
     return {"result": out}
 
 
+def demonstrations_present(work: str, suite: Suite) -> bool:
+    """Whether the demonstration datasets of every source are in the work dir."""
+    from gym_trairl.experts.demonstrations import dataset_id_for
+
+    root = Path(work) / "datasets"
+    return all((root / dataset_id_for(e)).is_dir() for e in suite.sources)
+
+
 def _trainer(name: str | None, env_ids, config, run_dir: Path, seed: int, resume: bool):
     """The reward learner of a method: TraIRL (and f-IRL, a TraIRL ablation) or a baseline."""
     from gym_trairl.baselines import trainer_for
@@ -367,16 +375,22 @@ def stage_evaluate(suite: Suite, policy: str, episodes: int) -> dict:
 
 
 class Stage:
-    def __init__(self, name: str, folder: Path, fn, args: tuple, needs=(), budget: str = ""):
+    def __init__(
+        self, name: str, folder: Path, fn, args: tuple, needs=(), budget: str = "", present=None
+    ):
         self.name, self.folder, self.fn, self.args = name, folder, fn, args
         self.needs, self.budget = tuple(needs), budget
+        # ``present()``: whether what the stage left in the work dir (not committed, e.g.
+        # the demonstration datasets) is still there; a stage whose record exists but whose
+        # work-dir output is gone (a fresh machine) runs again.
+        self.present = present
 
     @property
     def path(self) -> Path:
         return self.folder / f"{self.name}.json"
 
     def done(self) -> bool:
-        return self.path.exists()
+        return self.path.exists() and (self.present is None or self.present())
 
     def load(self) -> dict:
         return json.loads(self.path.read_text())
@@ -567,7 +581,13 @@ def plan(suite_name: str, preset: str, seeds: int, methods, overrides: dict, tag
     train_base, train_own, train_work = folders(suite.train_suite or suite_name)
     prefix = f"{tag}/" if tag else ""
     stages = [
-        Stage("demonstrations", train_base, stage_demonstrations, (train_work, suite), budget="")
+        Stage(
+            "demonstrations",
+            train_base,
+            stage_demonstrations,
+            (train_work, suite),
+            present=lambda: demonstrations_present(train_work, suite),
+        )
     ]
     domain = config.for_task(suite.sources[0])  # the suite's domain values (domain_values)
     train_budget = f"{domain.iterations} iterations x {domain.learner_steps_per_iteration:,} steps"
@@ -1013,6 +1033,9 @@ def main(argv: list[str] | None = None, executor=None) -> dict:
     if args.methods_only:
         own = method_stage_names(stages, methods)
         stages = [s for s in stages if s.name == "demonstrations" or s.name in own]
+    if not any("demonstrations" in s.needs for s in stages):
+        # Nothing here reads them (--shared-only): leave them to the invocation beside this one.
+        stages = [s for s in stages if s.name != "demonstrations"]
     check_oracles(stages, config)
     check_trainings(stages)
     meta = machine()

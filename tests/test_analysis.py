@@ -115,3 +115,48 @@ def test_trairl_analyze_writes_json_markdown_and_png(tmp_path, cheetah_reward_fi
     p = json.loads((out / "p.json").read_text())
     assert set(p["correlation"]) == {"expert", "random", "all of them"}
     assert "Machine:" in (out / "p.md").read_text()
+
+
+def test_check_tells_a_target_near_the_source_experts_from_one_far_away():
+    from gym_trairl.analysis.check import check_transfer
+    from tests.conftest import make_reward_model
+
+    model, _, _ = make_reward_model()
+    rng = np.random.default_rng(0)
+    sources = model.source_env_ids
+    experts = {e: rng.normal(size=(300, 17)) for e in sources}
+    model = model.with_expert_sample(experts, per_task=200)
+    target = "TraIRLHalfCheetah-NoDisability-v0"
+
+    def explore(near: bool):
+        def states(env_id: str) -> dict:
+            x = experts.get(env_id, experts[sources[0]])
+            if env_id in sources:
+                return {"random": x + rng.normal(scale=1.0, size=x.shape)}
+            return {"random": x if near else x + 6.0}
+
+        return states
+
+    common = dict(sample_size=200, critic_steps=50)
+    near = check_transfer(model, target, explore=explore(True), **common)
+    far = check_transfer(model, target, explore=explore(False), **common)
+    assert near["expert_sample"]["rows"] == 400
+    assert near["w1_ratio"] < 1.0 < 1.5 < far["w1_ratio"]
+    assert (near["verdict"], far["verdict"]) == ("likely", "unlikely")
+    with pytest.raises(ValueError, match="observation"):
+        check_transfer(model, "TraIRLAnt-Legs13Disabled-v0", explore=explore(True), **common)
+
+
+def test_trairl_check_exits_1_when_the_verdict_is_unlikely(tmp_path, cheetah_reward_file):
+    import json
+
+    from gym_trairl.cli import main
+
+    out = tmp_path / "check.json"
+    args = [str(cheetah_reward_file), "--target", "TraIRLHalfCheetah-NoDisability-v0"]
+    args += ["--episodes", "1", "--horizon", "30", "--sample", "50", "--critic-steps", "10"]
+    status = main(["check", *args, "--json", str(out)])
+    result = json.loads(out.read_text())
+    assert status == (0 if result["verdict"] == "likely" else 1)
+    assert result["expert_sample"]["from"].startswith("rollouts of the shipped")
+    assert main(["check", *args, "--threshold", "1e-9"]) == 1

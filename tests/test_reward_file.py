@@ -373,3 +373,34 @@ def test_a_bad_heads_config_is_named(change, message):
     config["reward"].update(change)
     with pytest.raises(ValueError, match=message):
         RewardModel(model.tensors, config)
+
+
+def test_an_expert_sample_stores_abstract_states_and_rewards_and_loads_back(tmp_path):
+    model, _, _ = make_reward_model()
+    rng = np.random.default_rng(0)
+    states = {"A-v0": rng.normal(size=(50, 17)), "B-v0": rng.normal(size=(30, 17))}
+    sampled = model.with_expert_sample(states, per_task=40)  # capped at B's 30 states
+    assert sampled.config["expert_sample"] == {"tasks": ["A-v0", "B-v0"], "per_task": 30}
+    loaded = RewardModel.load(sampled.save(tmp_path / "r.safetensors"))
+    sample = loaded.expert_sample
+    assert set(sample) == {"A-v0", "B-v0"} and sample["A-v0"]["abstract"].shape == (30, 10)
+    # every stored row is the abstract state and reward of one of that task's states
+    z_all = model.abstract_state(states["B-v0"])
+    rows = [np.argmin(np.linalg.norm(z_all - z, axis=1)) for z in sample["B-v0"]["abstract"]]
+    np.testing.assert_allclose(sample["B-v0"]["abstract"], z_all[rows], atol=1e-5)
+    np.testing.assert_allclose(sample["B-v0"]["reward"], model(states["B-v0"][rows]), atol=1e-5)
+    assert len(set(rows)) == 30  # drawn without replacement
+    obs = rng.normal(size=(5, 17))
+    np.testing.assert_allclose(loaded(obs), model(obs), atol=1e-6)  # the reward is unchanged
+    assert model.expert_sample is None
+
+
+@pytest.mark.parametrize(
+    "sample", [{"tasks": [], "per_task": 3}, {"tasks": ["A-v0"], "per_task": 0}, [1, 2]]
+)
+def test_a_bad_expert_sample_config_is_named(tmp_path, sample):
+    model, _, _ = make_reward_model()
+    sampled = model.with_expert_sample({"A-v0": np.zeros((4, 17))})
+    config = {**sampled.config, "expert_sample": sample}
+    with pytest.raises(ValueError, match="expert_sample should be null or an object"):
+        RewardModel(sampled.tensors, config)

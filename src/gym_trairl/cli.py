@@ -304,10 +304,52 @@ def build_parser() -> argparse.ArgumentParser:
     rd.add_argument("--height", type=int, default=320)
     rd.set_defaults(func=_render)
 
+    ck = sub.add_parser(
+        "check",
+        help="will a reward transfer to a target? (minutes; exit status 1 when unlikely)",
+        description="Roll out random and correlated-random actions in the target and the "
+        "sources, and compare their abstract states with the source experts' (W1, exact and "
+        "critic) and the reward on them; see gym_trairl.analysis.check.",
+    )
+    ck.add_argument("reward", help="reward file (.safetensors)")
+    ck.add_argument("--target", required=True, help="target task ID")
+    ck.add_argument("--episodes", type=int, default=10, help="episodes per behaviour and task")
+    ck.add_argument("--horizon", type=int, default=200, help="steps per episode")
+    ck.add_argument("--sample", type=int, default=1000, help="rows per set for the exact W1")
+    ck.add_argument("--critic-steps", type=int, default=1000)
+    ck.add_argument("--threshold", type=float, default=None, help="bound on w1_ratio (1.5)")
+    ck.add_argument("--seed", type=int, default=0)
+    ck.add_argument("--json", default=None, help="also write the result here")
+    ck.set_defaults(func=_check)
+
     from gym_trairl.analysis.commands import add_parser as add_analyze
 
     add_analyze(sub)
     return parser
+
+
+def _check(args) -> int:
+    import torch
+
+    from gym_trairl.analysis.check import DEFAULT_THRESHOLD, check_transfer, report
+    from gym_trairl.atomic_files import write_json_atomic
+
+    torch.set_num_threads(1)
+    result = check_transfer(
+        args.reward,
+        args.target,
+        episodes=args.episodes,
+        horizon=args.horizon,
+        sample_size=args.sample,
+        critic_steps=args.critic_steps,
+        threshold=DEFAULT_THRESHOLD if args.threshold is None else args.threshold,
+        seed=args.seed,
+    )
+    result["command"] = args.command_line
+    print(report(result))
+    if args.json:
+        write_json_atomic(args.json, result)
+    return 0 if result["verdict"] == "likely" else 1
 
 
 def _render(args) -> int:

@@ -157,7 +157,7 @@ class AIRLMETrainer(TraIRLTrainer):
         params = [*self.g.parameters(), *self.h.parameters()]
         self.opt = torch.optim.Adam(params, lr=airl.lr, weight_decay=airl.weight_decay)
         self.expert_transitions = [self._transition_tensor(s) for s in self.transitions]
-        self.reward_model = self.export()
+        self.reward_model = self.export(expert_sample=False)
         self.learners = self._make_learners()
 
     def _transition_tensor(self, s) -> torch.Tensor:
@@ -226,9 +226,11 @@ class AIRLMETrainer(TraIRLTrainer):
         return f - logp
 
     # -- export and checkpoints ----------------------------------------------------------------
-    def export(self) -> RewardModel:
+    def export(self, expert_sample: bool = True) -> RewardModel:
         """g as a ground-state reward file (no encoder), on the experts' normalization."""
-        return ground_reward_model(self, self.g, {"method": "AIRL-ME", "airl": asdict(self.airl)})
+        return ground_reward_model(
+            self, self.g, {"method": "AIRL-ME", "airl": asdict(self.airl)}, expert_sample
+        )
 
     def _torch_state(self) -> dict:
         return {

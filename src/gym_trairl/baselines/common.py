@@ -31,11 +31,12 @@ def split_transitions(rows: torch.Tensor, obs_dim: int):
     return rows[:, :d], rows[:, d : d + a], rows[:, d + a : 2 * d + a], rows[:, -1]
 
 
-def ground_reward_model(trainer, net, training: dict) -> RewardModel:
+def ground_reward_model(trainer, net, training: dict, expert_sample: bool = False) -> RewardModel:
     """``net`` as a ground-state reward file (no encoder) on ``trainer``'s fixed expert-state
     normalization; ``training`` (the method and its settings) is stored with the trainer's
-    config, seed and iterations."""
-    return to_reward_model(
+    config, seed and iterations. ``expert_sample``: store a sample of the sources' expert
+    states with it (what an exported reward file holds, see ``trairl check``)."""
+    model = to_reward_model(
         None,
         net,
         trainer.obs_mean,
@@ -49,3 +50,6 @@ def ground_reward_model(trainer, net, training: dict) -> RewardModel:
         },
         observation_size=trainer.obs_dim,
     )
+    if expert_sample:
+        model = model.with_expert_sample({s.env_id: s.expert_states for s in trainer.sources})
+    return model

@@ -162,7 +162,7 @@ class I2LTrainer(TraIRLTrainer):
         self.expert = [self._tensor(s.expert_states) for s in self.sources]
         self.buffers = [PriorityBuffer(i2l.buffer_capacity) for _ in self.sources]
         self.partial: list[torch.Tensor | None] = [None for _ in self.sources]
-        self.reward_model = self.export()
+        self.reward_model = self.export(expert_sample=False)
         self.learners = self._make_learners()
 
     # -- data --------------------------------------------------------------------------------
@@ -262,9 +262,11 @@ class I2LTrainer(TraIRLTrainer):
         return stats
 
     # -- export and checkpoints ----------------------------------------------------------------
-    def export(self) -> RewardModel:
+    def export(self, expert_sample: bool = True) -> RewardModel:
         """f as a ground-state reward file (no encoder), on the experts' normalization."""
-        return ground_reward_model(self, self.f, {"method": "I2L", "i2l": asdict(self.i2l)})
+        return ground_reward_model(
+            self, self.f, {"method": "I2L", "i2l": asdict(self.i2l)}, expert_sample
+        )
 
     def _torch_state(self) -> dict:
         return {

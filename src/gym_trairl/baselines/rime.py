@@ -119,7 +119,7 @@ class RIMETrainer(TraIRLTrainer):
             [head for d in self.discriminators for head in d.heads]
         )
         self.expert = [self._tensor(s.expert_states) for s in self.sources]
-        self.reward_model = self.export()
+        self.reward_model = self.export(expert_sample=False)
         self.learners = self._make_learners()
 
     # -- the reward update -------------------------------------------------------------------
@@ -155,18 +155,18 @@ class RIMETrainer(TraIRLTrainer):
         return stats
 
     # -- rewards, export and checkpoints ---------------------------------------------------------
-    def _model(self, net: MinRewardNet, what: str) -> RewardModel:
+    def _model(self, net: MinRewardNet, what: str, expert_sample: bool = False) -> RewardModel:
         training = {"method": "RIME", "reward": what, "rime": asdict(self.rime)}
-        return ground_reward_model(self, net, training)
+        return ground_reward_model(self, net, training, expert_sample)
 
     def learner_reward(self, i: int) -> RewardModel:
         """Learner ``i``'s robust reward: the minimum over the experts e of
         ``softplus(D_ie(s'))``."""
         return self._model(self.discriminators[i], f"min over the experts, learner {i}")
 
-    def export(self) -> RewardModel:
+    def export(self, expert_sample: bool = True) -> RewardModel:
         """``min_ji softplus(D_ji(s'))`` as a ground-state reward file with K^2 heads."""
-        return self._model(self.every_discriminator, "min over every discriminator")
+        return self._model(self.every_discriminator, "min over every discriminator", expert_sample)
 
     def _torch_state(self) -> dict:
         return {

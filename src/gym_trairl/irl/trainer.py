@@ -198,7 +198,7 @@ class TraIRLTrainer:
         self.reward_opt = torch.optim.Adam(
             self.reward.parameters(), lr=cfg.reward_lr, weight_decay=cfg.weight_decay
         )
-        self.reward_model = self.export()
+        self.reward_model = self.export(expert_sample=False)
         self.learners = self._make_learners()
 
     def _make_learners(self) -> list[Learner]:
@@ -396,9 +396,14 @@ class TraIRLTrainer:
         return stats
 
     # -- the loop ----------------------------------------------------------------------------
-    def export(self) -> RewardModel:
-        """The current reward as a :class:`RewardModel` (what the reward file holds)."""
-        return to_reward_model(
+    def export(self, expert_sample: bool = True) -> RewardModel:
+        """The current reward as a :class:`RewardModel` (what the reward file holds).
+
+        ``expert_sample``: with a sample of the sources' expert states as abstract states
+        and rewards (:meth:`RewardModel.with_expert_sample`), what ``trairl check`` reads;
+        the learners' per-iteration reward goes without.
+        """
+        model = to_reward_model(
             self.encoder,
             self.reward,
             self.obs_mean,
@@ -413,6 +418,9 @@ class TraIRLTrainer:
             observation_size=self.obs_dim,
             support=self.support,
         )
+        if expert_sample:
+            model = model.with_expert_sample({s.env_id: s.expert_states for s in self.sources})
+        return model
 
     def train(self, progress: bool = True, stop_after: int | None = None) -> RewardModel:
         """Run the remaining iterations; write ``reward.safetensors``; return the reward.
@@ -447,7 +455,7 @@ class TraIRLTrainer:
                 latest.append(samples)
             collected = time.monotonic()
             stats = self.update_reward(latest)  # line 9
-            self.reward_model = self.export()
+            self.reward_model = self.export(expert_sample=False)
             for i, learner in enumerate(self.learners):
                 learner.set_reward(self.learner_reward(i))
             irl_done = time.monotonic()
@@ -632,7 +640,7 @@ class TraIRLTrainer:
         self.history = meta["history"]
         self.wall_time, self.irl_time = meta["wall_time"], meta["irl_time"]
         self.learner_time = meta["learner_time"]
-        self.reward_model = self.export()
+        self.reward_model = self.export(expert_sample=False)
         for i, learner in enumerate(self.learners):
             learner.load(folder / f"learner{i}")
             learner.set_reward(self.learner_reward(i))

@@ -18,7 +18,7 @@ from gym_trairl.rewards.safetensors_io import read_safetensors, write_safetensor
 
 REWARD_FORMAT = "gym_trairl.reward"
 #: Newest reward-file format this package reads and the one it writes.
-REWARD_FORMAT_VERSION = 3
+REWARD_FORMAT_VERSION = 4
 WHAT = "a gym_trairl reward file"
 _ACTIVATIONS = ("tanh",)
 _OUTPUTS = ("tanh", "identity", "clip", "softplus")
@@ -60,6 +60,11 @@ def expected_tensor_shapes(config: dict) -> dict[str, tuple[int, ...]]:
     if config.get("support") is not None:
         for name in ("low", "high", "scale"):
             shapes[f"support.{name}"] = (n,)
+    sample = config.get("expert_sample")
+    if sample is not None:
+        rows = len(sample["tasks"]) * sample["per_task"]
+        shapes["expert_sample.abstract"] = (rows, latent)
+        shapes["expert_sample.reward"] = (rows,)
     return shapes
 
 
@@ -125,6 +130,7 @@ def check_config(config: dict, where: str) -> None:
         )
     if rew["output"] == "clip" and not isinstance(rew.get("clip"), (int, float)):
         raise ValueError(f"{where}: reward.output 'clip' needs a numeric reward.clip bound")
+    _check_expert_sample(config.get("expert_sample"), where)
     support = config.get("support")
     if support is not None:
         weight = support.get("weight") if isinstance(support, dict) else None
@@ -133,6 +139,25 @@ def check_config(config: dict, where: str) -> None:
                 f"{where}: support should be null or an object with a positive 'weight', "
                 f"found {support!r}"
             )
+
+
+def _check_expert_sample(sample, where: str) -> None:
+    if sample is None:
+        return
+    tasks = sample.get("tasks") if isinstance(sample, dict) else None
+    per_task = sample.get("per_task") if isinstance(sample, dict) else None
+    if not (
+        isinstance(tasks, list)
+        and tasks
+        and all(isinstance(t, str) for t in tasks)
+        and isinstance(per_task, int)
+        and not isinstance(per_task, bool)
+        and per_task >= 1
+    ):
+        raise ValueError(
+            f"{where}: expert_sample should be null or an object with a non-empty list of "
+            f"task IDs 'tasks' and a positive int 'per_task', found {sample!r}"
+        )
 
 
 def read_reward_file(path: str | os.PathLike) -> tuple[dict[str, np.ndarray], dict]:

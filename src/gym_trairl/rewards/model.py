@@ -10,6 +10,7 @@ from __future__ import annotations
 import json
 import math
 import os
+from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
@@ -79,6 +80,7 @@ class RewardModel:
             or np.any(tensors["support.low"] > tensors["support.high"])
         ):
             raise ValueError(f"{where}: support.scale must be positive and support.low <= high")
+        self._where = where
         self.config = json.loads(json.dumps(config))
         self.tensors = {k: np.array(v, dtype=np.float64) for k, v in tensors.items()}
         self._compile()
@@ -99,6 +101,55 @@ class RewardModel:
     @property
     def source_env_ids(self) -> list[str]:
         return list(self.config.get("source_env_ids", []))
+
+    @property
+    def expert_sample(self) -> dict[str, dict[str, np.ndarray]] | None:
+        """The source experts' states stored with the reward (format 4; None when absent):
+        task ID -> ``{"abstract": (n, k) mu_phi(s), "reward": (n,) r(s)}``."""
+        sample = self.config.get("expert_sample")
+        if sample is None:
+            return None
+        k = sample["per_task"]
+        z, r = self.tensors["expert_sample.abstract"], self.tensors["expert_sample.reward"]
+        return {
+            task: {"abstract": z[i * k : (i + 1) * k], "reward": r[i * k : (i + 1) * k]}
+            for i, task in enumerate(sample["tasks"])
+        }
+
+    def with_expert_sample(
+        self, states: Mapping[str, np.ndarray], per_task: int | None = 256, seed: int = 0
+    ) -> RewardModel:
+        """This reward with ``per_task`` of each task's expert states stored beside it, as
+        their abstract states and rewards (never the observations themselves), so that
+        ``trairl check`` can compare a target's reachable states with the experts'.
+
+        Args:
+            states: task ID -> ``(n, d)`` expert states, ``n >= per_task``.
+            per_task: rows kept per task, drawn without replacement (at most the fewest
+                states of any task; None: that many).
+            seed: the draw's seed.
+        """
+        if not states:
+            raise ValueError("with_expert_sample needs the states of at least one task")
+        fewest = min(len(x) for x in states.values())
+        per_task = fewest if per_task is None else min(per_task, fewest)
+        rng = np.random.default_rng(seed)
+        abstract, rewards = [], []
+        for task, x in states.items():
+            x = np.asarray(x, dtype=np.float64)
+            if x.ndim != 2 or x.shape[1] != self.observation_size or len(x) < 1:
+                raise ValueError(
+                    f"expert states of {task} should have shape (n >= 1, "
+                    f"{self.observation_size}), found {x.shape}"
+                )
+            picked = x[np.sort(rng.choice(len(x), size=per_task, replace=False))]
+            abstract.append(self.abstract_state(picked))
+            rewards.append(np.asarray(self(picked), dtype=np.float64))
+        config = {**self.config, "expert_sample": {"tasks": list(states), "per_task": per_task}}
+        tensors = {k: v for k, v in self.tensors.items() if not k.startswith("expert_sample.")}
+        tensors["expert_sample.abstract"] = np.concatenate(abstract)
+        tensors["expert_sample.reward"] = np.concatenate(rewards)
+        return RewardModel(tensors, config, where=self._where)
 
     # -- evaluation ------------------------------------------------------------------------
     def _augmented(self, prefix: str, scale: float = 1.0) -> np.ndarray:

@@ -1,0 +1,237 @@
+"""Does ``trairl check`` rank finished transfers by how well they went?
+
+For every finished transfer stage of the suite runner under ``benchmarks/results/`` (a
+learned reward's transfer, whose training stage's reward file is committed beside it, and
+whose target has finished oracle stages), run the check of that reward in that target and
+set its ``w1_ratio`` (and ``reward_gap_ratio``) against the measured target ratio (the
+transfer's mean true return over the mean of the target's oracle seeds). Writes
+``benchmarks/results/analysis/check.{json,md}`` with Spearman's rho of each against the
+ratio, over all transfers and per suite.
+
+The check itself reads no target return; the returns here are only the validation's
+yardstick. Each task's exploration rollouts are made once and shared by every reward.
+
+    python benchmarks/check_validation.py [--suites halfcheetah ...] [--limit N]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import re
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from common import RESULTS_DIR, machine, machine_line, one_core  # noqa: E402
+
+from gym_trairl.atomic_files import write_bytes_atomic, write_json_atomic  # noqa: E402
+
+STAGE = re.compile(r"transfer-(?P<method>.+)-(?P<target>[a-z]+-[a-z0-9]+)-seed(?P<seed>\d+)\.json")
+
+
+def _suite_of(folder: Path, preset: str) -> tuple[str, str | None]:
+    """``halfcheetah-val-weakened-cpu-shdec`` -> (``halfcheetah-val-weakened``, ``shdec``)."""
+    name = folder.name
+    marker = f"-{preset}"
+    head, _, tag = name.partition(marker)
+    return head, (tag[1:] or None)
+
+
+def finished_transfers(results: Path, preset: str, suites=None) -> list[dict]:
+    """Every learned-reward transfer with its reward file and the target's oracle mean."""
+    import transfer as runner
+
+    out = []
+    for folder in sorted(results.glob(f"*-{preset}*/stages")):
+        suite_name, tag = _suite_of(folder.parent, preset)
+        if suite_name not in runner.SUITES or (suites and suite_name not in suites):
+            continue
+        suite = runner.SUITES[suite_name]
+        train_name = suite.train_suite or suite_name
+        train_dir = results / (f"{train_name}-{preset}" + (f"-{tag}" if tag else "")) / "stages"
+        oracle_dir = results / f"{suite_name}-{preset}" / "stages"
+        for path in sorted(folder.glob("transfer-*.json")):
+            m = STAGE.fullmatch(path.name)
+            if m is None or m["method"] == "oracle":
+                continue
+            record = json.loads(path.read_text())["result"]
+            target = record["target"]
+            reward = train_dir / f"train-{m['method']}-seed{m['seed']}.reward.safetensors"
+            slug = runner.short(target).lower()
+            oracles = [
+                json.loads(p.read_text())["result"]["evaluation"]["mean"]
+                for p in sorted(oracle_dir.glob(f"transfer-oracle-{slug}-seed*.json"))
+            ]
+            if not reward.exists() or not oracles:
+                continue
+            out.append(
+                {
+                    "suite": suite_name,
+                    "tag": tag,
+                    "method": m["method"],
+                    "seed": int(m["seed"]),
+                    "target": target,
+                    "reward_file": str(reward.relative_to(results.parent.parent)),
+                    "return": record["evaluation"]["mean"],
+                    "oracle_mean": float(np.mean(oracles)),
+                    "ratio": record["evaluation"]["mean"] / float(np.mean(oracles)),
+                }
+            )
+    return out
+
+
+def spearman(x, y) -> dict:
+    from scipy.stats import spearmanr
+
+    if len(x) < 3:
+        return {"rho": None, "p": None, "n": len(x)}
+    rho, p = spearmanr(x, y)
+    return {"rho": float(rho), "p": float(p), "n": len(x)}
+
+
+def main(argv=None) -> dict:
+    from gym_trairl.analysis.check import check_transfer, exploration_states, shipped_expert_states
+
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--preset", default="cpu")
+    parser.add_argument("--suites", nargs="+", default=None, help="suite names (default: all)")
+    parser.add_argument("--limit", type=int, default=None, help="check at most N transfers")
+    parser.add_argument("--results-dir", type=Path, default=RESULTS_DIR)
+    parser.add_argument("--core", type=int, default=None, help="pin to this core")
+    args = parser.parse_args(argv)
+    one_core(args.core)
+    rows = finished_transfers(args.results_dir, args.preset, args.suites)[: args.limit]
+    if not rows:
+        raise SystemExit("no finished transfer with a committed reward file was found")
+    explore_cache: dict = {}
+    expert_cache: dict = {}
+
+    def explore(env_id: str):
+        if env_id not in explore_cache:
+            explore_cache[env_id] = exploration_states(env_id)
+        return explore_cache[env_id]
+
+    started = time.monotonic()
+    repo = args.results_dir.parent.parent
+    for i, row in enumerate(rows):
+        from gym_trairl.rewards import RewardModel
+
+        model = RewardModel.load(repo / row["reward_file"])
+        experts = {}
+        if model.expert_sample is None:
+            for env_id in model.source_env_ids:
+                if env_id not in expert_cache:
+                    expert_cache[env_id] = shipped_expert_states(env_id)
+                experts[env_id] = expert_cache[env_id]
+        result = check_transfer(model, row["target"], expert_states=experts, explore=explore)
+        row.update(
+            w1_ratio=result["w1_ratio_exact"],
+            w1_ratio_critic=result["w1_ratio_critic"],
+            reward_gap_ratio=result["reward_gap_ratio"],
+            verdict=result["verdict"],
+            threshold=result["threshold"],
+            expert_sample=result["expert_sample"]["from"],
+        )
+        print(
+            f"[{i + 1}/{len(rows)}] {row['suite']} {row['tag'] or ''} {row['method']} "
+            f"seed{row['seed']}: ratio {row['ratio']:.2f}, w1_ratio {row['w1_ratio']:.2f}, "
+            f"gap {row['reward_gap_ratio']:.2f}",
+            flush=True,
+        )
+    ratio = [r["ratio"] for r in rows]
+    # A likelier transfer has a smaller w1_ratio: rho of -w1_ratio against the ratio.
+    scores = {
+        "w1_ratio (exact)": [-r["w1_ratio"] for r in rows],
+        "w1_ratio (critic)": [-r["w1_ratio_critic"] for r in rows],
+        "reward_gap_ratio": [r["reward_gap_ratio"] for r in rows],
+    }
+    overall = {k: spearman(v, ratio) for k, v in scores.items()}
+    per_suite = {}
+    for suite in sorted({r["suite"] for r in rows}):
+        idx = [i for i, r in enumerate(rows) if r["suite"] == suite]
+        per_suite[suite] = {
+            k: spearman([v[i] for i in idx], [ratio[i] for i in idx]) for k, v in scores.items()
+        }
+    likely = [r["ratio"] for r in rows if r["verdict"] == "likely"]
+    unlikely = [r["ratio"] for r in rows if r["verdict"] == "unlikely"]
+    meta = machine()
+    command = "python benchmarks/check_validation.py" + (
+        f" --suites {' '.join(args.suites)}" if args.suites else ""
+    )
+    data = {
+        "command": command,
+        "transfers": rows,
+        "spearman": overall,
+        "spearman_per_suite": per_suite,
+        "verdicts": {
+            "likely": {"n": len(likely), "mean_ratio": float(np.mean(likely)) if likely else None},
+            "unlikely": {
+                "n": len(unlikely),
+                "mean_ratio": float(np.mean(unlikely)) if unlikely else None,
+            },
+        },
+        "wall_clock_s": time.monotonic() - started,
+        "machine": meta,
+    }
+    out = args.results_dir / "analysis"
+    out.mkdir(parents=True, exist_ok=True)
+    write_json_atomic(out / "check.json", data)
+    write_bytes_atomic(out / "check.md", markdown(data, meta).encode())
+    print(markdown(data, meta))
+    return data
+
+
+def markdown(data: dict, meta: dict) -> str:
+    def rho(s):
+        return "n/a" if s["rho"] is None else f"{s['rho']:+.2f} (p {s['p']:.3f}, n {s['n']})"
+
+    lines = [
+        "# `trairl check` against the measured transfers",
+        "",
+        f"`{data['command']}`",
+        "",
+        "Each row: a finished transfer of the suite runner (a learned reward trained on the "
+        "suite's sources, a fresh learner on it in the target); `ratio` is its mean true "
+        "return over the mean of the target's oracle seeds; the check's figures are computed "
+        "from the reward file and exploration rollouts alone (10 episodes x 200 steps of "
+        "random and of correlated random actions per task; W1 in the abstract space on 1,000 "
+        "rows per set). A smaller `w1_ratio` should mean a likelier transfer, so rho is "
+        "taken of minus `w1_ratio`.",
+        "",
+        "Spearman's rho against the ratio, all transfers: "
+        + "; ".join(f"{k} {rho(v)}" for k, v in data["spearman"].items()),
+        "",
+        "| suite | " + " | ".join(data["spearman"]) + " |",
+        "|---|" + "---|" * len(data["spearman"]),
+    ]
+    for suite, scores in data["spearman_per_suite"].items():
+        lines.append(f"| {suite} | " + " | ".join(rho(s) for s in scores.values()) + " |")
+    v = data["verdicts"]
+    fmt = lambda x: "n/a" if x is None else f"{x:.2f}"  # noqa: E731
+    lines += [
+        "",
+        f"Verdicts (threshold {data['transfers'][0]['threshold']}): likely {v['likely']['n']} "
+        f"(mean ratio {fmt(v['likely']['mean_ratio'])}), unlikely {v['unlikely']['n']} "
+        f"(mean ratio {fmt(v['unlikely']['mean_ratio'])}).",
+        "",
+        "| suite | tag | method | seed | target | ratio | w1_ratio exact | w1_ratio critic | "
+        "reward_gap_ratio | verdict |",
+        "|---|---|---|---:|---|---:|---:|---:|---:|---|",
+    ]
+    for r in data["transfers"]:
+        lines.append(
+            f"| {r['suite']} | {r['tag'] or ''} | {r['method']} | {r['seed']} | "
+            f"{r['target'].removeprefix('TraIRL').removesuffix('-v0')} | {r['ratio']:.2f} | "
+            f"{r['w1_ratio']:.2f} | {r['w1_ratio_critic']:.2f} | "
+            f"{fmt(r['reward_gap_ratio'])} | {r['verdict']} |"
+        )
+    lines += ["", f"Wall clock {data['wall_clock_s'] / 60:.1f} min. {machine_line(meta)}", ""]
+    return "\n".join(lines)
+
+
+if __name__ == "__main__":
+    main()
