@@ -505,3 +505,68 @@ def test_every_preset_survives_a_json_round_trip():
 
     for preset in PRESETS.values():
         assert TraIRLConfig.from_dict(json.loads(json.dumps(preset.to_dict()))) == preset
+
+
+class _GoalWhenMovingForward(__import__("gymnasium").Wrapper):
+    """HalfCheetah reporting ``goal_reached`` when its forward velocity is positive."""
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        return obs, reward, terminated, truncated, {**info, "goal_reached": bool(obs[8] > 0)}
+
+
+def _goal_env():
+    import gymnasium as gym
+
+    return _GoalWhenMovingForward(gym.make(TARGET))
+
+
+@pytest.mark.parametrize("learner", ["PPO", "SAC"])
+def test_the_goal_bonus_adds_c_to_the_learned_reward_of_goal_transitions(learner):
+    from gym_trairl.irl.learners import Learner
+
+    config = get_config(
+        "smoke",
+        learner=learner,
+        learner_kwargs={} if learner == "SAC" else get_config("smoke").learner_kwargs,
+        learner_normalize_reward=False,
+        learner_rollout_steps=None if learner == "SAC" else 128,
+    )
+    lrn = Learner(_goal_env, config, seed=0, reward_fn=lambda s: np.zeros(len(s)), goal_bonus=2.5)
+    states = lrn.collect_rollout()
+    goals = lrn.recorders[0].last_goals
+    assert goals.shape == (len(states),) and 0 < goals.sum() < len(goals)
+    np.testing.assert_array_equal(goals, states[:, 8] > 0)
+    lrn.update()
+    if learner == "PPO":
+        stored = lrn.model.rollout_buffer.rewards.reshape(-1)
+    else:
+        stored = lrn.model.replay_buffer.rewards[: len(states), 0]
+    np.testing.assert_allclose(stored, 2.5 * goals)
+    lrn.close()
+
+
+def test_the_goal_bonus_needs_a_learned_reward_and_an_env_that_reports_goals():
+    from gym_trairl.irl.learners import Learner
+
+    config = get_config("smoke")
+    with pytest.raises(ValueError, match="oracle"):
+        Learner(_goal_env, config, seed=0, reward_fn=None, goal_bonus=1.0)
+    lrn = Learner(TARGET, config, seed=0, reward_fn=lambda s: s[:, 8], goal_bonus=1.0)
+    with pytest.raises(ValueError, match=r"info\['goal_reached'\]"):
+        lrn.collect_rollout()
+    lrn.close()
+    with pytest.raises(ValueError, match="goal_bonus must be"):
+        get_config("smoke", goal_bonus=-1.0)
+    for preset in ("paper", "cpu"):
+        assert get_config(preset).for_task("TraIRLScratchItch-Static-v0").goal_bonus > 0
+        assert get_config(preset).for_task(TARGET).goal_bonus == 0
+
+
+def test_an_overridden_field_replaces_the_domains_own_value():
+    ant = "TraIRLAnt-Legs13Disabled-v0"
+    assert get_config("cpu").for_task(ant).learner_termination == "ignore"
+    assert get_config("cpu", learner_termination="env").for_task(ant).learner_termination == "env"
+    shaped = get_config("cpu", goal_bonus=0.0).for_task("TraIRLScratchItch-Static-v0")
+    assert shaped.goal_bonus == 0.0 and shaped.latent_size == 4
+    assert get_config("cpu", iterations=3).for_task(ant).iterations == 3

@@ -8,6 +8,7 @@ of ``cpu`` that differs from ``paper`` is listed in :data:`CPU_DEVIATIONS` with 
 
 from __future__ import annotations
 
+import math
 from dataclasses import asdict, dataclass, field, fields, replace
 
 from gym_trairl.experts.presets import PAPER_SAC as PAPER_SAC_SETTINGS
@@ -108,6 +109,12 @@ class TraIRLConfig:
             at the time limit, so a learned reward that is negative on most states cannot
             teach it to end episodes early (Ant's unhealthy torso height). Evaluations use
             the unchanged env.
+        goal_bonus: c of the paper's goal shaping in the target (appendix "Fine-tuning with
+            reward shaping"): Algorithm 2's learner on a learned reward sees
+            ``R(phi(s')) + c * 1[info["goal_reached"]]``, for TraIRL and every baseline
+            alike; never the oracle, never the source learners. 0: no shaping. The
+            assistive domain sets it (``domain_values``); the env must report
+            ``goal_reached``.
         eval_episodes: episodes of each true-return evaluation (paper, Section 5: 25).
 
     Domains:
@@ -171,6 +178,7 @@ class TraIRLConfig:
     learner_normalize_reward: bool = True
     transfer_steps: int = 1_000_000
     learner_termination: str = "env"
+    goal_bonus: float = 0.0
     eval_episodes: int = 25
     domain_values: dict = field(default_factory=dict)
 
@@ -190,6 +198,8 @@ class TraIRLConfig:
         for key, allowed in choices.items():
             if getattr(self, key) not in allowed:
                 raise ValueError(f"{key} must be one of {allowed}, got {getattr(self, key)!r}")
+        if not (math.isfinite(self.goal_bonus) and self.goal_bonus >= 0):
+            raise ValueError(f"goal_bonus must be a finite number >= 0, got {self.goal_bonus}")
         if not 0.0 <= self.background_share < 1.0:
             raise ValueError(f"background_share must be in [0, 1), got {self.background_share}")
         if self.support_penalty < 0 or self.support_margin < 0:
@@ -263,11 +273,19 @@ ASSISTIVE_PAPER: dict = {
     "reward_lr": 5e-4,
 }
 
+#: c of the goal shaping in the assistive targets. The paper shapes every method's reward
+#: there but does not state c; 1 is the per-step scale of the cpu preset's learned reward
+#: (its variance penalty keeps R - E[R] near (D - E[D]) / 2, about +-1 on the sources),
+#: fixed before any assistive transfer ran, so that reaching the goal is worth as much per
+#: step as the reward's whole spread between learner and expert.
+ASSISTIVE_GOAL_BONUS = 1.0
+ASSISTIVE = {**ASSISTIVE_PAPER, "goal_bonus": ASSISTIVE_GOAL_BONUS}
+
 PAPER = TraIRLConfig(
     name="paper",
     learner="SAC",
     learner_kwargs=PAPER_SAC,
-    domain_values={"Assistive": ASSISTIVE_PAPER},
+    domain_values={"Assistive": ASSISTIVE},
 )
 
 #: Each deviation of ``cpu`` from ``paper``, with the reason and what was measured
@@ -313,7 +331,8 @@ CPU_DEVIATIONS: dict[str, str] = {
     "learned reward below zero on unhealthy states would otherwise teach them to fall; "
     "evaluation keeps the env's termination). Not yet measured on Ant: the ant suite "
     "(benchmarks/transfer.py ant) records it. Assistive: the paper's FeedingSawyer sizes "
-    "and learning rates (ASSISTIVE_PAPER), as in paper, not yet validated for cpu",
+    "and learning rates (ASSISTIVE_PAPER), as in paper, not yet validated for cpu; goal_bonus "
+    "ASSISTIVE_GOAL_BONUS, as in paper (which does not state its c)",
     "warmup_steps": "500 VAE and critic steps before the first reward step: without them the "
     "young critic's W1 had a random sign for ~10 iterations and the reward learned the wrong "
     "direction",
@@ -337,7 +356,7 @@ CPU = PAPER.replace(
     shared_decoder=True,
     domain_values={
         "Ant": {"iterations": 250, "transfer_steps": 1_000_000, "learner_termination": "ignore"},
-        "Assistive": ASSISTIVE_PAPER,
+        "Assistive": ASSISTIVE,
     },
 )
 
@@ -359,17 +378,28 @@ SMOKE = CPU.replace(
     transfer_steps=512,
     eval_episodes=2,
     # cpu's, without its budget
-    domain_values={"Ant": {"learner_termination": "ignore"}, "Assistive": ASSISTIVE_PAPER},
+    domain_values={"Ant": {"learner_termination": "ignore"}, "Assistive": ASSISTIVE},
 )
 
 PRESETS: dict[str, TraIRLConfig] = {"paper": PAPER, "cpu": CPU, "smoke": SMOKE}
 
 
 def get_config(preset: str, **overrides) -> TraIRLConfig:
-    """A preset, with any field overridden (e.g. ``abstraction="none"``)."""
+    """A preset, with any field overridden (e.g. ``abstraction="none"``).
+
+    An overridden field holds in every domain: it replaces the preset's own per-domain
+    value too (``get_config("cpu", learner_termination="env")`` is "env" on Ant as well),
+    unless ``domain_values`` itself is given.
+    """
     if preset not in PRESETS:
         raise ValueError(f"unknown TraIRL preset {preset!r}; expected one of {list(PRESETS)}")
-    return PRESETS[preset].replace(**overrides)
+    base = PRESETS[preset]
+    if "domain_values" not in overrides:
+        overrides["domain_values"] = {
+            domain: {k: v for k, v in values.items() if k not in overrides}
+            for domain, values in base.domain_values.items()
+        }
+    return base.replace(**overrides)
 
 
 def latent_size_for(config: TraIRLConfig, env_id: str) -> int:

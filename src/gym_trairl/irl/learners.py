@@ -47,8 +47,12 @@ class StateRecorder(gym.Wrapper):
     a placeholder; ``info["env_reward"]`` keeps the env's own reward.
     """
 
-    def __init__(self, env: gym.Env):
+    def __init__(self, env: gym.Env, goal_reward: float = 0.0, track_goals: bool = False):
         super().__init__(env)
+        #: Emitted reward of a transition that reached a goal (``info["goal_reached"]``),
+        #: 0 otherwise: SAC's replay buffer keeps it beside the relabelled reward.
+        self.goal_reward = float(goal_reward)
+        self.track_goals = track_goals or bool(goal_reward)
         self._clear()
         self._obs = None
 
@@ -59,6 +63,7 @@ class StateRecorder(gym.Wrapper):
         self.terminated: list[bool] = []
         self.ended: list[bool] = []
         self.env_rewards: list[float] = []
+        self.goals: list[bool] = []
 
     def reset(self, **kwargs):
         obs, info = self.env.reset(**kwargs)
@@ -75,7 +80,17 @@ class StateRecorder(gym.Wrapper):
         self.env_rewards.append(float(reward))
         self._obs = obs
         info["env_reward"] = reward
-        return obs, 0.0, terminated, truncated, info
+        goal = False
+        if self.track_goals:
+            if "goal_reached" not in info:
+                raise ValueError(
+                    f"goal_bonus needs info['goal_reached'] from the env, which "
+                    f"{self.env.spec.id if self.env.spec else self.env} does not report "
+                    "(the assistive tasks do); set goal_bonus=0 for this task"
+                )
+            goal = bool(info["goal_reached"])
+        self.goals.append(goal)
+        return obs, self.goal_reward * goal, terminated, truncated, info
 
     def pop(self) -> tuple[np.ndarray, np.ndarray]:
         """``(states reached, env rewards)`` since the last pop; the whole transitions stay
@@ -90,6 +105,8 @@ class StateRecorder(gym.Wrapper):
         )
         #: Whether each of those transitions ended its episode (terminated or truncated).
         self.last_episode_ends = np.asarray(self.ended, dtype=bool)
+        #: Whether each of those transitions reached a goal (False unless goals are tracked).
+        self.last_goals = np.asarray(self.goals, dtype=bool)
         self._clear()
         return states, rewards
 
@@ -99,7 +116,8 @@ class RelabelingReplayBuffer(ReplayBuffer):
 
     So SAC always learns from the current learned reward, never from the one in force when
     a transition was stored. ``reward_fn`` (batch of next states -> rewards) is set by the
-    learner; while it is ``None`` the stored rewards are used.
+    learner and added to the stored reward (0, or a transfer's goal bonus); while it is
+    ``None`` the stored rewards alone are used.
     """
 
     reward_fn: RewardFn | None = None
@@ -110,7 +128,8 @@ class RelabelingReplayBuffer(ReplayBuffer):
             return samples
         next_states = samples.next_observations.cpu().numpy()
         rewards = np.asarray(self.reward_fn(next_states), dtype=np.float32).reshape(-1, 1)
-        return samples._replace(rewards=self.to_torch(rewards))
+        # What the env emitted is kept: 0, or the goal bonus of a transfer (StateRecorder).
+        return samples._replace(rewards=samples.rewards + self.to_torch(rewards))
 
     def __getstate__(self):
         state = dict(self.__dict__)
@@ -141,6 +160,10 @@ class Learner:
         reward_fn: batch of next states ``(n, d)`` -> rewards ``(n,)``; ``None`` trains on
             the env's true reward (the oracle). Replace it with :meth:`set_reward`.
         log_dir: where SB3 writes its CSV/TensorBoard logs and Monitor files (optional).
+        goal_bonus: c of the paper's goal shaping: the learner's reward is
+            ``reward_fn(s') + c * 1[info["goal_reached"]]`` (needs a ``reward_fn``; the env
+            must report ``goal_reached``). 0: none. Algorithm 2's transfer passes the
+            config's ``goal_bonus``.
     """
 
     def __init__(
@@ -150,10 +173,18 @@ class Learner:
         seed: int,
         reward_fn: RewardFn | None,
         log_dir: str | os.PathLike | None = None,
+        goal_bonus: float = 0.0,
     ):
         from stable_baselines3.common.monitor import Monitor
 
         self.env_id, self.config, self.seed = task_name(env), config, seed
+        if not (np.isfinite(goal_bonus) and goal_bonus >= 0):
+            raise ValueError(f"goal_bonus should be a finite number >= 0, found {goal_bonus}")
+        if goal_bonus and reward_fn is None:
+            raise ValueError(
+                "goal_bonus shapes a learned reward; the oracle (no reward_fn) has none"
+            )
+        self.goal_bonus = float(goal_bonus)
         self.steps = config.learner_steps_per_iteration
         # PPO gathers an iteration's steps in rollouts of ``rollout_steps`` (its n_steps),
         # and updates the policy after each one.
@@ -175,7 +206,12 @@ class Learner:
             base = make_env(env)
             if config.learner_termination == "ignore":
                 base = IgnoreTermination(base)
-            recorder = StateRecorder(Monitor(base, monitor_file))
+            # SAC keeps the bonus in its replay buffer (the env emits it); PPO adds it when
+            # it relabels (update), before its reward normalization.
+            emitted = self.goal_bonus if config.learner == "SAC" else 0.0
+            recorder = StateRecorder(
+                Monitor(base, monitor_file), goal_reward=emitted, track_goals=bool(goal_bonus)
+            )
             self.recorders.append(recorder)
             return recorder
 
@@ -330,6 +366,8 @@ class Learner:
             buffer = model.rollout_buffer
             # The buffer holds only SB3's timeout bootstrap terms (the env emitted 0).
             rewards = env_rewards if self.reward_fn is None else self._scaled(states)
+            if self.goal_bonus:
+                rewards = rewards + self.goal_bonus * self.recorders[0].last_goals
             rewards = rewards.reshape(buffer.rewards.shape)
             if self.config.learner_normalize_reward:
                 rewards = self._normalized(rewards, buffer.episode_starts)

@@ -2,7 +2,9 @@
 
 The target's true reward never reaches the learner: the env is wrapped so that the learner
 sees R_theta(mu_phi(s')) alone (the same relabelling :class:`Learner` as in training), and
-the true reward is used only afterwards, to evaluate the policy over 25 episodes. With
+the true reward is used only afterwards, to evaluate the policy over 25 episodes. A
+``config.goal_bonus`` c > 0 shapes the learned reward as R + c * 1[goal reached] (the
+paper's assistive targets). With
 ``reward=None`` the same learner trains on the true reward instead: the oracle of the
 benchmark, with the same algorithm and step budget.
 """
@@ -71,7 +73,12 @@ def transfer(
 
     iterations = -(-config.transfer_steps // config.learner_steps_per_iteration)
     learner_config = config.replace(iterations=iterations)
-    learner = Learner(target, learner_config, seed, model, run_dir / "learner")
+    # The goal shaping of the target (config.goal_bonus; the assistive domain sets it)
+    # shapes a learned reward only: the oracle trains on the true reward as it is.
+    goal_bonus = config.goal_bonus if model is not None else 0.0
+    learner = Learner(
+        target, learner_config, seed, model, run_dir / "learner", goal_bonus=goal_bonus
+    )
     ckpt = run_dir / "checkpoint"
     state = {"iteration": 0, "wall_time": 0.0}
     if resume and (ckpt / "state.json").exists():
@@ -116,6 +123,7 @@ def transfer(
         "reward": "true reward (oracle)" if model is None else model.source_env_ids,
         "learner": config.learner,
         "learner_backend": config.learner_backend,
+        "goal_bonus": goal_bonus,
         "env_steps": learner.env_steps,
         "seed": seed,
         "wall_time_s": round(state["wall_time"], 1),
