@@ -160,3 +160,33 @@ def test_trairl_check_exits_1_when_the_verdict_is_unlikely(tmp_path, cheetah_rew
     assert status == (0 if result["verdict"] == "likely" else 1)
     assert result["expert_sample"]["from"].startswith("rollouts of the shipped")
     assert main(["check", *args, "--threshold", "1e-9"]) == 1
+
+
+def test_neighbour_mixing_is_one_for_interleaved_tasks_and_zero_for_separate_ones():
+    from gym_trairl.analysis.tsne import neighbour_mixing
+
+    rng = np.random.default_rng(0)
+    x = rng.normal(size=(400, 3))
+    tasks = np.repeat(["a", "b"], 200)
+    assert neighbour_mixing(x, tasks, k=10) == pytest.approx(1.0, abs=0.1)
+    apart = x + np.where(tasks == "a", 0.0, 50.0)[:, None]
+    assert neighbour_mixing(apart, tasks, k=10) == 0.0
+    with pytest.raises(ValueError, match="two or more tasks"):
+        neighbour_mixing(x, np.repeat("a", 400))
+
+
+def test_trairl_analyze_tsne_embeds_both_spaces(tmp_path, cheetah_reward_file):
+    import json
+
+    from gym_trairl.cli import main
+
+    out = tmp_path / "analysis"
+    tasks = ["TraIRLHalfCheetah-RearDisabled-v0", "TraIRLHalfCheetah-NoDisability-v0"]
+    args = ["analyze", "tsne", str(cheetah_reward_file), "--episodes", "1", "--tasks", *tasks]
+    args += ["--per-set", "40", "--perplexity", "5", "--out-dir", str(out), "--name", "t"]
+    assert main(args) == 0
+    data = json.loads((out / "t.json").read_text())
+    assert data["rows"] == 160 and set(data["points"]) == {"abstract", "ground"}
+    assert len(data["points"]["abstract"]) == 160
+    assert 0.0 <= data["neighbour_mixing"]["ground"] <= 2.0
+    assert (out / "t.png").stat().st_size > 0

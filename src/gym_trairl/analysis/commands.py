@@ -3,6 +3,7 @@
     trairl analyze sensitivity REWARD [--env ENV ...] [--episodes 3] [--name NAME]
     trairl analyze w1 REWARD --tasks ENV [ENV ...] [--pairs A:B ...] [--sample 1000]
     trairl analyze pearson REWARD --target ENV [--policy FILE ...] [--episodes 5]
+    trairl analyze tsne REWARD --tasks ENV [ENV ...] [--per-set 500] [--perplexity 30]
 
 Each writes ``<out-dir>/<name>.{json,md,png}`` (default out-dir
 ``benchmarks/results/analysis``) with the command line that made it, the machine and the
@@ -223,6 +224,67 @@ def pearson(args) -> dict:
     return data
 
 
+# -- t-SNE ---------------------------------------------------------------------------------------
+def tsne(args) -> dict:
+    from gym_trairl.analysis.tsne import tsne_embeddings
+
+    model = RewardModel.load(args.reward)
+    tasks = list(args.tasks)
+    expert = {t: rollout_states(t, _expert(t), args.episodes, args.seed)[0] for t in tasks}
+    random = {t: rollout_states(t, None, args.episodes, args.seed)[0] for t in tasks}
+    emb = tsne_embeddings(
+        model, expert, random, per_set=args.per_set, perplexity=args.perplexity, seed=args.seed
+    )
+    short = {t: t.removeprefix("TraIRL").removesuffix("-v0") for t in tasks}
+    sources = [t for t in tasks if t in model.source_env_ids]
+    data = {
+        "reward": str(args.reward),
+        "tasks": tasks,
+        "sources": sources,
+        "episodes": args.episodes,
+        "neighbour_mixing": emb["mixing"],
+        **{k: emb[k] for k in ("per_set", "perplexity", "k", "seed", "rows")},
+        "points": {
+            space: [
+                {"task": t, "kind": kind, "xy": [round(float(a), 3), round(float(b), 3)]}
+                for (a, b), t, kind in zip(pts, emb["task"], emb["kind"], strict=True)
+            ]
+            for space, pts in emb["points"].items()
+        },
+    }
+    mix = emb["mixing"]
+    fmt = lambda v: "n/a" if v is None else f"{v:.2f}"  # noqa: E731
+    md = (
+        f"# t-SNE of abstract vs ground states: `{args.reward}`\n\n"
+        f"Tasks: {', '.join(short[t] for t in tasks)} (sources of the reward: "
+        f"{', '.join(short[t] for t in sources) or 'none of them'}). States: {args.episodes} "
+        f"episodes of each task's shipped expert and of random actions, {args.per_set} drawn "
+        f"from each set; t-SNE (scikit-learn, perplexity {args.perplexity}, PCA init, seed "
+        f"{args.seed}) of mu_phi(s) and of the normalized observation. Target experts are "
+        "rolled out here for this analysis only.\n\n"
+        f"Neighbour mixing of the expert states ({emb['k']} nearest neighbours in each space, "
+        "before the embedding; share of another task's experts over chance: 1 interleaved, "
+        f"0 apart): abstract {fmt(mix['abstract'])}, ground {fmt(mix['ground'])}.\n"
+    )
+    plt = _plt()
+    fig, axes = plt.subplots(1, 2, figsize=(11, 5))
+    colors = plt.get_cmap("tab10")
+    for ax, space in zip(axes, ("abstract", "ground"), strict=True):
+        pts = emb["points"][space]
+        for i, t in enumerate(tasks):
+            for kind, marker, alpha in (("other", "x", 0.25), ("expert", "o", 0.5)):
+                m = (emb["task"] == t) & (emb["kind"] == kind)
+                label = f"{short[t]} {'expert' if kind == 'expert' else 'random'}"
+                ax.scatter(*pts[m].T, s=4, marker=marker, alpha=alpha, color=colors(i), label=label)
+        ax.set_title(f"{space} space (expert mixing {fmt(mix[space])})")
+        ax.set_xticks([])
+        ax.set_yticks([])
+    axes[1].legend(fontsize=7, markerscale=3, loc="best")
+    _write(args, args.name or f"tsne-{Path(args.reward).stem}", data, md, fig)
+    plt.close(fig)
+    return data
+
+
 def add_parser(sub) -> None:
     """Register ``trairl analyze`` and its commands on the CLI's subparsers."""
     analyze = sub.add_parser("analyze", help="analyses of a learned reward and its abstraction")
@@ -262,3 +324,10 @@ def add_parser(sub) -> None:
         "--policy", nargs="+", default=None, help="policy files, transfer run dirs, or 'random'"
     )
     p.set_defaults(func=pearson)
+
+    p = asub.add_parser("tsne", help="t-SNE of abstract vs ground states, by task and policy")
+    common(p)
+    p.add_argument("--tasks", nargs="+", required=True)
+    p.add_argument("--per-set", type=int, default=500, help="states drawn from each set")
+    p.add_argument("--perplexity", type=float, default=30.0)
+    p.set_defaults(func=tsne)
