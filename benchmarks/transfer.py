@@ -196,6 +196,7 @@ METHODS: dict[str, dict] = {
     "TraIRL": {},
     "f-IRL (ground)": {"abstraction": "none"},
     "AIRL-ME": {"trainer": "airl-me"},
+    "AIRL (abstraction)": {"trainer": "airl-abstraction"},
     "RIME": {"trainer": "rime"},
     "I2L": {"trainer": "i2l"},
 }

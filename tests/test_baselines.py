@@ -7,6 +7,7 @@ import pytest
 import torch
 
 from gym_trairl.baselines import (
+    AIRLAbstractionTrainer,
     AIRLMEConfig,
     AIRLMESource,
     AIRLMETrainer,
@@ -112,6 +113,54 @@ def test_airl_me_needs_ppo_and_aligned_transitions(tmp_path):
         AIRLMETrainer([bad], get_config("smoke"), tmp_path / "b")
 
 
+# -- AIRL with abstraction ---------------------------------------------------------------------
+def test_airl_with_abstraction_writes_g_of_the_encoders_state_and_resumes(tmp_path):
+    import gymnasium as gym
+
+    sources = [fake_transitions(REAR), fake_transitions(FRONT, seed=1)]
+    config = get_config("smoke", iterations=2)
+    part = AIRLAbstractionTrainer(sources, config, tmp_path / "run", airl=SMALL)
+    enc_before = [p.detach().clone() for p in part.encoder.parameters()]
+    part.train(progress=False, stop_after=1)
+    # L_VAE trained the encoder.
+    assert any(
+        not torch.equal(a, b) for a, b in zip(enc_before, part.encoder.parameters(), strict=True)
+    )
+    resumed = AIRLAbstractionTrainer(sources, config, tmp_path / "run", resume=True, airl=SMALL)
+    obs = np.random.default_rng(3).normal(size=(5, 17))
+    np.testing.assert_allclose(resumed.export()(obs), part.export()(obs), atol=1e-6)
+    resumed.train(progress=False)
+    model = RewardModel.load(tmp_path / "run" / "reward.safetensors")
+    assert model.has_encoder and model.config["training"]["method"] == "AIRL (abstraction)"
+    with torch.no_grad():
+        g = resumed.g(resumed.encoder(resumed._tensor(obs))[0]).numpy()
+    np.testing.assert_allclose(model(obs), g, atol=1e-5)
+    assert model.expert_sample is not None
+    env = AbstractRewardWrapper(gym.make("TraIRLHalfCheetah-NoDisability-v0"), model)
+    env.reset(seed=0)
+    assert np.isfinite(env.step(env.action_space.sample())[1])
+
+
+def test_airl_with_abstractions_discriminator_leaves_the_encoder_frozen(tmp_path):
+    config = get_config("smoke", vae_steps=0, warmup_steps=0)
+    trainer = AIRLAbstractionTrainer([fake_transitions(REAR)], config, tmp_path / "r", airl=SMALL)
+    other = fake_transitions(REAR, seed=5)
+    learner = trainer._transition_tensor(
+        (other.states, other.actions, other.next_states, other.terminated)
+    )
+    trainer.learner_states[0].append(learner)
+    trainer.learners[0].log_prob = lambda states, actions: np.zeros(len(states))
+    enc = [p.detach().clone() for p in trainer.encoder.parameters()]
+    g = [p.detach().clone() for p in trainer.g.parameters()]
+    trainer.update_reward([learner])
+    assert all(torch.equal(a, b) for a, b in zip(enc, trainer.encoder.parameters(), strict=True))
+    assert any(not torch.equal(a, b) for a, b in zip(g, trainer.g.parameters(), strict=True))
+    with pytest.raises(ValueError, match="abstraction='vae'"):
+        AIRLAbstractionTrainer(
+            [fake_transitions(REAR)], get_config("smoke", abstraction="none"), tmp_path / "n"
+        )
+
+
 # -- RIME --------------------------------------------------------------------------------------
 RIME_SMALL = RIMEConfig(batch_size=128, discriminator_steps=2)
 
@@ -207,7 +256,7 @@ def test_rime_rejects_an_empty_batch(tmp_path):
         )
 
 
-@pytest.mark.parametrize("method", ["rime", "airl-me", "i2l"])
+@pytest.mark.parametrize("method", ["rime", "airl-me", "airl-abstraction", "i2l"])
 def test_trairl_train_method_runs_a_baseline_from_local_demonstrations(
     tmp_path, monkeypatch, method, capsys
 ):
@@ -224,7 +273,12 @@ def test_trairl_train_method_runs_a_baseline_from_local_demonstrations(
     argv = ["train", REAR, FRONT, "--method", method, "--preset", "smoke", "--iterations", "1"]
     assert main([*argv, "--run-dir", str(run), "--no-progress"]) == 0
     model = RewardModel.load(run / "reward.safetensors")
-    names = {"rime": "RIME", "airl-me": "AIRL-ME", "i2l": "I2L"}
+    names = {
+        "rime": "RIME",
+        "airl-me": "AIRL-ME",
+        "airl-abstraction": "AIRL (abstraction)",
+        "i2l": "I2L",
+    }
     assert model.config["training"]["method"] == names[method]
     assert "reward file" in capsys.readouterr().out
 

@@ -1,11 +1,12 @@
 """The ``trairl`` command line: experts and demonstrations, TraIRL training, and transfer.
 
 trairl expert train|eval|collect|ship|plot ...
-trairl train SOURCE_ID [SOURCE_ID ...] [--method trairl|f-irl|airl-me|rime|i2l] --preset cpu
-             --run-dir DIR [--resume]
+trairl train SOURCE_ID [SOURCE_ID ...] [--method trairl|f-irl|airl-me|airl-abstraction|
+             rime|i2l] --preset cpu --run-dir DIR [--resume]
 trairl transfer TARGET_ID --reward FILE --preset cpu --run-dir DIR [--resume]
 trairl render ENV_ID (--expert | --policy FILE_OR_RUN_DIR | --random) --out FILE.gif|.mp4
-trairl analyze sensitivity|w1|pearson REWARD ...
+trairl analyze sensitivity|w1|pearson|tsne REWARD ...
+trairl check REWARD --target ENV_ID
 """
 
 from __future__ import annotations
@@ -243,7 +244,8 @@ def build_parser() -> argparse.ArgumentParser:
         choices=list(REWARD_LEARNERS),
         default="trairl",
         help="the reward learner: TraIRL (default), ground-state f-IRL, or a baseline "
-        "(AIRL-ME, RIME, I2L); all train the preset's RL learners",
+        "(AIRL-ME, AIRL with the TraIRL abstraction, RIME, I2L); all train the preset's RL "
+        "learners",
     )
     train.add_argument(
         "--demos",

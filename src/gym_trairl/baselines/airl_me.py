@@ -213,11 +213,16 @@ class AIRLMETrainer(TraIRLTrainer):
             self.opt.step()
         with torch.no_grad():
             for i in range(len(self.sources)):
-                ge = self.g(self._tensor(self.transitions[i].next_states[: airl.batch_size]))
-                gl = self.g(self._tensor(self._split(latest[i])[2].numpy()))
-                stats[f"reward_expert_mean/source{i}"] = float(ge.mean())
-                stats[f"reward_learner_mean/source{i}"] = float(gl.mean())
+                expert, learner = self._reward_means(i, latest[i])
+                stats[f"reward_expert_mean/source{i}"] = expert
+                stats[f"reward_learner_mean/source{i}"] = learner
         return stats
+
+    def _reward_means(self, i: int, latest: torch.Tensor) -> tuple[float, float]:
+        """The mean of g on source ``i``'s expert next states and on its latest learner's."""
+        expert = self._tensor(self.transitions[i].next_states[: self.airl.batch_size])
+        learner = self._tensor(self._split(latest)[2].numpy())
+        return float(self.g(expert).mean()), float(self.g(learner).mean())
 
     def _logits(self, i, s, s2, done, logp) -> torch.Tensor:
         """f_i(s, s') - log pi(a | s): the logit of D_i."""

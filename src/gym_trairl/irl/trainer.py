@@ -301,7 +301,7 @@ class TraIRLTrainer:
         """Encoder and decoders: L_VAE over expert and learner states of every task, plus
         L_WGAN through the (fixed) critic, which pushes expert and learner apart in z."""
         cfg, n = self.config, self.config.batch_size
-        if self.encoder is None or not (cfg.use_vae_loss or cfg.use_encoder_wgan):
+        if self.encoder is None or steps == 0 or not (cfg.use_vae_loss or cfg.use_encoder_wgan):
             return {}
         k = len(self.sources)
         for _ in range(steps):
