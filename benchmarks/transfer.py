@@ -197,6 +197,7 @@ METHODS: dict[str, dict] = {
     "f-IRL (ground)": {"abstraction": "none"},
     "AIRL-ME": {"trainer": "airl-me"},
     "AIRL (abstraction)": {"trainer": "airl-abstraction"},
+    "SFM (abstraction)": {"trainer": "sfm-abstraction"},
     "RIME": {"trainer": "rime"},
     "I2L": {"trainer": "i2l"},
 }

@@ -16,7 +16,10 @@ from gym_trairl.baselines import (
     PriorityBuffer,
     RIMEConfig,
     RIMETrainer,
+    SFMConfig,
+    SFMTrainer,
 )
+from gym_trairl.baselines.common import transition_rows
 from gym_trairl.irl import SourceTask, get_config
 from gym_trairl.irl.objectives import gradient_penalty
 from gym_trairl.rewards import RewardModel
@@ -161,6 +164,52 @@ def test_airl_with_abstractions_discriminator_leaves_the_encoder_frozen(tmp_path
         )
 
 
+# -- SFM with abstraction ----------------------------------------------------------------------
+def test_sfm_points_w_from_the_learners_features_to_the_experts(tmp_path):
+    """gamma = 0: psi(s) regresses phi(s'); every expert transition reaches A, every learner
+    transition B, so w = (phi(A) - phi(B)) / |phi(A) - phi(B)| and r(A) > r(B)."""
+    sfm = SFMConfig(gamma=0.0, steps=400, lr=1e-2, batch_size=64, initial_states=4)
+    config = get_config("smoke", vae_steps=0, warmup_steps=0)
+    rng = np.random.default_rng(0)
+    a, b = rng.normal(size=17), rng.normal(size=17)
+    n = 200
+
+    def to(target):
+        s = rng.normal(size=(n, 17))
+        return s, rng.uniform(-1, 1, (n, 6)), np.tile(target, (n, 1)), np.zeros(n, dtype=bool)
+
+    expert = AIRLMESource(REAR, *to(a))
+    trainer = SFMTrainer([expert], config, tmp_path / "r", sfm=sfm)
+    learner = transition_rows(*to(b))
+    trainer.learner_states[0].append(learner)
+    stats = trainer.update_reward([learner])
+    za, zb = trainer._abstract(trainer._tensor(np.stack([a, b])))
+    expected = (za - zb) / (za - zb).norm()
+    w = trainer.reward.net[-1].weight[0].detach()
+    np.testing.assert_allclose(w.numpy(), expected.numpy(), atol=0.05)
+    model = trainer.export()
+    ra, rb = model(np.stack([a, b]))
+    assert ra > rb and stats["sf_gap/source0"] > 0
+    assert model.has_encoder and model.config["reward"]["hidden_sizes"] == []
+
+
+def test_sfm_trains_checkpoints_and_resumes(tmp_path):
+    sources = [fake_transitions(REAR), fake_transitions(FRONT, seed=1)]
+    config = get_config("smoke", iterations=2)
+    sfm = SFMConfig(steps=3, batch_size=32, initial_states=2)
+    part = SFMTrainer(sources, config, tmp_path / "run", sfm=sfm)
+    part.train(progress=False, stop_after=1)
+    resumed = SFMTrainer(sources, config, tmp_path / "run", resume=True, sfm=sfm)
+    obs = np.random.default_rng(3).normal(size=(5, 17))
+    np.testing.assert_allclose(resumed.export()(obs), part.export()(obs), atol=1e-6)
+    resumed.train(progress=False)
+    model = RewardModel.load(tmp_path / "run" / "reward.safetensors")
+    assert model.config["training"]["method"] == "SFM (abstraction)"
+    assert "sf_gap/source1" in resumed.history[-1]
+    with pytest.raises(ValueError, match="abstraction='vae' expected"):
+        SFMTrainer(sources, get_config("smoke", abstraction="none"), tmp_path / "n")
+
+
 # -- RIME --------------------------------------------------------------------------------------
 RIME_SMALL = RIMEConfig(batch_size=128, discriminator_steps=2)
 
@@ -256,7 +305,9 @@ def test_rime_rejects_an_empty_batch(tmp_path):
         )
 
 
-@pytest.mark.parametrize("method", ["rime", "airl-me", "airl-abstraction", "i2l"])
+@pytest.mark.parametrize(
+    "method", ["rime", "airl-me", "airl-abstraction", "sfm-abstraction", "i2l"]
+)
 def test_trairl_train_method_runs_a_baseline_from_local_demonstrations(
     tmp_path, monkeypatch, method, capsys
 ):
@@ -277,6 +328,7 @@ def test_trairl_train_method_runs_a_baseline_from_local_demonstrations(
         "rime": "RIME",
         "airl-me": "AIRL-ME",
         "airl-abstraction": "AIRL (abstraction)",
+        "sfm-abstraction": "SFM (abstraction)",
         "i2l": "I2L",
     }
     assert model.config["training"]["method"] == names[method]

@@ -2,7 +2,7 @@
 
 trairl expert train|eval|collect|ship|plot ...
 trairl train SOURCE_ID [SOURCE_ID ...] [--method trairl|f-irl|airl-me|airl-abstraction|
-             rime|i2l] --preset cpu --run-dir DIR [--resume]
+             sfm-abstraction|rime|i2l] --preset cpu --run-dir DIR [--resume]
 trairl transfer TARGET_ID --reward FILE --preset cpu --run-dir DIR [--resume]
 trairl render ENV_ID (--expert | --policy FILE_OR_RUN_DIR | --random) --out FILE.gif|.mp4
 trairl analyze sensitivity|w1|pearson|tsne REWARD ...
@@ -244,7 +244,7 @@ def build_parser() -> argparse.ArgumentParser:
         choices=list(REWARD_LEARNERS),
         default="trairl",
         help="the reward learner: TraIRL (default), ground-state f-IRL, or a baseline "
-        "(AIRL-ME, AIRL with the TraIRL abstraction, RIME, I2L); all train the preset's RL "
+        "(AIRL-ME, AIRL or SFM with the TraIRL abstraction, RIME, I2L); all train the preset's RL "
         "learners",
     )
     train.add_argument(

@@ -6,6 +6,8 @@ learners, checkpoints and resumes the same way, and writes a state-only reward f
 * :class:`~gym_trairl.baselines.airl_me.AIRLMETrainer`: AIRL with multiple experts.
 * :class:`~gym_trairl.baselines.airl_abstraction.AIRLAbstractionTrainer`: the same AIRL
   discriminators on TraIRL's abstract state (the paper's "AIRL with abstraction").
+* :class:`~gym_trairl.baselines.sfm.SFMTrainer`: successor feature matching with TraIRL's
+  abstract state as its feature function (the paper's "SFM with abstraction").
 * :class:`~gym_trairl.baselines.rime.RIMETrainer`: RIME's robust minimum over per-expert
   state-only discriminators.
 * :class:`~gym_trairl.baselines.i2l.I2LTrainer`: I2L's Wasserstein critic, priority buffer
@@ -16,10 +18,19 @@ from gym_trairl.baselines.airl_abstraction import AIRLAbstractionTrainer
 from gym_trairl.baselines.airl_me import AIRL_ME, AIRLMEConfig, AIRLMESource, AIRLMETrainer
 from gym_trairl.baselines.i2l import I2L, I2LConfig, I2LTrainer, PriorityBuffer
 from gym_trairl.baselines.rime import RIME, RIMEConfig, RIMETrainer
+from gym_trairl.baselines.sfm import SFM, SFMConfig, SFMTrainer
 
 #: Reward learners by name: ``trainer_for(name, ...)`` builds one from local demonstrations.
 #: ``"trairl"`` is Algorithm 1; ``"f-irl"`` the same trainer without the abstraction.
-REWARD_LEARNERS = ("trairl", "f-irl", "airl-me", "airl-abstraction", "rime", "i2l")
+REWARD_LEARNERS = (
+    "trairl",
+    "f-irl",
+    "airl-me",
+    "airl-abstraction",
+    "sfm-abstraction",
+    "rime",
+    "i2l",
+)
 
 
 def trainer_for(
@@ -51,9 +62,13 @@ def trainer_for(
             f"one dataset ID per source ({len(env_ids)}) expected, got {len(datasets)}"
         )
     pairs = list(zip(env_ids, datasets, strict=True))
-    if name in ("airl-me", "airl-abstraction"):
+    if name in ("airl-me", "airl-abstraction", "sfm-abstraction"):
         sources = [AIRLMESource.from_demonstrations(e, d) for e, d in pairs]
-        cls = AIRLMETrainer if name == "airl-me" else AIRLAbstractionTrainer
+        cls = {
+            "airl-me": AIRLMETrainer,
+            "airl-abstraction": AIRLAbstractionTrainer,
+            "sfm-abstraction": SFMTrainer,
+        }[name]
         return cls(sources, config, run_dir, seed=seed, resume=resume)
     sources = [SourceTask.from_demonstrations(e, d) for e, d in pairs]
     if name == "rime":
@@ -80,4 +95,7 @@ __all__ = [
     "PriorityBuffer",
     "RIMEConfig",
     "RIMETrainer",
+    "SFM",
+    "SFMConfig",
+    "SFMTrainer",
 ]

@@ -31,12 +31,13 @@ from dataclasses import asdict
 import torch
 
 from gym_trairl.baselines.airl_me import AIRL_ME, AIRLMEConfig, AIRLMESource, AIRLMETrainer
-from gym_trairl.irl.config import TraIRLConfig, latent_size_for
-from gym_trairl.irl.networks import Decoder, Encoder, RewardNet, mlp, to_reward_model
+from gym_trairl.baselines.common import VAEAbstraction
+from gym_trairl.irl.config import TraIRLConfig
+from gym_trairl.irl.networks import RewardNet, mlp
 from gym_trairl.rewards import RewardModel
 
 
-class AIRLAbstractionTrainer(AIRLMETrainer):
+class AIRLAbstractionTrainer(VAEAbstraction, AIRLMETrainer):
     """AIRL-ME's discriminators on TraIRL's abstract state: g(mu_phi(s)) transfers.
 
     Args: as for :class:`~gym_trairl.baselines.airl_me.AIRLMETrainer`; ``config`` also
@@ -67,24 +68,11 @@ class AIRLAbstractionTrainer(AIRLMETrainer):
 
     # -- construction ------------------------------------------------------------------------
     def _build(self) -> None:
-        cfg, airl = self.config, self.airl
+        airl, d = self.airl, self.obs_dim
         self._build_buffers()
         self.support = None  # g's reward file carries no support penalty
-        self.expert = [self._tensor(s.expert_states) for s in self.sources]
-        d = self.obs_dim
-        latent = latent_size_for(cfg, self.sources[0].env_id)
-        self.latent = latent
-        self.encoder = Encoder(d, latent, cfg.encoder_hidden)
-        if cfg.shared_decoder:
-            shared = Decoder(latent, d, cfg.decoder_hidden)
-            self.decoders = torch.nn.ModuleList([shared for _ in self.sources])
-        else:
-            self.decoders = torch.nn.ModuleList(
-                [Decoder(latent, d, cfg.decoder_hidden) for _ in self.sources]
-            )
-        vae_params = [*self.encoder.parameters(), *self.decoders.parameters()]
-        self.vae_opt = torch.optim.Adam(vae_params, lr=cfg.lr, weight_decay=cfg.weight_decay)
-        self.g = RewardNet(latent, airl.reward_hidden, output="identity")
+        self._build_vae()
+        self.g = RewardNet(self.latent, airl.reward_hidden, output="identity")
         self.h = torch.nn.ModuleList([mlp([d, *airl.shaping_hidden, 1]) for _ in self.sources])
         params = [*self.g.parameters(), *self.h.parameters()]
         self.opt = torch.optim.Adam(params, lr=airl.lr, weight_decay=airl.weight_decay)
@@ -96,20 +84,13 @@ class AIRLAbstractionTrainer(AIRLMETrainer):
     def update_reward(self, latest: list[torch.Tensor]) -> dict:
         """L_VAE on the sources' expert and learner states (next states of the buffers'
         transitions), then AIRL's discriminator updates through the frozen encoder."""
-        cfg = self.config
-        buffers = [
-            self._tensor(self._split(torch.cat(list(b)))[2].numpy()) for b in self.learner_states
-        ]
-        steps = max(cfg.vae_steps, cfg.warmup_steps) if self.iteration == 0 else cfg.vae_steps
-        stats = self._update_vae(buffers, steps)
+        stats = self._update_vae_on_rows()
         stats.update(super().update_reward(latest))
         return stats
 
     def _g(self, s: torch.Tensor) -> torch.Tensor:
         """g(mu_phi(s)) of normalized states, the encoder frozen."""
-        with torch.no_grad():
-            z = self.encoder(s)[0]
-        return self.g(z)
+        return self.g(self._abstract(s))
 
     def _logits(self, i, s, s2, done, logp) -> torch.Tensor:
         h = self.h[i]
@@ -124,35 +105,12 @@ class AIRLAbstractionTrainer(AIRLMETrainer):
     # -- export and checkpoints ----------------------------------------------------------------
     def export(self, expert_sample: bool = True) -> RewardModel:
         """g(mu_phi(s)) as a reward file with the encoder, on the experts' normalization."""
-        model = to_reward_model(
-            self.encoder,
-            self.g,
-            self.obs_mean,
-            self.obs_std,
-            source_env_ids=[s.env_id for s in self.sources],
-            training={
-                "method": "AIRL (abstraction)",
-                "airl": asdict(self.airl),
-                "config": self.config.to_dict(),
-                "seed": self.seed,
-                "iterations_done": self.iteration,
-            },
-            observation_size=self.obs_dim,
-        )
-        if expert_sample:
-            model = model.with_expert_sample({s.env_id: s.expert_states for s in self.sources})
-        return model
+        training = {"method": "AIRL (abstraction)", "airl": asdict(self.airl)}
+        return self._abstract_reward_model(self.g, training, expert_sample)
 
     def _torch_state(self) -> dict:
-        return {
-            **super()._torch_state(),
-            "encoder": self.encoder.state_dict(),
-            "decoders": self.decoders.state_dict(),
-            "vae_opt": self.vae_opt.state_dict(),
-        }
+        return {**super()._torch_state(), **self._vae_state()}
 
     def _load_torch_state(self, state: dict) -> None:
         super()._load_torch_state(state)
-        self.encoder.load_state_dict(state["encoder"])
-        self.decoders.load_state_dict(state["decoders"])
-        self.vae_opt.load_state_dict(state["vae_opt"])
+        self._load_vae_state(state)

@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from gym_trairl.irl.networks import to_reward_model
+from gym_trairl.irl.config import latent_size_for
+from gym_trairl.irl.networks import Decoder, Encoder, to_reward_model
 from gym_trairl.rewards import RewardModel
 
 
@@ -53,3 +54,72 @@ def ground_reward_model(trainer, net, training: dict, expert_sample: bool = Fals
     if expert_sample:
         model = model.with_expert_sample({s.env_id: s.expert_states for s in trainer.sources})
     return model
+
+
+class VAEAbstraction:
+    """TraIRL's abstraction for a method whose buffers hold transition rows: the encoder
+    and decoders of Algorithm 1 (the preset's sizes, ``shared_decoder``, optimizer), trained
+    with L_VAE on the sources' expert states and the next states of the learners' rows.
+    Mixed into a :class:`~gym_trairl.irl.TraIRLTrainer` subclass."""
+
+    def _build_vae(self) -> None:
+        cfg, d = self.config, self.obs_dim
+        self.expert = [self._tensor(s.expert_states) for s in self.sources]
+        self.latent = latent = latent_size_for(cfg, self.sources[0].env_id)
+        self.encoder = Encoder(d, latent, cfg.encoder_hidden)
+        if cfg.shared_decoder:
+            shared = Decoder(latent, d, cfg.decoder_hidden)
+            self.decoders = torch.nn.ModuleList([shared for _ in self.sources])
+        else:
+            self.decoders = torch.nn.ModuleList(
+                [Decoder(latent, d, cfg.decoder_hidden) for _ in self.sources]
+            )
+        params = [*self.encoder.parameters(), *self.decoders.parameters()]
+        self.vae_opt = torch.optim.Adam(params, lr=cfg.lr, weight_decay=cfg.weight_decay)
+
+    def _update_vae_on_rows(self) -> dict:
+        """L_VAE for this iteration (``warmup_steps`` in the first) on the buffers' rows."""
+        cfg = self.config
+        buffers = [
+            self._tensor(split_transitions(torch.cat(list(b)), self.obs_dim)[2].numpy())
+            for b in self.learner_states
+        ]
+        steps = max(cfg.vae_steps, cfg.warmup_steps) if self.iteration == 0 else cfg.vae_steps
+        return self._update_vae(buffers, steps)
+
+    def _abstract(self, states: torch.Tensor) -> torch.Tensor:
+        """mu_phi of normalized states, the encoder frozen."""
+        with torch.no_grad():
+            return self.encoder(states)[0]
+
+    def _vae_state(self) -> dict:
+        return {
+            "encoder": self.encoder.state_dict(),
+            "decoders": self.decoders.state_dict(),
+            "vae_opt": self.vae_opt.state_dict(),
+        }
+
+    def _load_vae_state(self, state: dict) -> None:
+        self.encoder.load_state_dict(state["encoder"])
+        self.decoders.load_state_dict(state["decoders"])
+        self.vae_opt.load_state_dict(state["vae_opt"])
+
+    def _abstract_reward_model(self, net, training: dict, expert_sample: bool) -> RewardModel:
+        """``net`` on mu_phi as a reward file with the encoder (no support penalty)."""
+        model = to_reward_model(
+            self.encoder,
+            net,
+            self.obs_mean,
+            self.obs_std,
+            source_env_ids=[s.env_id for s in self.sources],
+            training={
+                **training,
+                "config": self.config.to_dict(),
+                "seed": self.seed,
+                "iterations_done": self.iteration,
+            },
+            observation_size=self.obs_dim,
+        )
+        if expert_sample:
+            model = model.with_expert_sample({s.env_id: s.expert_states for s in self.sources})
+        return model
