@@ -200,6 +200,25 @@ METHODS: dict[str, dict] = {
     "SFM (abstraction)": {"trainer": "sfm-abstraction"},
     "RIME": {"trainer": "rime"},
     "I2L": {"trainer": "i2l"},
+    # The appendix's ablations ("Ablation study") and sweeps ("Hyperparameter sensitivity"):
+    # TraIRL with one term removed or one coefficient changed (the preset's value is the
+    # TraIRL row itself: lambda_D 0.1, lambda_GP 10). Under ``cpu`` "no encoder WGAN" is the
+    # preset itself (its encoder_wgan_weight is 0).
+    "TraIRL (no L_VAE)": {"use_vae_loss": False},
+    "TraIRL (no L_WGAN)": {"wgan_weight": 0.0},  # the critic gets no signal, nor the reward
+    "TraIRL (no L_F)": {"reward_weight": 0.0},  # the reward is never updated
+    "TraIRL (no encoder WGAN)": {"use_encoder_wgan": False},
+    "TraIRL (no background)": {"background_share": 0.0},
+    **{f"TraIRL (lambda_D {v})": {"kl_weight": v} for v in (0.05, 0.25, 0.5)},
+    **{f"TraIRL (lambda_GP {v})": {"gradient_penalty": float(v)} for v in (1, 100)},
+}
+
+#: Named groups of methods for ``--methods``: the ablation table and the two sweeps.
+METHOD_GROUPS: dict[str, tuple[str, ...]] = {
+    "ablations": tuple(m for m in METHODS if m.startswith("TraIRL (no ")),
+    "lambda_D": tuple(m for m in METHODS if m.startswith("TraIRL (lambda_D")),
+    "lambda_GP": tuple(m for m in METHODS if m.startswith("TraIRL (lambda_GP")),
+    "backbones": ("AIRL (abstraction)", "SFM (abstraction)"),
 }
 
 #: The config fields that the oracle, which learns from the true reward, depends on.
@@ -218,6 +237,11 @@ LEARNER_FIELDS = (
     "learner_termination",
     "eval_episodes",
 )
+
+
+def expand_methods(names) -> list[str]:
+    """Method names with each group of :data:`METHOD_GROUPS` replaced by its methods."""
+    return [m for n in names for m in METHOD_GROUPS.get(n, (n,))]
 
 
 def slug(name: str) -> str:
@@ -661,7 +685,9 @@ def plan(suite_name: str, preset: str, seeds: int, methods, overrides: dict, tag
 
 #: Config fields that do not change what a reward learner trains: where its results go,
 #: the transfer's budget and evaluation, and the per-domain table (already applied).
-NOT_TRAINING_FIELDS = ("name", "transfer_steps", "eval_episodes", "domain_values")
+NOT_TRAINING_FIELDS = ("name", "transfer_steps", "eval_episodes", "goal_bonus", "domain_values")
+#: The trainers of baselines that build TraIRL's VAE (the others build none).
+VAE_TRAINERS = ("airl-abstraction", "sfm-abstraction")
 
 
 def check_trainings(stages: list[Stage]) -> None:
@@ -689,7 +715,9 @@ def check_trainings(stages: list[Stage]) -> None:
         saved = json.loads(json.dumps(type(_config(preset, {})).from_dict(known).to_dict()))
         wanted = json.loads(json.dumps(wanted))
         ignore = set(NOT_TRAINING_FIELDS)
-        if "trainer" in m_over or wanted.get("abstraction") == "none":
+        if "trainer" in m_over:
+            ignore |= {"use_encoder_wgan"}  # no WGAN critic to train an encoder with
+        if m_over.get("trainer") not in (None, *VAE_TRAINERS) or wanted["abstraction"] == "none":
             ignore |= {"shared_decoder"}  # no VAE, no decoder
         diff = sorted(k for k in wanted if k not in ignore and saved.get(k) != wanted[k])
         if diff:
@@ -970,7 +998,13 @@ def main(argv: list[str] | None = None, executor=None) -> dict:
     parser.add_argument("suite", choices=sorted(SUITES))
     parser.add_argument("--preset", default=None, help="cpu (default), paper or smoke")
     parser.add_argument("--seeds", type=int, default=3)
-    parser.add_argument("--methods", nargs="+", default=None, choices=sorted(METHODS))
+    parser.add_argument(
+        "--methods",
+        nargs="+",
+        default=None,
+        choices=sorted(METHODS) + sorted(METHOD_GROUPS),
+        help="methods (rows), or groups of them: " + ", ".join(METHOD_GROUPS),
+    )
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     parser.add_argument(
         "--first-core",
@@ -1019,6 +1053,8 @@ def main(argv: list[str] | None = None, executor=None) -> dict:
     os.environ["TRAIRL_STAGE_PROGRESS"] = "0" if args.no_progress else "1"
     if overrides and not args.tag:
         parser.error("--set changes the recipe: name its result folder with --tag")
+    if args.methods:
+        args.methods = list(dict.fromkeys(expand_methods(args.methods)))
     methods = () if args.shared_only else tuple(args.methods or suite.methods)
     suite, config, stages = plan(
         args.suite,

@@ -226,3 +226,20 @@ def test_methods_only_and_shared_only_split_a_suite_between_two_invocations(tmp_
     assert runner.method_stage_names(stages, ("TraIRL",)) < own
     with pytest.raises(SystemExit):
         runner.main(["ant", "--shared-only", "--methods-only", "--work-dir", str(tmp_path)])
+
+
+def test_method_groups_expand_to_the_ablation_and_sweep_rows(tmp_path):
+    runner = load_runner()
+    rows = runner.expand_methods(["TraIRL", "ablations", "lambda_GP"])
+    assert rows[0] == "TraIRL" and "TraIRL (no L_VAE)" in rows and "TraIRL (lambda_GP 100)" in rows
+    assert all(m in runner.METHODS for m in rows)
+    _, config, stages = runner.plan(
+        "halfcheetah", "cpu", 1, tuple(rows), {}, None, tmp_path / "w", tmp_path / "r"
+    )
+    names = {s.name for s in stages}
+    assert {
+        "train-trairl-nol_vae-seed0",
+        "transfer-trairl-lambda_gp100-halfcheetah-nodisability-seed0",
+    } <= names
+    train = next(s for s in stages if s.name == "train-trairl-lambda_gp1-seed0")
+    assert train.args[4]["gradient_penalty"] == 1.0
