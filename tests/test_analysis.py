@@ -186,7 +186,6 @@ def test_trairl_analyze_tsne_embeds_both_spaces(tmp_path, cheetah_reward_file):
     args += ["--per-set", "40", "--perplexity", "5", "--out-dir", str(out), "--name", "t"]
     assert main(args) == 0
     data = json.loads((out / "t.json").read_text())
-    assert data["rows"] == 160 and set(data["points"]) == {"abstract", "ground"}
-    assert len(data["points"]["abstract"]) == 160
+    assert data["rows"] == 160 == sum(data["points_per_task_and_kind"].values())
     assert 0.0 <= data["neighbour_mixing"]["ground"] <= 2.0
     assert (out / "t.png").stat().st_size > 0

@@ -244,12 +244,11 @@ def tsne(args) -> dict:
         "episodes": args.episodes,
         "neighbour_mixing": emb["mixing"],
         **{k: emb[k] for k in ("per_set", "perplexity", "k", "seed", "rows")},
-        "points": {
-            space: [
-                {"task": t, "kind": kind, "xy": [round(float(a), 3), round(float(b), 3)]}
-                for (a, b), t, kind in zip(pts, emb["task"], emb["kind"], strict=True)
-            ]
-            for space, pts in emb["points"].items()
+        # The embedding itself is the PNG; the JSON keeps the numbers and how many points.
+        "points_per_task_and_kind": {
+            f"{t} {kind}": int(np.sum((emb["task"] == t) & (emb["kind"] == kind)))
+            for t in tasks
+            for kind in ("expert", "other")
         },
     }
     mix = emb["mixing"]
