@@ -12,6 +12,7 @@ The check itself reads no target return; the returns here are only the validatio
 yardstick. Each task's exploration rollouts are made once and shared by every reward.
 
     python benchmarks/check_validation.py [--suites halfcheetah ...] [--limit N]
+    python benchmarks/check_validation.py --rescore   # the summary again from check.json
 """
 
 from __future__ import annotations
@@ -71,6 +72,7 @@ def finished_transfers(results: Path, preset: str, suites=None) -> list[dict]:
             out.append(
                 {
                     "suite": suite_name,
+                    "role": suite.role,
                     "tag": tag,
                     "method": m["method"],
                     "seed": int(m["seed"]),
@@ -102,7 +104,14 @@ def main(argv=None) -> dict:
     parser.add_argument("--limit", type=int, default=None, help="check at most N transfers")
     parser.add_argument("--results-dir", type=Path, default=RESULTS_DIR)
     parser.add_argument("--core", type=int, default=None, help="pin to this core")
+    parser.add_argument(
+        "--rescore",
+        action="store_true",
+        help="only recompute the summary and the Markdown from check.json's rows",
+    )
     args = parser.parse_args(argv)
+    if args.rescore:
+        return rescore(args)
     one_core(args.core)
     rows = finished_transfers(args.results_dir, args.preset, args.suites)[: args.limit]
     if not rows:
@@ -142,31 +151,34 @@ def main(argv=None) -> dict:
             f"gap {row['reward_gap_ratio']:.2f}",
             flush=True,
         )
-    ratio = [r["ratio"] for r in rows]
-    # A likelier transfer has a smaller w1_ratio: rho of -w1_ratio against the ratio.
+    wall_clock = time.monotonic() - started
+    return write(rows, args, wall_clock)
+
+
+def summarize(rows: list[dict]) -> dict:
+    """Spearman's rho of each score against the ratio: all, per role, per suite; verdicts."""
     scores = {
-        "w1_ratio (exact)": [-r["w1_ratio"] for r in rows],
-        "w1_ratio (critic)": [-r["w1_ratio_critic"] for r in rows],
-        "reward_gap_ratio": [r["reward_gap_ratio"] for r in rows],
+        # A likelier transfer has a smaller w1_ratio: rho of -w1_ratio against the ratio.
+        "w1_ratio (exact)": lambda r: -r["w1_ratio"],
+        "w1_ratio (critic)": lambda r: -r["w1_ratio_critic"],
+        "reward_gap_ratio": lambda r: r["reward_gap_ratio"],
     }
-    overall = {k: spearman(v, ratio) for k, v in scores.items()}
-    per_suite = {}
-    for suite in sorted({r["suite"] for r in rows}):
-        idx = [i for i, r in enumerate(rows) if r["suite"] == suite]
-        per_suite[suite] = {
-            k: spearman([v[i] for i in idx], [ratio[i] for i in idx]) for k, v in scores.items()
+
+    def rhos(subset):
+        return {
+            k: spearman([f(r) for r in subset], [r["ratio"] for r in subset])
+            for k, f in scores.items()
         }
+
+    groups = {"all transfers": rows}
+    for role in ("validation", "test"):
+        groups[f"{role} suites"] = [r for r in rows if r.get("role") == role]
+    for suite in sorted({r["suite"] for r in rows}):
+        groups[suite] = [r for r in rows if r["suite"] == suite]
     likely = [r["ratio"] for r in rows if r["verdict"] == "likely"]
     unlikely = [r["ratio"] for r in rows if r["verdict"] == "unlikely"]
-    meta = machine()
-    command = "python benchmarks/check_validation.py" + (
-        f" --suites {' '.join(args.suites)}" if args.suites else ""
-    )
-    data = {
-        "command": command,
-        "transfers": rows,
-        "spearman": overall,
-        "spearman_per_suite": per_suite,
+    return {
+        "spearman": {name: rhos(subset) for name, subset in groups.items() if subset},
         "verdicts": {
             "likely": {"n": len(likely), "mean_ratio": float(np.mean(likely)) if likely else None},
             "unlikely": {
@@ -174,7 +186,19 @@ def main(argv=None) -> dict:
                 "mean_ratio": float(np.mean(unlikely)) if unlikely else None,
             },
         },
-        "wall_clock_s": time.monotonic() - started,
+    }
+
+
+def write(rows: list[dict], args, wall_clock: float, meta: dict | None = None) -> dict:
+    meta = meta or machine()
+    command = "python benchmarks/check_validation.py" + (
+        f" --suites {' '.join(args.suites)}" if args.suites else ""
+    )
+    data = {
+        "command": command,
+        "transfers": rows,
+        **summarize(rows),
+        "wall_clock_s": wall_clock,
         "machine": meta,
     }
     out = args.results_dir / "analysis"
@@ -185,10 +209,28 @@ def main(argv=None) -> dict:
     return data
 
 
+def rescore(args) -> dict:
+    """The summary and the Markdown again from ``check.json``'s rows (no rollouts): the
+    check's figures and the machine are those of the run that measured them."""
+    data = json.loads((args.results_dir / "analysis" / "check.json").read_text())
+    rows = data["transfers"]
+    transfer_roles = {name: suite.role for name, suite in _runner().SUITES.items()}
+    for r in rows:
+        r.setdefault("role", transfer_roles.get(r["suite"]))
+    return write(rows, args, data["wall_clock_s"], data["machine"])
+
+
+def _runner():
+    import transfer as runner
+
+    return runner
+
+
 def markdown(data: dict, meta: dict) -> str:
     def rho(s):
         return "n/a" if s["rho"] is None else f"{s['rho']:+.2f} (p {s['p']:.3f}, n {s['n']})"
 
+    names = list(next(iter(data["spearman"].values())))
     lines = [
         "# `trairl check` against the measured transfers",
         "",
@@ -200,16 +242,18 @@ def markdown(data: dict, meta: dict) -> str:
         "from the reward file and exploration rollouts alone (10 episodes x 200 steps of "
         "random and of correlated random actions per task; W1 in the abstract space on 1,000 "
         "rows per set). A smaller `w1_ratio` should mean a likelier transfer, so rho is "
-        "taken of minus `w1_ratio`.",
+        "taken of minus `w1_ratio`; a larger `reward_gap_ratio` (the reward tells the "
+        "target's exploration from the source experts as well as the sources' own) should "
+        "too. The verdict's criterion (`w1_ratio <= 1.5`) was fixed before this validation "
+        "ran.",
         "",
-        "Spearman's rho against the ratio, all transfers: "
-        + "; ".join(f"{k} {rho(v)}" for k, v in data["spearman"].items()),
+        "Spearman's rho against the ratio:",
         "",
-        "| suite | " + " | ".join(data["spearman"]) + " |",
-        "|---|" + "---|" * len(data["spearman"]),
+        "| transfers | " + " | ".join(names) + " |",
+        "|---|" + "---|" * len(names),
     ]
-    for suite, scores in data["spearman_per_suite"].items():
-        lines.append(f"| {suite} | " + " | ".join(rho(s) for s in scores.values()) + " |")
+    for group, scores in data["spearman"].items():
+        lines.append(f"| {group} | " + " | ".join(rho(s) for s in scores.values()) + " |")
     v = data["verdicts"]
     fmt = lambda x: "n/a" if x is None else f"{x:.2f}"  # noqa: E731
     lines += [
