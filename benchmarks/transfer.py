@@ -327,6 +327,9 @@ def stage_train(work: str, run: str, suite: Suite, preset: str, overrides: dict,
         "reward.safetensors": (run_dir / "reward.safetensors").read_bytes(),
         "log.csv": (run_dir / "log.csv").read_bytes(),
     }
+    source_model = run_dir / "source_model.safetensors"  # TraIRL runs: cross-domain transfer
+    if source_model.exists():
+        files["source_model.safetensors"] = source_model.read_bytes()
     return {"result": result, "files": files}
 
 

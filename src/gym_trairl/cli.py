@@ -4,6 +4,7 @@ trairl expert train|eval|collect|ship|plot ...
 trairl train SOURCE_ID [SOURCE_ID ...] [--method trairl|f-irl|airl-me|airl-abstraction|
              sfm-abstraction|rime|i2l] --preset cpu --run-dir DIR [--resume]
 trairl transfer TARGET_ID --reward FILE --preset cpu --run-dir DIR [--resume]
+trairl one-shot TARGET_ID --source-model FILE --preset cpu --run-dir DIR [--cycle-weight 1]
 trairl render ENV_ID (--expert | --policy FILE_OR_RUN_DIR | --random) --out FILE.gif|.mp4
 trairl analyze sensitivity|w1|pearson|tsne REWARD ...
 trairl check REWARD --target ENV_ID
@@ -12,6 +13,7 @@ trairl check REWARD --target ENV_ID
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import shlex
 import sys
@@ -133,6 +135,30 @@ def _train(args) -> int:
         print(f"reward file: {trainer.run_dir / 'reward.safetensors'} ({model})")
     else:
         print(f"stopped after iteration {trainer.iteration}; continue with --resume")
+    return 0
+
+
+def _one_shot(args) -> int:
+    from gym_trairl.experts.demonstrations import demonstration_states, load_demonstrations
+    from gym_trairl.irl import SourceTask
+    from gym_trairl.irl.cross_domain import OneShotTrainer
+
+    dataset = load_demonstrations(args.demos or args.target)
+    first = demonstration_states(dataset)[0]  # one expert trajectory: the first episode
+    trainer = OneShotTrainer(
+        SourceTask(args.target, first),
+        args.source_model,
+        _config_from(args),
+        args.run_dir,
+        seed=args.seed,
+        resume=args.resume,
+        cycle_weight=args.cycle_weight,
+        wgan_weight=args.wgan_weight,
+    )
+    model = trainer.train(progress=not args.no_progress)
+    evaluation = json.loads((trainer.run_dir / "source_evaluation.json").read_text())
+    print(f"reward file: {trainer.run_dir / 'reward.safetensors'} ({model})")
+    print(f"{args.target}: the adapted learner's true return {evaluation[args.target]}")
     return 0
 
 
@@ -289,6 +315,30 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--learner-backend", choices=["sb3", "sbx"], default=None, help=backend_help)
     tr.add_argument("--no-progress", action="store_true")
     tr.set_defaults(func=_transfer)
+
+    os_ = sub.add_parser(
+        "one-shot",
+        help="adapt a source domain's reward to a target domain from one expert trajectory",
+        description="One-shot cross-domain transfer (gym_trairl.irl.cross_domain): a new "
+        "encoder for the target's observations, trained with L_VAE, the source critic's L_WGAN "
+        "and the cycle loss, while a target learner trains on the source reward through it.",
+    )
+    os_.add_argument("target", help="target task ID")
+    os_.add_argument(
+        "--source-model", required=True, help="source_model.safetensors of a TraIRL run"
+    )
+    os_.add_argument(
+        "--demos", default=None, help="the target's dataset ID (default: the target's own)"
+    )
+    os_.add_argument("--preset", default="cpu", choices=presets)
+    os_.add_argument("--run-dir", required=True)
+    os_.add_argument("--seed", type=int, default=0)
+    os_.add_argument("--iterations", type=int, default=None)
+    os_.add_argument("--cycle-weight", type=float, default=1.0, help="lambda_Cycle (0: none)")
+    os_.add_argument("--wgan-weight", type=float, default=1.0, help="lambda_WGAN")
+    os_.add_argument("--resume", action="store_true")
+    os_.add_argument("--no-progress", action="store_true")
+    os_.set_defaults(func=_one_shot)
 
     rd = sub.add_parser("render", help="record episodes of a policy as a GIF or MP4")
     rd.add_argument("env_id", help="task ID")

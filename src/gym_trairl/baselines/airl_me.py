@@ -123,6 +123,7 @@ class AIRLMETrainer(TraIRLTrainer):
     """
 
     PROGRESS_KEYS = ("expert_accuracy",)
+    WRITES_SOURCE_MODEL = False
 
     def __init__(
         self,

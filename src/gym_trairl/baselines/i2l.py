@@ -133,6 +133,7 @@ class I2LTrainer(TraIRLTrainer):
     """
 
     PROGRESS_KEYS = ("buffer_score",)
+    WRITES_SOURCE_MODEL = False
 
     def __init__(
         self,

@@ -85,6 +85,7 @@ class RIMETrainer(TraIRLTrainer):
     """
 
     PROGRESS_KEYS = ("expert_accuracy",)
+    WRITES_SOURCE_MODEL = False
 
     def __init__(
         self,

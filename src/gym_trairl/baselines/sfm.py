@@ -91,6 +91,7 @@ class SFMTrainer(VAEAbstraction, TraIRLTrainer):
     """
 
     PROGRESS_KEYS = ("sf_gap",)
+    WRITES_SOURCE_MODEL = False
 
     def __init__(
         self,

@@ -222,6 +222,10 @@ class TraIRLTrainer:
 
     #: Per-source diagnostics shown on the progress bar.
     PROGRESS_KEYS: tuple[str, ...] = ("w1",)
+    #: Whether a finished run also writes ``source_model.safetensors`` (the encoder with its
+    #: log-std head, decoders, critic and reward: what cross-domain transfer reuses);
+    #: TraIRL's own runs with a VAE do, the baselines do not.
+    WRITES_SOURCE_MODEL = True
 
     def _collected(self, learner: Learner, states: np.ndarray) -> torch.Tensor:
         """What the buffer keeps of one rollout: its normalized states."""
@@ -500,6 +504,10 @@ class TraIRLTrainer:
         if self.iteration >= cfg.iterations:
             self.evaluate_learners()
             model.save(self.run_dir / "reward.safetensors")
+            if self.WRITES_SOURCE_MODEL and self.encoder is not None:
+                from gym_trairl.irl.source_model import SourceModel
+
+                SourceModel.from_trainer(self).save(self.run_dir / "source_model.safetensors")
         return model
 
     def evaluate_learners(self) -> dict[str, dict]:
