@@ -570,3 +570,22 @@ def test_an_overridden_field_replaces_the_domains_own_value():
     shaped = get_config("cpu", goal_bonus=0.0).for_task("TraIRLScratchItch-Static-v0")
     assert shaped.goal_bonus == 0.0 and shaped.latent_size == 4
     assert get_config("cpu", iterations=3).for_task(ant).iterations == 3
+
+
+def test_the_offset_termination_shifts_the_learned_reward_by_its_lower_bound():
+    from gym_trairl.irl.learners import IgnoreTermination, Learner, reward_lower_bound
+    from tests.conftest import make_reward_model
+
+    clipped, _, _ = make_reward_model(output="clip")
+    bounded, _, _ = make_reward_model(output="tanh")
+    assert reward_lower_bound(clipped) == -0.05 and reward_lower_bound(bounded) == -1.0
+    config = get_config("smoke", learner_termination="offset")
+    lrn = Learner(TARGET, config, seed=0, reward_fn=clipped)
+    assert not isinstance(lrn.recorders[0].env.env, IgnoreTermination)
+    states = np.random.default_rng(0).normal(size=(6, 17))
+    np.testing.assert_allclose(lrn._scaled(states), clipped(states) + 0.05)
+    assert np.all(lrn._scaled(states) >= 0)
+    lrn.close()
+    unbounded = make_reward_model(output="identity")[0]
+    with pytest.raises(ValueError, match="needs a reward with a lower bound"):
+        Learner(TARGET, config, seed=0, reward_fn=unbounded)

@@ -104,11 +104,14 @@ class TraIRLConfig:
             ``0.01 * x_velocity`` reached a return of 143 after 61k steps, on ``x_velocity``
             525; the learned reward's scale should not decide how fast the learner learns.
         transfer_steps: env steps of Algorithm 2's fresh learner in the target.
-        learner_termination: ``"env"`` (the env's own terminations) or ``"ignore"``: every
+        learner_termination: ``"env"`` (the env's own terminations), ``"ignore"``: every
             learner (source, transfer and oracle) trains in an env whose episodes end only
             at the time limit, so a learned reward that is negative on most states cannot
-            teach it to end episodes early (Ant's unhealthy torso height). Evaluations use
-            the unchanged env.
+            teach it to end episodes early (Ant's unhealthy torso height), or ``"offset"``:
+            the env's terminations, and the learned reward shifted by minus its lower bound
+            (``reward_output`` tanh: +1, clip: +reward_clip) so that every step alive is
+            worth at least as much as ending the episode (the oracle's true reward is left
+            as it is). Evaluations use the unchanged env.
         goal_bonus: c of the paper's goal shaping in the target (appendix "Fine-tuning with
             reward shaping"): Algorithm 2's learner on a learned reward sees
             ``R(phi(s')) + c * 1[info["goal_reached"]]``, for TraIRL and every baseline
@@ -190,7 +193,7 @@ class TraIRLConfig:
             "learner_backend": ("sb3", "sbx"),
             "learner_activation": ("relu", "tanh"),
             "background_anchor": ("learner", "expert"),
-            "learner_termination": ("env", "ignore"),
+            "learner_termination": ("env", "ignore", "offset"),
         }
         for f in fields(self):
             if f.type == "bool" and not isinstance(getattr(self, f.name), bool):

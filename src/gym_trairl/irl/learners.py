@@ -137,6 +137,19 @@ class RelabelingReplayBuffer(ReplayBuffer):
         return state
 
 
+def reward_lower_bound(reward_fn) -> float | None:
+    """The least value a reward file's reward can take (None: unbounded below, or not a
+    reward file): tanh -1, clip -clip, softplus 0; a support penalty has no bound."""
+    from gym_trairl.rewards import RewardModel
+
+    if not isinstance(reward_fn, RewardModel) or reward_fn.config.get("support") is not None:
+        return None
+    head = reward_fn.config["reward"]
+    return {"tanh": -1.0, "softplus": 0.0}.get(
+        head["output"], -float(head["clip"]) if head["output"] == "clip" else None
+    )
+
+
 class IgnoreTermination(gym.Wrapper):
     """Episodes that end only when truncated (the time limit): ``terminated`` is always
     False, and ``info["terminated_by_env"]`` says when the env would have ended it
@@ -269,11 +282,22 @@ class Learner:
     def set_reward(self, reward_fn: RewardFn | None) -> None:
         """Use ``reward_fn`` from now on (also for samples already in SAC's buffer)."""
         self.reward_fn = reward_fn
+        self.alive_offset = 0.0
+        if reward_fn is not None and self.config.learner_termination == "offset":
+            bound = reward_lower_bound(reward_fn)
+            if bound is None:
+                raise ValueError(
+                    "learner_termination='offset' needs a reward with a lower bound (a reward "
+                    "file with tanh, clip or softplus output and no support penalty), found "
+                    f"{reward_fn!r}"
+                )
+            self.alive_offset = -bound
         if self.config.learner == "SAC":
             self.model.replay_buffer.reward_fn = self._scaled if reward_fn is not None else None
 
     def _scaled(self, states: np.ndarray) -> np.ndarray:
-        return self.config.reward_scale * np.asarray(self.reward_fn(states), dtype=np.float64)
+        r = np.asarray(self.reward_fn(states), dtype=np.float64) + self.alive_offset
+        return self.config.reward_scale * r
 
     # -- Algorithm 1, lines 5 and 10 ---------------------------------------------------------
     @property
