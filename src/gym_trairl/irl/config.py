@@ -332,8 +332,11 @@ CPU_DEVIATIONS: dict[str, str] = {
     "1,744-3,041 on the Ant tasks in 1M steps as experts, docs/locomotion_experts.md), and "
     "learner_termination 'ignore' (the learners' Ant episodes end only at the time limit: a "
     "learned reward below zero on unhealthy states would otherwise teach them to fall; "
-    "evaluation keeps the env's termination). Not yet measured on Ant: the ant suite "
-    "(benchmarks/transfer.py ant) records it. Assistive: the paper's FeedingSawyer sizes "
+    "evaluation keeps the env's termination). Measured on the ant suite's sources (seed 0): "
+    "the learners never learn that leaving the healthy range ends an episode, and their "
+    "evaluation episodes end after 162 and 83 steps (docs/training_notes.md, 'Ant: "
+    "termination'); learner_termination='offset' is the alternative, not yet measured. "
+    "Assistive: the paper's FeedingSawyer sizes "
     "and learning rates (ASSISTIVE_PAPER), as in paper, not yet validated for cpu; goal_bonus "
     "ASSISTIVE_GOAL_BONUS, as in paper (which does not state its c)",
     "warmup_steps": "500 VAE and critic steps before the first reward step: without them the "
