@@ -81,6 +81,10 @@ class Suite:
             and reward learners) this one reuses: a validation target for a test suite's
             own rewards. Training never sees a target, so the rewards are the same whichever
             suite asks for them; only the transfers and oracles are this suite's.
+        source_model_suite: cross-domain suites: the suite whose TraIRL training stage of
+            the same seed gives the source model (``train-trairl-seedN.source_model.
+            safetensors``); the suite's one source is then the target domain's task whose
+            one demonstration the one-shot methods adapt to.
     """
 
     description: str
@@ -92,6 +96,7 @@ class Suite:
     preset: str | None = None
     paper: dict = field(default_factory=dict)
     train_suite: str | None = None
+    source_model_suite: str | None = None
 
 
 ANT12, ANT03, ANT13, ANT02, ANT01 = (
@@ -138,6 +143,17 @@ SUITES: dict[str, Suite] = {
             "Expert": {"TraIRLScratchItch-Static-v0": -1.18},
         },
     ),
+    "ant-to-halfcheetah": Suite(
+        "paper Table 2's last column: the ant suite's reward -> HalfCheetah, one-shot from one "
+        "HalfCheetah expert trajectory (sources column: the adapted learner; targets column: "
+        "a fresh learner on the adapted reward)",
+        (NONE,),
+        (NONE,),
+        methods=("One-shot (TraIRL)", "One-shot (no cycle)"),
+        demonstrations=1,
+        source_model_suite="ant",
+        paper={"One-shot (TraIRL)": {NONE: 5379.0}},
+    ),
     "halfcheetah-val-weakened": Suite(
         "validation split: the test split's sources and rewards -> a cheetah with every "
         "actuator at 75% (not a test target; all six actuators, as in the test target)",
@@ -177,6 +193,15 @@ SUITES: dict[str, Suite] = {
         demonstrations=2,
         preset="smoke",
     ),
+    "smoke-one-shot": Suite(
+        "seconds, for the tests: one-shot transfer of the smoke suite's reward",
+        (NONE,),
+        (NONE,),
+        methods=("One-shot (TraIRL)",),
+        demonstrations=1,
+        preset="smoke",
+        source_model_suite="smoke",
+    ),
     "smoke-weakened": Suite(
         "seconds, for the tests: the smoke suite's rewards on a validation target",
         (REAR, FRONT),
@@ -200,6 +225,10 @@ METHODS: dict[str, dict] = {
     "SFM (abstraction)": {"trainer": "sfm-abstraction"},
     "RIME": {"trainer": "rime"},
     "I2L": {"trainer": "i2l"},
+    # Cross-domain (suites with a source_model_suite): one-shot adaptation of the source
+    # domain's reward, with and without the cycle loss.
+    "One-shot (TraIRL)": {"trainer": "one-shot"},
+    "One-shot (no cycle)": {"trainer": "one-shot", "cycle_weight": 0.0},
     # The appendix's ablations ("Ablation study") and sweeps ("Hyperparameter sensitivity"):
     # TraIRL with one term removed or one coefficient changed (the preset's value is the
     # TraIRL row itself: lambda_D 0.1, lambda_GP 10). Under ``cpu`` "no encoder WGAN" is the
@@ -296,11 +325,20 @@ def demonstrations_present(work: str, suite: Suite) -> bool:
     return all((root / dataset_id_for(e)).is_dir() for e in suite.sources)
 
 
-def _trainer(name: str | None, env_ids, config, run_dir: Path, seed: int, resume: bool):
+#: Method fields that are a trainer's options, not config fields (one-shot transfer's).
+TRAINER_OPTIONS = ("source_model", "cycle_weight")
+
+
+def _trainer(name: str | None, env_ids, config, run_dir: Path, seed: int, resume: bool, **opts):
     """The reward learner of a method: TraIRL (and f-IRL, a TraIRL ablation) or a baseline."""
     from gym_trairl.baselines import trainer_for
 
-    return trainer_for(name or "trairl", env_ids, config, run_dir, seed=seed, resume=resume)
+    if "source_model" in opts and not Path(opts["source_model"]).exists():
+        raise FileNotFoundError(
+            f"the source model {opts['source_model']} is not there: run its suite's TraIRL "
+            "training of this seed first"
+        )
+    return trainer_for(name or "trairl", env_ids, config, run_dir, seed=seed, resume=resume, **opts)
 
 
 def stage_train(work: str, run: str, suite: Suite, preset: str, overrides: dict, seed: int):
@@ -308,9 +346,10 @@ def stage_train(work: str, run: str, suite: Suite, preset: str, overrides: dict,
     run_dir = Path(work) / run
     overrides = dict(overrides)
     trainer_name = overrides.pop("trainer", None)
+    options = {k: overrides.pop(k) for k in TRAINER_OPTIONS if k in overrides}
     config = _config(preset, overrides)
     resume = (run_dir / "checkpoint" / "latest.json").exists()
-    trainer = _trainer(trainer_name, suite.sources, config, run_dir, seed, resume)
+    trainer = _trainer(trainer_name, suite.sources, config, run_dir, seed, resume, **options)
     trainer.train(progress=_progress())
     evaluation = json.loads((run_dir / "source_evaluation.json").read_text())
     last = trainer.history[-1]
@@ -345,7 +384,8 @@ def stage_transfer(
         reward_path = run_dir / "reward.safetensors"
         write_bytes_atomic(reward_path, reward)
     # Every reward goes through the same transfer: the reward learner's name is not used.
-    config = _config(preset, {k: v for k, v in overrides.items() if k != "trainer"})
+    skip = ("trainer", *TRAINER_OPTIONS)
+    config = _config(preset, {k: v for k, v in overrides.items() if k not in skip})
     resume = (run_dir / "checkpoint").exists() or (run_dir / "result.json").exists()
     _, record = transfer(
         target, reward_path, config, run_dir, seed=seed, resume=resume, progress=_progress()
@@ -623,7 +663,17 @@ def plan(suite_name: str, preset: str, seeds: int, methods, overrides: dict, tag
     transfer_budget = f"{domain.transfer_steps:,} steps"
     for method in methods:
         m_over = {**METHODS[method], **overrides}
+        if m_over.get("trainer") == "one-shot" and suite.source_model_suite is None:
+            raise SystemExit(f"{method!r} needs a cross-domain suite (source_model_suite)")
         for seed in range(seeds):
+            if suite.source_model_suite is not None:
+                source_dir = results / (
+                    f"{suite.source_model_suite}-{preset}" + (f"-{tag}" if tag else "")
+                )
+                model_file = (
+                    source_dir / "stages" / f"train-trairl-seed{seed}.source_model.safetensors"
+                )
+                m_over = {**m_over, "source_model": str(model_file)}
             train = Stage(
                 f"train-{slug(method)}-seed{seed}",
                 train_own,
@@ -706,7 +756,7 @@ def check_trainings(stages: list[Stage]) -> None:
         if not reward.exists():
             continue
         _, _, suite, preset, m_over, _ = stage.args
-        over = {k: v for k, v in m_over.items() if k != "trainer"}
+        over = {k: v for k, v in m_over.items() if k not in ("trainer", *TRAINER_OPTIONS)}
         wanted = _config(preset, over).for_task(suite.sources[0]).to_dict()
         saved = RewardModel.load(reward).config.get("training", {}).get("config")
         if saved is None:
@@ -720,6 +770,8 @@ def check_trainings(stages: list[Stage]) -> None:
         ignore = set(NOT_TRAINING_FIELDS)
         if "trainer" in m_over:
             ignore |= {"use_encoder_wgan"}  # no WGAN critic to train an encoder with
+        if m_over.get("trainer") == "one-shot":
+            ignore |= {"latent_size"}  # the source model's
         if m_over.get("trainer") not in (None, *VAE_TRAINERS) or wanted["abstraction"] == "none":
             ignore |= {"shared_decoder"}  # no VAE, no decoder
         diff = sorted(k for k in wanted if k not in ignore and saved.get(k) != wanted[k])

@@ -243,3 +243,18 @@ def test_method_groups_expand_to_the_ablation_and_sweep_rows(tmp_path):
     } <= names
     train = next(s for s in stages if s.name == "train-trairl-lambda_gp1-seed0")
     assert train.args[4]["gradient_penalty"] == 1.0
+
+
+def test_a_cross_domain_suite_adapts_the_source_suites_reward_in_one_shot(smoke_run, capsys):
+    runner, root, argv, _ = smoke_run
+    stages = root / "results" / "smoke-smoke" / "stages"
+    assert (stages / "train-trairl-seed0.source_model.safetensors").exists()
+    assert not (stages / "train-airl-me-seed0.source_model.safetensors").exists()
+    data = runner.main(["smoke-one-shot", *argv[1:]])
+    one_shot = root / "results" / "smoke-one-shot-smoke" / "stages"
+    record = json.loads((one_shot / "train-one-shot-trairl-seed0.json").read_text())
+    assert "TraIRLHalfCheetah-NoDisability-v0" in record["result"]["sources"]
+    assert (one_shot / "transfer-one-shot-trairl-halfcheetah-nodisability-seed0.json").exists()
+    assert list(data["methods"]) == ["One-shot (TraIRL)"]
+    with pytest.raises(SystemExit, match="cross-domain suite"):
+        runner.plan("smoke", "smoke", 1, ("One-shot (TraIRL)",), {}, None, root, root / "r")

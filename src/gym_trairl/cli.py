@@ -267,7 +267,7 @@ def build_parser() -> argparse.ArgumentParser:
     train.add_argument("sources", nargs="+", help="source task IDs")
     train.add_argument(
         "--method",
-        choices=list(REWARD_LEARNERS),
+        choices=[m for m in REWARD_LEARNERS if m != "one-shot"],  # see `trairl one-shot`
         default="trairl",
         help="the reward learner: TraIRL (default), ground-state f-IRL, or a baseline "
         "(AIRL-ME, AIRL or SFM with the TraIRL abstraction, RIME, I2L); all train the preset's RL "

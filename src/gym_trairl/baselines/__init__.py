@@ -24,6 +24,7 @@ from gym_trairl.baselines.sfm import SFM, SFMConfig, SFMTrainer
 #: ``"trairl"`` is Algorithm 1; ``"f-irl"`` the same trainer without the abstraction.
 REWARD_LEARNERS = (
     "trairl",
+    "one-shot",
     "f-irl",
     "airl-me",
     "airl-abstraction",
@@ -41,12 +42,16 @@ def trainer_for(
     seed: int = 0,
     resume: bool = False,
     dataset_ids=None,
+    **options,
 ):
     """The trainer of reward learner ``name`` on the local demonstrations of ``env_ids``.
 
     Every learner shares the preset's RL learners and budget (``config``); ``"f-irl"``
     replaces ``config.abstraction`` by ``"none"``. ``dataset_ids`` (one per source, default
-    each source's own) names the Minari datasets.
+    each source's own) names the Minari datasets. ``"one-shot"`` is cross-domain transfer
+    (:class:`~gym_trairl.irl.cross_domain.OneShotTrainer`): ``env_ids`` is the one target
+    task, its demonstrations' first episode the one expert trajectory, and ``options``
+    give ``source_model`` (a file) and optionally ``cycle_weight`` and ``wgan_weight``.
 
     Raises:
         ValueError: an unknown name, or not one dataset ID per source.
@@ -62,6 +67,28 @@ def trainer_for(
             f"one dataset ID per source ({len(env_ids)}) expected, got {len(datasets)}"
         )
     pairs = list(zip(env_ids, datasets, strict=True))
+    if name == "one-shot":
+        from gym_trairl.experts.demonstrations import demonstration_states, load_demonstrations
+        from gym_trairl.irl.cross_domain import OneShotTrainer
+
+        if len(pairs) != 1 or "source_model" not in options:
+            raise ValueError(
+                "one-shot transfer takes one target task and a source_model file, found "
+                f"{env_ids} and options {sorted(options)}"
+            )
+        ((env_id, dataset),) = pairs
+        first = demonstration_states(load_demonstrations(dataset or env_id))[0]
+        return OneShotTrainer(
+            SourceTask(env_id, first),
+            options.pop("source_model"),
+            config,
+            run_dir,
+            seed=seed,
+            resume=resume,
+            **options,
+        )
+    if options:
+        raise ValueError(f"reward learner {name!r} takes no options, found {sorted(options)}")
     if name in ("airl-me", "airl-abstraction", "sfm-abstraction"):
         sources = [AIRLMESource.from_demonstrations(e, d) for e, d in pairs]
         cls = {
