@@ -49,6 +49,10 @@ def test_a_trairl_run_writes_its_source_model_and_it_round_trips(source_run, tmp
     assert not any(p.requires_grad for p in loaded.encoder.parameters())
     with pytest.raises(ValueError, match="gym_trairl.source_model"):
         SourceModel.load(run / "reward.safetensors")
+    from gym_trairl.cli import main
+
+    assert main(["source-model", str(run), "--out", str(tmp_path / "s.safetensors")]) == 0
+    assert SourceModel.load(tmp_path / "s.safetensors").sources == [REAR, FRONT]
 
 
 def test_the_gaussian_kl_has_its_closed_form():

@@ -5,6 +5,7 @@ trairl train SOURCE_ID [SOURCE_ID ...] [--method trairl|f-irl|airl-me|airl-abstr
              sfm-abstraction|rime|i2l] --preset cpu --run-dir DIR [--resume]
 trairl transfer TARGET_ID --reward FILE --preset cpu --run-dir DIR [--resume]
 trairl one-shot TARGET_ID --source-model FILE --preset cpu --run-dir DIR [--cycle-weight 1]
+trairl source-model RUN_DIR --out FILE
 trairl render ENV_ID (--expert | --policy FILE_OR_RUN_DIR | --random) --out FILE.gif|.mp4
 trairl analyze sensitivity|w1|pearson|tsne REWARD ...
 trairl check REWARD --target ENV_ID
@@ -159,6 +160,18 @@ def _one_shot(args) -> int:
     evaluation = json.loads((trainer.run_dir / "source_evaluation.json").read_text())
     print(f"reward file: {trainer.run_dir / 'reward.safetensors'} ({model})")
     print(f"{args.target}: the adapted learner's true return {evaluation[args.target]}")
+    return 0
+
+
+def _source_model(args) -> int:
+    from gym_trairl.irl.source_model import SourceModel
+
+    model = SourceModel.from_checkpoint(args.run_dir)
+    model.save(args.out)
+    print(
+        f"source model: {args.out} ({model.observation_size} -> {model.latent_size}, "
+        f"{len(model.decoders)} decoder(s), sources {', '.join(model.sources)})"
+    )
     return 0
 
 
@@ -339,6 +352,14 @@ def build_parser() -> argparse.ArgumentParser:
     os_.add_argument("--resume", action="store_true")
     os_.add_argument("--no-progress", action="store_true")
     os_.set_defaults(func=_one_shot)
+
+    sm = sub.add_parser(
+        "source-model",
+        help="write a TraIRL run's source model (for one-shot transfer) from its checkpoint",
+    )
+    sm.add_argument("run_dir", help="a TraIRL training run folder (with checkpoint/)")
+    sm.add_argument("--out", required=True, help="output file (.safetensors)")
+    sm.set_defaults(func=_source_model)
 
     rd = sub.add_parser("render", help="record episodes of a policy as a GIF or MP4")
     rd.add_argument("env_id", help="task ID")
