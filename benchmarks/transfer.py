@@ -85,6 +85,8 @@ class Suite:
             the same seed gives the source model (``train-trairl-seedN.source_model.
             safetensors``); the suite's one source is then the target domain's task whose
             one demonstration the one-shot methods adapt to.
+        goal_features: cross-domain suites: zero-shot's goal criterion, ``{observation
+            index: expert-level value}`` (relabelled into the learner's states).
     """
 
     description: str
@@ -97,6 +99,7 @@ class Suite:
     paper: dict = field(default_factory=dict)
     train_suite: str | None = None
     source_model_suite: str | None = None
+    goal_features: dict = field(default_factory=dict)
 
 
 ANT12, ANT03, ANT13, ANT02, ANT01 = (
@@ -149,9 +152,12 @@ SUITES: dict[str, Suite] = {
         "a fresh learner on the adapted reward)",
         (NONE,),
         (NONE,),
-        methods=("One-shot (TraIRL)", "One-shot (no cycle)"),
+        methods=("One-shot (TraIRL)", "One-shot (no cycle)", "Zero-shot (TraIRL)"),
         demonstrations=1,
         source_model_suite="ant",
+        # Zero-shot's goal: a forward velocity of 6 m/s, about the paper's HalfCheetah expert
+        # (5,835 per 1,000 steps, plus its control cost); no target demonstration is read.
+        goal_features={8: 6.0},
         paper={"One-shot (TraIRL)": {NONE: 5379.0}},
     ),
     "halfcheetah-val-weakened": Suite(
@@ -194,13 +200,14 @@ SUITES: dict[str, Suite] = {
         preset="smoke",
     ),
     "smoke-one-shot": Suite(
-        "seconds, for the tests: one-shot transfer of the smoke suite's reward",
+        "seconds, for the tests: one- and zero-shot transfer of the smoke suite's reward",
         (NONE,),
         (NONE,),
-        methods=("One-shot (TraIRL)",),
+        methods=("One-shot (TraIRL)", "Zero-shot (TraIRL)"),
         demonstrations=1,
         preset="smoke",
         source_model_suite="smoke",
+        goal_features={8: 6.0},
     ),
     "smoke-weakened": Suite(
         "seconds, for the tests: the smoke suite's rewards on a validation target",
@@ -229,6 +236,7 @@ METHODS: dict[str, dict] = {
     # domain's reward, with and without the cycle loss.
     "One-shot (TraIRL)": {"trainer": "one-shot"},
     "One-shot (no cycle)": {"trainer": "one-shot", "cycle_weight": 0.0},
+    "Zero-shot (TraIRL)": {"trainer": "zero-shot"},
     # The appendix's ablations ("Ablation study") and sweeps ("Hyperparameter sensitivity"):
     # TraIRL with one term removed or one coefficient changed (the preset's value is the
     # TraIRL row itself: lambda_D 0.1, lambda_GP 10). Under ``cpu`` "no encoder WGAN" is the
@@ -326,7 +334,7 @@ def demonstrations_present(work: str, suite: Suite) -> bool:
 
 
 #: Method fields that are a trainer's options, not config fields (one-shot transfer's).
-TRAINER_OPTIONS = ("source_model", "cycle_weight")
+TRAINER_OPTIONS = ("source_model", "cycle_weight", "relabel")
 
 
 def _trainer(name: str | None, env_ids, config, run_dir: Path, seed: int, resume: bool, **opts):
@@ -663,7 +671,7 @@ def plan(suite_name: str, preset: str, seeds: int, methods, overrides: dict, tag
     transfer_budget = f"{domain.transfer_steps:,} steps"
     for method in methods:
         m_over = {**METHODS[method], **overrides}
-        if m_over.get("trainer") == "one-shot" and suite.source_model_suite is None:
+        if m_over.get("trainer") in ("one-shot", "zero-shot") and suite.source_model_suite is None:
             raise SystemExit(f"{method!r} needs a cross-domain suite (source_model_suite)")
         for seed in range(seeds):
             if suite.source_model_suite is not None:
@@ -674,6 +682,8 @@ def plan(suite_name: str, preset: str, seeds: int, methods, overrides: dict, tag
                     source_dir / "stages" / f"train-trairl-seed{seed}.source_model.safetensors"
                 )
                 m_over = {**m_over, "source_model": str(model_file)}
+                if m_over.get("trainer") == "zero-shot":
+                    m_over["relabel"] = dict(suite.goal_features)
             train = Stage(
                 f"train-{slug(method)}-seed{seed}",
                 train_own,
@@ -770,7 +780,7 @@ def check_trainings(stages: list[Stage]) -> None:
         ignore = set(NOT_TRAINING_FIELDS)
         if "trainer" in m_over:
             ignore |= {"use_encoder_wgan"}  # no WGAN critic to train an encoder with
-        if m_over.get("trainer") == "one-shot":
+        if m_over.get("trainer") in ("one-shot", "zero-shot"):
             ignore |= {"latent_size"}  # the source model's
         if m_over.get("trainer") not in (None, *VAE_TRAINERS) or wanted["abstraction"] == "none":
             ignore |= {"shared_decoder"}  # no VAE, no decoder

@@ -109,3 +109,25 @@ def test_one_shot_without_the_cycle_loss_and_its_bad_inputs(source_run, tmp_path
         OneShotTrainer(SourceTask(REAR, np.zeros((10, 17))), path, config, tmp_path / "b")
     with pytest.raises(ValueError, match="should be >= 0"):
         OneShotTrainer(target, path, config, tmp_path / "c", cycle_weight=-1.0)
+
+
+def test_zero_shot_relabels_the_learners_goal_features_as_its_expert_states(source_run, tmp_path):
+    from gym_trairl.irl.cross_domain import zero_shot_task
+
+    _, run = source_run
+    target = zero_shot_task(HOPPER, {5: 3.0}, episodes=1)
+    x = target.expert_states
+    assert np.any(x[:, 5] == 3.0) and np.any(x[:, 5] != 3.0)  # the normalization spans both
+    config = get_config("smoke", iterations=1)
+    path = run / "source_model.safetensors"
+    trainer = OneShotTrainer(target, path, config, tmp_path / "z", relabel={5: 3.0})
+    states = torch.as_tensor(np.random.default_rng(0).normal(size=(4, 11)), dtype=torch.float32)
+    relabelled = trainer._relabelled(states)
+    goal = (3.0 - trainer.obs_mean[5]) / trainer.obs_std[5]
+    np.testing.assert_allclose(relabelled[:, 5].numpy(), goal, rtol=1e-5)
+    np.testing.assert_array_equal(relabelled[:, :5].numpy(), states[:, :5].numpy())
+    trainer.train(progress=False)
+    model = RewardModel.load(tmp_path / "z" / "reward.safetensors")
+    assert model.config["training"]["relabel"] == {"5": 3.0}
+    with pytest.raises(ValueError, match="relabel indexes"):
+        OneShotTrainer(target, path, config, tmp_path / "y", relabel={11: 1.0})

@@ -255,6 +255,8 @@ def test_a_cross_domain_suite_adapts_the_source_suites_reward_in_one_shot(smoke_
     record = json.loads((one_shot / "train-one-shot-trairl-seed0.json").read_text())
     assert "TraIRLHalfCheetah-NoDisability-v0" in record["result"]["sources"]
     assert (one_shot / "transfer-one-shot-trairl-halfcheetah-nodisability-seed0.json").exists()
-    assert list(data["methods"]) == ["One-shot (TraIRL)"]
+    assert list(data["methods"]) == ["One-shot (TraIRL)", "Zero-shot (TraIRL)"]
+    zero = json.loads((one_shot / "train-zero-shot-trairl-seed0.json").read_text())
+    assert "TraIRLHalfCheetah-NoDisability-v0" in zero["result"]["sources"]
     with pytest.raises(SystemExit, match="cross-domain suite"):
         runner.plan("smoke", "smoke", 1, ("One-shot (TraIRL)",), {}, None, root, root / "r")

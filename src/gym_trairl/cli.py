@@ -280,7 +280,8 @@ def build_parser() -> argparse.ArgumentParser:
     train.add_argument("sources", nargs="+", help="source task IDs")
     train.add_argument(
         "--method",
-        choices=[m for m in REWARD_LEARNERS if m != "one-shot"],  # see `trairl one-shot`
+        # one-shot and zero-shot transfer: see `trairl one-shot`
+        choices=[m for m in REWARD_LEARNERS if m not in ("one-shot", "zero-shot")],
         default="trairl",
         help="the reward learner: TraIRL (default), ground-state f-IRL, or a baseline "
         "(AIRL-ME, AIRL or SFM with the TraIRL abstraction, RIME, I2L); all train the preset's RL "

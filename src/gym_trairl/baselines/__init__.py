@@ -25,6 +25,7 @@ from gym_trairl.baselines.sfm import SFM, SFMConfig, SFMTrainer
 REWARD_LEARNERS = (
     "trairl",
     "one-shot",
+    "zero-shot",
     "f-irl",
     "airl-me",
     "airl-abstraction",
@@ -51,7 +52,8 @@ def trainer_for(
     each source's own) names the Minari datasets. ``"one-shot"`` is cross-domain transfer
     (:class:`~gym_trairl.irl.cross_domain.OneShotTrainer`): ``env_ids`` is the one target
     task, its demonstrations' first episode the one expert trajectory, and ``options``
-    give ``source_model`` (a file) and optionally ``cycle_weight`` and ``wgan_weight``.
+    give ``source_model`` (a file) and optionally ``cycle_weight`` and ``wgan_weight``;
+    ``"zero-shot"`` the same without a demonstration, ``relabel`` its goal criterion.
 
     Raises:
         ValueError: an unknown name, or not one dataset ID per source.
@@ -67,6 +69,24 @@ def trainer_for(
             f"one dataset ID per source ({len(env_ids)}) expected, got {len(datasets)}"
         )
     pairs = list(zip(env_ids, datasets, strict=True))
+    if name == "zero-shot":
+        from gym_trairl.irl.cross_domain import OneShotTrainer, zero_shot_task
+
+        if len(env_ids) != 1 or not {"source_model", "relabel"} <= set(options):
+            raise ValueError(
+                "zero-shot transfer takes one target task, a source_model file and a relabel "
+                f"goal criterion, found {env_ids} and options {sorted(options)}"
+            )
+        target = zero_shot_task(env_ids[0], options["relabel"], seed=seed)
+        return OneShotTrainer(
+            target,
+            options.pop("source_model"),
+            config,
+            run_dir,
+            seed=seed,
+            resume=resume,
+            **options,
+        )
     if name == "one-shot":
         from gym_trairl.experts.demonstrations import demonstration_states, load_demonstrations
         from gym_trairl.irl.cross_domain import OneShotTrainer

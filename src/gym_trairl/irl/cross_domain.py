@@ -24,12 +24,21 @@ to the target and Algorithm 2 transfers to a fresh learner; the adapted learner'
 policy is evaluated too (``source_evaluation.json``, the target's true reward).
 
 ``cycle_weight=0`` is the same pipeline without the cycle loss (the paper's comparison).
+
+Zero-shot (``relabel``): no target demonstration at all, a goal criterion instead. The
+"expert" states of L_VAE and L_WGAN are the learner's own states with the goal features
+replaced by expert-level values (the appendix's variant of hindsight relabelling; for
+HalfCheetah, the forward velocity set to a high value), so the fixed critic pulls the
+abstract states of goal-reaching states toward the source experts'. The trainer's
+normalization comes from states of random actions in the target, relabelled the same way.
 """
 
 from __future__ import annotations
 
 import os
+from collections.abc import Mapping
 
+import numpy as np
 import torch
 
 from gym_trairl.irl.config import TraIRLConfig
@@ -60,6 +69,10 @@ class OneShotTrainer(TraIRLTrainer):
         run_dir, seed, resume: as for :class:`~gym_trairl.irl.TraIRLTrainer`.
         cycle_weight: lambda_Cycle (0: without the cycle loss).
         wgan_weight: lambda_WGAN of the encoder's critic term.
+        relabel: zero-shot: ``{observation index: expert-level value}``, the goal
+            criterion; ``target``'s states are then only for the normalization (see
+            :func:`zero_shot_task`), and each update's expert states are relabelled learner
+            states.
     """
 
     PROGRESS_KEYS = ("w1",)
@@ -75,8 +88,15 @@ class OneShotTrainer(TraIRLTrainer):
         resume: bool = False,
         cycle_weight: float = 1.0,
         wgan_weight: float = 1.0,
+        relabel: Mapping[int, float] | None = None,
     ):
         self.source = source if isinstance(source, SourceModel) else SourceModel.load(source)
+        d = np.asarray(target.expert_states).shape[-1]
+        self.relabel = {int(k): float(v) for k, v in (relabel or {}).items()}
+        if any(not 0 <= k < d for k in self.relabel):
+            raise ValueError(
+                f"relabel indexes observation dimensions 0..{d - 1}, found {sorted(self.relabel)}"
+            )
         if not (cycle_weight >= 0 and wgan_weight >= 0):
             raise ValueError(
                 f"cycle_weight and wgan_weight should be >= 0, found {cycle_weight}, {wgan_weight}"
@@ -126,7 +146,9 @@ class OneShotTrainer(TraIRLTrainer):
         steps = max(cfg.vae_steps, cfg.warmup_steps) if self.iteration == 0 else cfg.vae_steps
         stats: dict[str, float] = {}
         for _ in range(steps):
-            e = self._sample(self.expert[0], n // 2)
+            e = self._relabelled(self._sample(buffer, n // 2)) if self.relabel else None
+            if e is None:
+                e = self._sample(self.expert[0], n // 2)
             lrn = self._with_background(self._sample(buffer, n // 2), 0)
             states = torch.cat([e, lrn])
             task_loss, recon, kl, z = vae_loss(
@@ -146,6 +168,13 @@ class OneShotTrainer(TraIRLTrainer):
         stats.update(self._diagnostics(latest))
         return stats
 
+    def _relabelled(self, states: torch.Tensor) -> torch.Tensor:
+        """Normalized states with the goal features set to their expert-level values."""
+        out = states.clone()
+        for k, v in self.relabel.items():
+            out[:, k] = float((v - self.obs_mean[k]) / self.obs_std[k])
+        return out
+
     # -- export and checkpoints ----------------------------------------------------------------
     def export(self, expert_sample: bool = True) -> RewardModel:
         """The target's encoder with the source's reward, on the target's normalization."""
@@ -156,11 +185,14 @@ class OneShotTrainer(TraIRLTrainer):
             self.obs_std,
             source_env_ids=[s.env_id for s in self.sources],
             training={
-                "method": "TraIRL one-shot cross-domain",
+                "method": "TraIRL zero-shot cross-domain"
+                if self.relabel
+                else "TraIRL one-shot cross-domain",
                 "source_model_sources": self.source.sources,
                 "source_model_config": self.source.config.to_dict(),
                 "cycle_weight": self.cycle_weight,
                 "wgan_weight": self.wgan_weight,
+                "relabel": {str(k): v for k, v in self.relabel.items()} or None,
                 "config": self.config.to_dict(),
                 "seed": self.seed,
                 "iterations_done": self.iteration,
@@ -184,3 +216,18 @@ class OneShotTrainer(TraIRLTrainer):
         self.decoders.load_state_dict(state["decoders"])
         self.vae_opt.load_state_dict(state["vae_opt"])
         torch.set_rng_state(state["torch_rng"])
+
+
+def zero_shot_task(
+    env_id, relabel: Mapping[int, float], episodes: int = 5, seed: int = 0
+) -> SourceTask:
+    """The target of zero-shot transfer: states of random actions in ``env_id`` and the same
+    states with the goal features relabelled, for the trainer's normalization (so it spans
+    both the reached and the goal values); no demonstration is read."""
+    from gym_trairl.analysis.abstraction import rollout_states
+
+    states, _ = rollout_states(env_id, None, episodes=episodes, seed=seed)
+    goal = states.copy()
+    for k, v in relabel.items():
+        goal[:, int(k)] = float(v)
+    return SourceTask(env_id, np.concatenate([states, goal]))
