@@ -102,8 +102,8 @@ class Suite:
     goal_features: dict = field(default_factory=dict)
 
 
-ANT12, ANT03, ANT13, ANT02, ANT01 = (
-    f"TraIRLAnt-Legs{legs}Disabled-v0" for legs in ("12", "03", "13", "02", "01")
+ANT12, ANT03, ANT13, ANT02, ANT01, ANT123 = (
+    f"TraIRLAnt-Legs{legs}Disabled-v0" for legs in ("12", "03", "13", "02", "01", "123")
 )
 
 SUITES: dict[str, Suite] = {
@@ -159,6 +159,23 @@ SUITES: dict[str, Suite] = {
         # (5,835 per 1,000 steps, plus its control cost); no target demonstration is read.
         goal_features={8: 6.0},
         paper={"One-shot (TraIRL)": {NONE: 5379.0}},
+    ),
+    "ant-failure": Suite(
+        "appendix 'Violation of the structural alignment assumption': legs 0, 1 or legs 0, 3 "
+        "disabled -> legs 1, 2, 3 disabled (only leg 0 works; no source shows its use). "
+        "Needs shipped experts for legs 0, 1 and legs 1, 2, 3",
+        (ANT01, ANT03),
+        (ANT123,),
+        methods=("TraIRL",),
+    ),
+    "ant-failure-one-shot": Suite(
+        "the failure case after one-shot adaptation: ant-failure's source model adapted to "
+        "one legs 1, 2, 3 demonstration",
+        (ANT123,),
+        (ANT123,),
+        methods=("One-shot (TraIRL)",),
+        demonstrations=1,
+        source_model_suite="ant-failure",
     ),
     "halfcheetah-val-weakened": Suite(
         "validation split: the test split's sources and rewards -> a cheetah with every "

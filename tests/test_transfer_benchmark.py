@@ -260,3 +260,26 @@ def test_a_cross_domain_suite_adapts_the_source_suites_reward_in_one_shot(smoke_
     assert "TraIRLHalfCheetah-NoDisability-v0" in zero["result"]["sources"]
     with pytest.raises(SystemExit, match="cross-domain suite"):
         runner.plan("smoke", "smoke", 1, ("One-shot (TraIRL)",), {}, None, root, root / "r")
+
+
+def test_the_failure_case_and_its_one_shot_suite_plan_their_stages(tmp_path):
+    runner = load_runner()
+    _, _, fail = runner.plan(
+        "ant-failure", "cpu", 1, ("TraIRL",), {}, None, tmp_path / "w", tmp_path / "r"
+    )
+    assert "transfer-trairl-ant-legs123disabled-seed0" in {s.name for s in fail}
+    _, _, adapt = runner.plan(
+        "ant-failure-one-shot",
+        "cpu",
+        1,
+        ("One-shot (TraIRL)",),
+        {},
+        None,
+        tmp_path / "w",
+        tmp_path / "r",
+    )
+    train = next(s for s in adapt if s.name == "train-one-shot-trairl-seed0")
+    source_model = train.args[4]["source_model"]
+    assert source_model.endswith(
+        "ant-failure-cpu/stages/train-trairl-seed0.source_model.safetensors"
+    )
