@@ -6,7 +6,7 @@ import numpy as np
 import torch
 
 from gym_trairl.irl.config import latent_size_for
-from gym_trairl.irl.networks import Decoder, Encoder, to_reward_model
+from gym_trairl.irl.networks import Decoder, Encoder
 from gym_trairl.rewards import RewardModel
 
 
@@ -37,23 +37,7 @@ def ground_reward_model(trainer, net, training: dict, expert_sample: bool = Fals
     normalization; ``training`` (the method and its settings) is stored with the trainer's
     config, seed and iterations. ``expert_sample``: store a sample of the sources' expert
     states with it (what an exported reward file holds, see ``trairl check``)."""
-    model = to_reward_model(
-        None,
-        net,
-        trainer.obs_mean,
-        trainer.obs_std,
-        source_env_ids=[s.env_id for s in trainer.sources],
-        training={
-            **training,
-            "config": trainer.config.to_dict(),
-            "seed": trainer.seed,
-            "iterations_done": trainer.iteration,
-        },
-        observation_size=trainer.obs_dim,
-    )
-    if expert_sample:
-        model = model.with_expert_sample({s.env_id: s.expert_states for s in trainer.sources})
-    return model
+    return trainer._reward_file(None, net, training, expert_sample)
 
 
 class VAEAbstraction:
@@ -106,20 +90,4 @@ class VAEAbstraction:
 
     def _abstract_reward_model(self, net, training: dict, expert_sample: bool) -> RewardModel:
         """``net`` on mu_phi as a reward file with the encoder (no support penalty)."""
-        model = to_reward_model(
-            self.encoder,
-            net,
-            self.obs_mean,
-            self.obs_std,
-            source_env_ids=[s.env_id for s in self.sources],
-            training={
-                **training,
-                "config": self.config.to_dict(),
-                "seed": self.seed,
-                "iterations_done": self.iteration,
-            },
-            observation_size=self.obs_dim,
-        )
-        if expert_sample:
-            model = model.with_expert_sample({s.env_id: s.expert_states for s in self.sources})
-        return model
+        return self._reward_file(self.encoder, net, training, expert_sample)

@@ -42,7 +42,7 @@ import numpy as np
 import torch
 
 from gym_trairl.irl.config import TraIRLConfig
-from gym_trairl.irl.networks import Decoder, Encoder, to_reward_model
+from gym_trairl.irl.networks import Decoder, Encoder
 from gym_trairl.irl.objectives import critic_value, sample_latent, vae_loss
 from gym_trairl.irl.source_model import SourceModel
 from gym_trairl.irl.trainer import SourceTask, TraIRLTrainer
@@ -178,30 +178,17 @@ class OneShotTrainer(TraIRLTrainer):
     # -- export and checkpoints ----------------------------------------------------------------
     def export(self, expert_sample: bool = True) -> RewardModel:
         """The target's encoder with the source's reward, on the target's normalization."""
-        model = to_reward_model(
-            self.encoder,
-            self.reward,
-            self.obs_mean,
-            self.obs_std,
-            source_env_ids=[s.env_id for s in self.sources],
-            training={
-                "method": "TraIRL zero-shot cross-domain"
-                if self.relabel
-                else "TraIRL one-shot cross-domain",
-                "source_model_sources": self.source.sources,
-                "source_model_config": self.source.config.to_dict(),
-                "cycle_weight": self.cycle_weight,
-                "wgan_weight": self.wgan_weight,
-                "relabel": {str(k): v for k, v in self.relabel.items()} or None,
-                "config": self.config.to_dict(),
-                "seed": self.seed,
-                "iterations_done": self.iteration,
-            },
-            observation_size=self.obs_dim,
-        )
-        if expert_sample:
-            model = model.with_expert_sample({s.env_id: s.expert_states for s in self.sources})
-        return model
+        training = {
+            "method": "TraIRL zero-shot cross-domain"
+            if self.relabel
+            else "TraIRL one-shot cross-domain",
+            "source_model_sources": self.source.sources,
+            "source_model_config": self.source.config.to_dict(),
+            "cycle_weight": self.cycle_weight,
+            "wgan_weight": self.wgan_weight,
+            "relabel": {str(k): v for k, v in self.relabel.items()} or None,
+        }
+        return self._reward_file(self.encoder, self.reward, training, expert_sample)
 
     def _torch_state(self) -> dict:
         return {

@@ -407,20 +407,36 @@ class TraIRLTrainer:
         and rewards (:meth:`RewardModel.with_expert_sample`), what ``trairl check`` reads;
         the learners' per-iteration reward goes without.
         """
-        model = to_reward_model(
+        steps = [lrn.env_steps for lrn in getattr(self, "learners", [])]
+        return self._reward_file(
             self.encoder,
             self.reward,
+            {"env_steps_per_source": steps},
+            expert_sample,
+            support=self.support,
+        )
+
+    def _reward_file(
+        self, encoder, net, training: dict, expert_sample: bool, support=None
+    ) -> RewardModel:
+        """``net`` (on ``encoder``'s mu_phi, or on the normalized state when None) as a
+        reward file on this run's expert normalization, with the config, seed and
+        iterations beside ``training``; ``expert_sample`` stores a sample of the sources'
+        expert states as abstract states and rewards (what ``trairl check`` reads)."""
+        model = to_reward_model(
+            encoder,
+            net,
             self.obs_mean,
             self.obs_std,
             source_env_ids=[s.env_id for s in self.sources],
             training={
+                **training,
                 "config": self.config.to_dict(),
                 "seed": self.seed,
                 "iterations_done": self.iteration,
-                "env_steps_per_source": [lrn.env_steps for lrn in getattr(self, "learners", [])],
             },
             observation_size=self.obs_dim,
-            support=self.support,
+            support=support,
         )
         if expert_sample:
             model = model.with_expert_sample({s.env_id: s.expert_states for s in self.sources})
