@@ -450,7 +450,7 @@ def test_domain_values_apply_to_their_domain_only():
     assert (ant.iterations, ant.transfer_steps, ant.learner_termination) == (
         250,
         1_000_000,
-        "ignore",
+        "offset",
     )
     assert cpu.for_task("TraIRLHalfCheetah-RearDisabled-v0") == cpu
     assert cpu.for_task("Hopper-v5") == cpu and ant.for_task("TraIRLAnt-NoDisability-v0") == ant
@@ -565,7 +565,7 @@ def test_the_goal_bonus_needs_a_learned_reward_and_an_env_that_reports_goals():
 
 def test_an_overridden_field_replaces_the_domains_own_value():
     ant = "TraIRLAnt-Legs13Disabled-v0"
-    assert get_config("cpu").for_task(ant).learner_termination == "ignore"
+    assert get_config("cpu").for_task(ant).learner_termination == "offset"
     assert get_config("cpu", learner_termination="env").for_task(ant).learner_termination == "env"
     shaped = get_config("cpu", goal_bonus=0.0).for_task("TraIRLScratchItch-Static-v0")
     assert shaped.goal_bonus == 0.0 and shaped.latent_size == 4

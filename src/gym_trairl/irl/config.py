@@ -330,12 +330,13 @@ CPU_DEVIATIONS: dict[str, str] = {
     "domain_values": "Ant: iterations 250 (512k steps per source, half the 1M the Ant "
     "experts trained for; HalfCheetah's 75 are 154k), transfer_steps 1M (this PPO reached "
     "1,744-3,041 on the Ant tasks in 1M steps as experts, docs/locomotion_experts.md), and "
-    "learner_termination 'ignore' (the learners' Ant episodes end only at the time limit: a "
-    "learned reward below zero on unhealthy states would otherwise teach them to fall; "
-    "evaluation keeps the env's termination). Measured on the ant suite's sources (seed 0): "
-    "the learners never learn that leaving the healthy range ends an episode, and their "
-    "evaluation episodes end after 162 and 83 steps (docs/training_notes.md, 'Ant: "
-    "termination'); learner_termination='offset' is the alternative, not yet measured. "
+    "learner_termination 'offset' (the env's terminations, the learned reward shifted by "
+    "+reward_clip so that staying alive is never worse than ending; evaluation keeps the "
+    "env). Chosen on the ant suite's sources and the validation target legs 0,1 (seed 0, "
+    "docs/training_notes.md, 'Ant: termination'): with 'ignore' the source learners' "
+    "evaluation episodes ended after 162 and 83 steps (0.05 and 0.03 of the experts); with "
+    "'offset' they survive but barely walk (0.28 and 0.31), validation 750 against the "
+    "oracle's 2,488 (0.30). "
     "Assistive: the paper's FeedingSawyer sizes "
     "and learning rates (ASSISTIVE_PAPER), as in paper, not yet validated for cpu; goal_bonus "
     "ASSISTIVE_GOAL_BONUS, as in paper (which does not state its c)",
@@ -361,7 +362,7 @@ CPU = PAPER.replace(
     warmup_steps=500,
     shared_decoder=True,
     domain_values={
-        "Ant": {"iterations": 250, "transfer_steps": 1_000_000, "learner_termination": "ignore"},
+        "Ant": {"iterations": 250, "transfer_steps": 1_000_000, "learner_termination": "offset"},
         "Assistive": ASSISTIVE,
     },
 )
@@ -384,7 +385,7 @@ SMOKE = CPU.replace(
     transfer_steps=512,
     eval_episodes=2,
     # cpu's, without its budget
-    domain_values={"Ant": {"learner_termination": "ignore"}, "Assistive": ASSISTIVE},
+    domain_values={"Ant": {"learner_termination": "offset"}, "Assistive": ASSISTIVE},
 )
 
 PRESETS: dict[str, TraIRLConfig] = {"paper": PAPER, "cpu": CPU, "smoke": SMOKE}
