@@ -910,7 +910,12 @@ def _target_cell(records: list[dict]) -> dict:
 
 def markdown(name: str, suite: Suite, args, config, overrides, summary, stages, meta) -> str:
     rows = summary["rows"]
-    columns = [*suite.sources, *suite.targets]
+    # (row key, env ID) per column: a cross-domain suite's source and target are one task.
+    columns = [("sources", c) for c in suite.sources] + [("targets", c) for c in suite.targets]
+    if suite.source_model_suite is not None:
+        tags = {"sources": " (adapted learner)", "targets": " (fresh learner)"}
+    else:
+        tags = {"sources": "", "targets": " (target)"}
     command = f"python benchmarks/transfer.py {name} --preset {args.preset} --seeds {args.seeds}"
     if args.methods and tuple(args.methods) != tuple(suite.methods):
         command += " --methods " + " ".join(f"'{m}'" if " " in m else m for m in args.methods)
@@ -929,14 +934,15 @@ def markdown(name: str, suite: Suite, args, config, overrides, summary, stages, 
         f"{config.learner_backend}).",
         "",
         "| | "
-        + " | ".join(f"{short(c)}{' (target)' if c in suite.targets else ''}" for c in columns)
+        + " | ".join(f"{short(c)}{tags[kind]}" for kind, c in columns)
         + " | target per seed | torso flipped (share of steps), per seed |",
         "|---|" + "---:|" * len(columns) + "---|---|",
     ]
     for label, row in rows.items():
         cells = []
-        for c in columns:
-            cell = row.get("sources", {}).get(c) or row.get("targets", {}).get(c)
+        for kind, c in columns:
+            other = "targets" if kind == "sources" else "sources"
+            cell = row.get(kind, {}).get(c) if kind in row else row.get(other, {}).get(c)
             if cell is None:
                 cells.append("")
             elif "std" in cell:
