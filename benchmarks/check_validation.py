@@ -44,8 +44,7 @@ def _suite_of(folder: Path, preset: str) -> tuple[str, str | None]:
 
 def finished_transfers(results: Path, preset: str, suites=None) -> list[dict]:
     """Every learned-reward transfer with its reward file and the target's oracle mean."""
-    import transfer as runner
-
+    runner = _runner()
     out = []
     for folder in sorted(results.glob(f"*-{preset}*/stages")):
         suite_name, tag = _suite_of(folder.parent, preset)

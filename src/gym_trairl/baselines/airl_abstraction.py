@@ -57,13 +57,8 @@ class AIRLAbstractionTrainer(VAEAbstraction, AIRLMETrainer):
         resume: bool = False,
         airl: AIRLMEConfig = AIRL_ME,
     ):
-        if config.abstraction != "vae":
-            raise ValueError(
-                "AIRL with abstraction needs abstraction='vae'; AIRL-ME is the ground-state "
-                f"variant (got abstraction={config.abstraction!r})"
-            )
-        # No WGAN critic here: the encoder learns from L_VAE alone.
-        config = config.replace(use_encoder_wgan=False)
+        # AIRL-ME is the ground-state variant.
+        config = self.abstraction_config("AIRL with abstraction", config)
         super().__init__(sources, config, run_dir, seed=seed, resume=resume, airl=airl)
 
     # -- construction ------------------------------------------------------------------------
@@ -71,7 +66,7 @@ class AIRLAbstractionTrainer(VAEAbstraction, AIRLMETrainer):
         airl, d = self.airl, self.obs_dim
         self._build_buffers()
         self.support = None  # g's reward file carries no support penalty
-        self._build_vae()
+        self._build_abstraction()
         self.g = RewardNet(self.latent, airl.reward_hidden, output="identity")
         self.h = torch.nn.ModuleList([mlp([d, *airl.shaping_hidden, 1]) for _ in self.sources])
         params = [*self.g.parameters(), *self.h.parameters()]

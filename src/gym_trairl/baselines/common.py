@@ -5,8 +5,6 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from gym_trairl.irl.config import latent_size_for
-from gym_trairl.irl.networks import Decoder, Encoder
 from gym_trairl.rewards import RewardModel
 
 
@@ -46,20 +44,21 @@ class VAEAbstraction:
     with L_VAE on the sources' expert states and the next states of the learners' rows.
     Mixed into a :class:`~gym_trairl.irl.TraIRLTrainer` subclass."""
 
-    def _build_vae(self) -> None:
-        cfg, d = self.config, self.obs_dim
-        self.expert = [self._tensor(s.expert_states) for s in self.sources]
-        self.latent = latent = latent_size_for(cfg, self.sources[0].env_id)
-        self.encoder = Encoder(d, latent, cfg.encoder_hidden)
-        if cfg.shared_decoder:
-            shared = Decoder(latent, d, cfg.decoder_hidden)
-            self.decoders = torch.nn.ModuleList([shared for _ in self.sources])
-        else:
-            self.decoders = torch.nn.ModuleList(
-                [Decoder(latent, d, cfg.decoder_hidden) for _ in self.sources]
+    @staticmethod
+    def abstraction_config(method: str, config):
+        """``config`` for a method on TraIRL's abstraction: it needs ``abstraction="vae"``,
+        and with no WGAN critic of its own the encoder learns from L_VAE alone."""
+        if config.abstraction != "vae":
+            raise ValueError(
+                f"{method} uses TraIRL's abstraction: abstraction='vae' expected, got "
+                f"{config.abstraction!r}"
             )
-        params = [*self.encoder.parameters(), *self.decoders.parameters()]
-        self.vae_opt = torch.optim.Adam(params, lr=cfg.lr, weight_decay=cfg.weight_decay)
+        return config.replace(use_encoder_wgan=False)
+
+    def _build_abstraction(self) -> None:
+        """The expert states as tensors and the VAE (``TraIRLTrainer._build_vae``)."""
+        self.expert = [self._tensor(s.expert_states) for s in self.sources]
+        self._build_vae()
 
     def _update_vae_on_rows(self) -> dict:
         """L_VAE for this iteration (``warmup_steps`` in the first) on the buffers' rows."""

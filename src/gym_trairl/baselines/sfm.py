@@ -102,17 +102,11 @@ class SFMTrainer(VAEAbstraction, TraIRLTrainer):
         resume: bool = False,
         sfm: SFMConfig = SFM,
     ):
-        if config.abstraction != "vae":
-            raise ValueError(
-                f"SFM here uses TraIRL's abstraction: abstraction='vae' expected, got "
-                f"{config.abstraction!r}"
-            )
+        config = self.abstraction_config("SFM here", config)
         if sfm.batch_size < 1 or sfm.steps < 0 or sfm.initial_states < 1:
             raise ValueError(f"SFM settings should be positive, found {sfm}")
         self.sfm = sfm
         self.transitions = list(sources)
-        # No critic: the encoder learns from L_VAE alone.
-        config = config.replace(use_encoder_wgan=False)
         super().__init__([s.as_source_task() for s in sources], config, run_dir, seed, resume)
 
     # -- construction ------------------------------------------------------------------------
@@ -120,7 +114,7 @@ class SFMTrainer(VAEAbstraction, TraIRLTrainer):
         sfm = self.sfm
         self._build_buffers()
         self.support = None
-        self._build_vae()
+        self._build_abstraction()
         k = self.latent
 
         def net():

@@ -175,21 +175,11 @@ class TraIRLTrainer:
         self._build_buffers()
         self.expert = [self._tensor(s.expert_states) for s in self.sources]
         if cfg.abstraction == "vae":
-            latent = latent_size_for(cfg, self.sources[0].env_id)
-            self.encoder = Encoder(self.obs_dim, latent, cfg.encoder_hidden)
-            if cfg.shared_decoder:  # one module at every source's index
-                shared = Decoder(latent, self.obs_dim, cfg.decoder_hidden)
-                self.decoders = torch.nn.ModuleList([shared for _ in self.sources])
-            else:
-                self.decoders = torch.nn.ModuleList(
-                    [Decoder(latent, self.obs_dim, cfg.decoder_hidden) for _ in self.sources]
-                )
-            vae_params = [*self.encoder.parameters(), *self.decoders.parameters()]
-            self.vae_opt = torch.optim.Adam(vae_params, lr=cfg.lr, weight_decay=cfg.weight_decay)
+            self._build_vae()
+            latent = self.latent
         else:  # ground-state f-IRL: z is the normalized state
-            latent = self.obs_dim
+            latent = self.latent = self.obs_dim
             self.encoder, self.decoders, self.vae_opt = None, None, None
-        self.latent = latent
         self.critic = Critic(latent, cfg.critic_hidden, cfg.critic_spectral_norm)
         self.reward = RewardNet(latent, cfg.reward_hidden, cfg.reward_output, cfg.reward_clip)
         self.critic_opt = torch.optim.Adam(
@@ -200,6 +190,22 @@ class TraIRLTrainer:
         )
         self.reward_model = self.export(expert_sample=False)
         self.learners = self._make_learners()
+
+    def _build_vae(self) -> None:
+        """The encoder, the decoders (one per source, or one module at every source's index
+        with ``shared_decoder``) and their optimizer; ``self.latent`` their latent size."""
+        cfg, d = self.config, self.obs_dim
+        self.latent = latent = latent_size_for(cfg, self.sources[0].env_id)
+        self.encoder = Encoder(d, latent, cfg.encoder_hidden)
+        if cfg.shared_decoder:
+            shared = Decoder(latent, d, cfg.decoder_hidden)
+            self.decoders = torch.nn.ModuleList([shared for _ in self.sources])
+        else:
+            self.decoders = torch.nn.ModuleList(
+                [Decoder(latent, d, cfg.decoder_hidden) for _ in self.sources]
+            )
+        params = [*self.encoder.parameters(), *self.decoders.parameters()]
+        self.vae_opt = torch.optim.Adam(params, lr=cfg.lr, weight_decay=cfg.weight_decay)
 
     def _make_learners(self) -> list[Learner]:
         """One learner per source, on the current reward (line 10 of Algorithm 1)."""
