@@ -284,6 +284,12 @@ ASSISTIVE_PAPER: dict = {
 ASSISTIVE_GOAL_BONUS = 1.0
 ASSISTIVE = {**ASSISTIVE_PAPER, "goal_bonus": ASSISTIVE_GOAL_BONUS}
 
+#: ``cpu``'s assistive budget, read off the source tasks' experts alone: the same PPO
+#: reached the goal on Feeding-Static in 300k steps and on Feeding-Tremor in 600k
+#: (docs/assistive_experts.md), so each source learner gets 150 iterations (307k steps) and
+#: a target learner 600k steps.
+ASSISTIVE_CPU = {**ASSISTIVE, "iterations": 150, "transfer_steps": 600_000}
+
 PAPER = TraIRLConfig(
     name="paper",
     learner="SAC",
@@ -338,8 +344,10 @@ CPU_DEVIATIONS: dict[str, str] = {
     "'offset' they survive but barely walk (0.28 and 0.31), validation 750 against the "
     "oracle's 2,488 (0.30). "
     "Assistive: the paper's FeedingSawyer sizes "
-    "and learning rates (ASSISTIVE_PAPER), as in paper, not yet validated for cpu; goal_bonus "
-    "ASSISTIVE_GOAL_BONUS, as in paper (which does not state its c)",
+    "and learning rates (ASSISTIVE_PAPER), as in paper; goal_bonus ASSISTIVE_GOAL_BONUS, as "
+    "in paper (which does not state its c); iterations 150 (307k steps per source) and "
+    "transfer_steps 600k: the budgets this PPO needed to train the source experts "
+    "(Feeding-Static 300k, Feeding-Tremor 600k), read off the sources alone (ASSISTIVE_CPU)",
     "warmup_steps": "500 VAE and critic steps before the first reward step: without them the "
     "young critic's W1 had a random sign for ~10 iterations and the reward learned the wrong "
     "direction",
@@ -363,7 +371,7 @@ CPU = PAPER.replace(
     shared_decoder=True,
     domain_values={
         "Ant": {"iterations": 250, "transfer_steps": 1_000_000, "learner_termination": "offset"},
-        "Assistive": ASSISTIVE,
+        "Assistive": ASSISTIVE_CPU,
     },
 )
 
