@@ -842,6 +842,10 @@ def summarize(suite: Suite, config, seeds: int, methods, stages: list[Stage]) ->
         for env_id in suite.sources:
             means = [t["sources"][env_id]["mean"] for t in trains]
             row["sources"][env_id] = {"mean": float(np.mean(means)), "per_seed": means}
+            goals = [t["sources"][env_id].get("goal_share") for t in trains]
+            if all(g is not None for g in goals):
+                row["sources"][env_id]["goal_share"] = float(np.mean(goals))
+                row["sources"][env_id]["goal_per_seed"] = goals
         # How close each seed's source learners came to their experts: the selection score.
         per_seed_sources[method] = [
             float(np.mean([t["sources"][e]["mean"] / experts[e]["mean"] for e in suite.sources]))
@@ -868,23 +872,31 @@ def summarize(suite: Suite, config, seeds: int, methods, stages: list[Stage]) ->
     rows["Oracle"] = oracle
     for label, key in (("Random", "evaluate-random"), ("Expert (shipped)", "evaluate-experts")):
         res = by[key]["result"]
+
         rows[label] = {
-            "sources": {e: {"mean": res[e]["mean"], "std": res[e]["std"]} for e in suite.sources},
-            "targets": {
-                e: {"mean": res[e]["mean"], "std": res[e]["std"]} for e in suite.targets if e in res
-            },
+            "sources": {e: _evaluation_cell(res[e]) for e in suite.sources},
+            "targets": {e: _evaluation_cell(res[e]) for e in suite.targets if e in res},
         }
     verdicts = {}
     for method in methods:
         for target in suite.targets:
             cell, ref = rows[method]["targets"][target], oracle["targets"][target]
             ratios = [m / o for m, o in zip(cell["per_seed"], ref["per_seed"], strict=True)]
-            verdicts[f"{method} -> {short(target)}"] = {
+            verdict = {
                 "mean_over_oracle": cell["mean"] / ref["mean"],
                 "per_seed_over_oracle_seed": ratios,
                 "min_seed_over_oracle_mean": min(cell["per_seed"]) / ref["mean"],
                 "max_flipped_share": max(cell["flipped_per_seed"], default=None),
             }
+            if "goal_share" in cell and "goal_share" in ref:
+                verdict["goal_share"] = cell["goal_share"]
+                verdict["oracle_goal_share"] = ref["goal_share"]
+                verdict["goal_share_over_oracle"] = (
+                    cell["goal_share"] / ref["goal_share"] if ref["goal_share"] > 0 else None
+                )
+            if "pearson_per_seed" in cell:
+                verdict["pearson_per_seed"] = cell["pearson_per_seed"]
+            verdicts[f"{method} -> {short(target)}"] = verdict
     selection = {
         method: {
             "criterion": "mean over sources of the source learner's true return / its expert's",
@@ -897,15 +909,33 @@ def summarize(suite: Suite, config, seeds: int, methods, stages: list[Stage]) ->
     return {"rows": rows, "verdicts": verdicts, "selection": selection, "timing": timing}
 
 
+def _evaluation_cell(evaluation: dict) -> dict:
+    out = {"mean": evaluation["mean"], "std": evaluation["std"]}
+    if evaluation.get("goal_share") is not None:
+        out["goal_share"] = evaluation["goal_share"]
+    return out
+
+
 def _target_cell(records: list[dict]) -> dict:
     returns = np.concatenate([r["evaluation"]["returns"] for r in records])
     flipped = [r["evaluation"].get("flipped_share") for r in records]
-    return {
+    out = {
         "mean": float(np.mean([r["evaluation"]["mean"] for r in records])),
         "std_episodes": float(np.std(returns)),
         "per_seed": [r["evaluation"]["mean"] for r in records],
         "flipped_per_seed": [f for f in flipped if f is not None],
     }
+    goals = [r["evaluation"].get("goal_share") for r in records]
+    if all(g is not None for g in goals):
+        out["goal_share"] = float(np.mean(goals))
+        out["goal_per_seed"] = goals
+    if all("pearson" in r for r in records):
+        # Pearson r of the learned and the true reward on the target (transferred policy's
+        # and the target expert's states together, else the transferred policy's alone).
+        out["pearson_per_seed"] = [
+            r["pearson"].get("both", r["pearson"]["transferred"]) for r in records
+        ]
+    return out
 
 
 def markdown(name: str, suite: Suite, args, config, overrides, summary, stages, meta) -> str:
@@ -956,6 +986,7 @@ def markdown(name: str, suite: Suite, args, config, overrides, summary, stages, 
                 per_seed = ", ".join(f"{x:,.0f}" for x in cell["per_seed"])
                 flips = ", ".join(f"{x:.2f}" for x in cell.get("flipped_per_seed", []))
         lines.append(f"| {label} | " + " | ".join(cells) + f" | {per_seed} | {flips} |")
+    lines += _goal_table(rows, columns, tags, config.eval_episodes)
     demos = next(s for s in stages if s.name == "demonstrations").load()["result"]
     lines += [
         "",
@@ -981,6 +1012,23 @@ def markdown(name: str, suite: Suite, args, config, overrides, summary, stages, 
             + (
                 f"; most flipped {v['max_flipped_share']:.2f}"
                 if v["max_flipped_share"] is not None
+                else ""
+            )
+            + (
+                f"; goal rate {v['goal_share']:.2f} against the oracle's "
+                f"{v['oracle_goal_share']:.2f}"
+                + (
+                    f" ({v['goal_share_over_oracle']:.2f} x)"
+                    if v["goal_share_over_oracle"] is not None
+                    else ""
+                )
+                if "goal_share" in v
+                else ""
+            )
+            + (
+                "; Pearson r of the learned and the true reward on the target, per seed "
+                + ", ".join(f"{p['r']:.2f} (p {p['p']:.1g})" for p in v["pearson_per_seed"])
+                if "pearson_per_seed" in v
                 else ""
             )
         )
@@ -1028,6 +1076,39 @@ def markdown(name: str, suite: Suite, args, config, overrides, summary, stages, 
         "",
     ]
     return "\n".join(lines)
+
+
+def _goal_table(rows: dict, columns: list, tags: dict, episodes: int) -> list[str]:
+    """The goal rate table (share of evaluation episodes that reached the goal) of a suite
+    whose tasks report ``info["goal_reached"]``; no lines for one whose tasks do not."""
+    cells_of = {}
+    for label, row in rows.items():
+        cells = []
+        for kind, c in columns:
+            cell = row.get(kind, {}).get(c)
+            cells.append(None if cell is None else cell.get("goal_share"))
+        cells_of[label] = cells
+    if all(g is None for cells in cells_of.values() for g in cells):
+        return []
+    lines = [
+        "",
+        f"Goal rate: the share of the {episodes} evaluation episodes in which "
+        '`info["goal_reached"]` held at some step (mean over seeds; per seed on the right).',
+        "",
+        "| | "
+        + " | ".join(f"{short(c)}{tags[kind]}" for kind, c in columns)
+        + " | target per seed |",
+        "|---|" + "---:|" * len(columns) + "---|",
+    ]
+    for label, cells in cells_of.items():
+        text = ["" if g is None else f"{g:.2f}" for g in cells]
+        per_seed = ""
+        for kind, c in columns:
+            cell = rows[label].get(kind, {}).get(c, {})
+            if kind == "targets" and "goal_per_seed" in cell:
+                per_seed = ", ".join(f"{g:.2f}" for g in cell["goal_per_seed"])
+        lines.append(f"| {label} | " + " | ".join(text) + f" | {per_seed} |")
+    return lines
 
 
 def curves(suite: Suite, methods, seeds: int, stages: list[Stage], path: Path) -> None:

@@ -211,6 +211,34 @@ def test_the_assistive_suite_plans_its_target_with_the_feeding_sawyer_sizes(tmp_
     )
     assert "transfer-trairl-scratchitch-static-seed0" in {s.name for s in stages}
     assert config.for_task(suite.sources[0]).latent_size == 4
+    assert config.for_task(suite.targets[0]).transfer_steps == 600_000
+
+
+def _transfer_record(mean: float, goals: list[bool] | None, r: float) -> dict:
+    evaluation = {"mean": mean, "returns": [mean, mean]}
+    if goals is not None:
+        evaluation["goal_share"] = sum(goals) / len(goals)
+    return {"evaluation": evaluation, "pearson": {"transferred": {"r": r, "p": 0.01, "n": 10}}}
+
+
+def test_a_goal_suite_reports_goal_rates_and_pearson_r_per_seed():
+    runner = load_runner()
+    cell = runner._target_cell(
+        [_transfer_record(-5.0, [True, False], 0.6), _transfer_record(-3.0, [True, True], 0.8)]
+    )
+    assert cell["goal_per_seed"] == [0.5, 1.0] and cell["goal_share"] == 0.75
+    assert [p["r"] for p in cell["pearson_per_seed"]] == [0.6, 0.8]
+    target = "TraIRLScratchItch-Static-v0"
+    columns = [("targets", target)]
+    rows = {"TraIRL": {"targets": {target: cell}}, "Random": {"targets": {target: {"mean": 1}}}}
+    lines = runner._goal_table(rows, columns, {"targets": " (target)"}, 25)
+    assert any(line.startswith("| TraIRL | 0.75 | 0.50, 1.00 |") for line in lines)
+    assert any(line.startswith("| Random |  |") for line in lines)
+    # Tasks without a goal: no goal table, no goal keys.
+    plain = runner._target_cell([_transfer_record(10.0, None, 0.5)])
+    assert "goal_share" not in plain
+    rows = {"TraIRL": {"targets": {target: plain}}}
+    assert runner._goal_table(rows, columns, {"targets": ""}, 25) == []
 
 
 def test_methods_only_and_shared_only_split_a_suite_between_two_invocations(tmp_path):
