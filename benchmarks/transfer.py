@@ -673,7 +673,10 @@ def plan(suite_name: str, preset: str, seeds: int, methods, overrides: dict, tag
 
     base, own, work_dir = folders(suite_name)
     train_base, train_own, train_work = folders(suite.train_suite or suite_name)
-    prefix = f"{tag}/" if tag else ""
+    prefix = train_prefix = f"{tag}/" if tag else ""
+    if not any(k not in NOT_TRAINING_FIELDS for k in overrides):
+        # A recipe of the transfer alone (e.g. goal_bonus=0): the untagged trainings serve.
+        train_own, train_prefix = train_base, ""
     stages = [
         Stage(
             "demonstrations",
@@ -707,7 +710,7 @@ def plan(suite_name: str, preset: str, seeds: int, methods, overrides: dict, tag
                 stage_train,
                 (
                     train_work,
-                    f"{prefix}train/{slug(method)}/seed{seed}",
+                    f"{train_prefix}train/{slug(method)}/seed{seed}",
                     suite,
                     preset,
                     m_over,
@@ -766,6 +769,18 @@ def plan(suite_name: str, preset: str, seeds: int, methods, overrides: dict, tag
 #: Config fields that do not change what a reward learner trains: where its results go,
 #: the transfer's budget and evaluation, and the per-domain table (already applied).
 NOT_TRAINING_FIELDS = ("name", "transfer_steps", "eval_episodes", "goal_bonus", "domain_values")
+#: Config fields that only the VAE reads: a method without one (f-IRL on ground states,
+#: the baselines) trains the same reward whatever they are.
+VAE_FIELDS = (
+    "latent_size",
+    "encoder_hidden",
+    "decoder_hidden",
+    "shared_decoder",
+    "kl_weight",
+    "vae_weight",
+    "use_vae_loss",
+    "vae_steps",
+)
 #: The trainers of baselines that build TraIRL's VAE (the others build none).
 VAE_TRAINERS = ("airl-abstraction", "sfm-abstraction")
 
@@ -800,7 +815,7 @@ def check_trainings(stages: list[Stage]) -> None:
         if m_over.get("trainer") in ("one-shot", "zero-shot"):
             ignore |= {"latent_size"}  # the source model's
         if m_over.get("trainer") not in (None, *VAE_TRAINERS) or wanted["abstraction"] == "none":
-            ignore |= {"shared_decoder"}  # no VAE, no decoder
+            ignore |= set(VAE_FIELDS)  # no VAE to build or train
         diff = sorted(k for k in wanted if k not in ignore and saved.get(k) != wanted[k])
         if diff:
             raise SystemExit(
@@ -833,6 +848,14 @@ def check_oracles(stages: list[Stage], config) -> None:
 def summarize(suite: Suite, config, seeds: int, methods, stages: list[Stage]) -> dict:
     by = {s.name: s.load() for s in stages}
     experts = by["evaluate-experts"]["result"]
+    randoms = by["evaluate-random"]["result"]
+
+    def normalized(env_id: str, value: float) -> float:
+        # 0 at random actions' return, 1 at the expert's: comparable across tasks whose
+        # returns are negative or near zero (the assistive ones), unlike a plain ratio.
+        low, high = randoms[env_id]["mean"], experts[env_id]["mean"]
+        return (value - low) / (high - low)
+
     rows: dict[str, dict] = {}
     per_seed_sources: dict[str, list[float]] = {}
     irl_share: dict[str, float] = {}
@@ -848,7 +871,7 @@ def summarize(suite: Suite, config, seeds: int, methods, stages: list[Stage]) ->
                 row["sources"][env_id]["goal_per_seed"] = goals
         # How close each seed's source learners came to their experts: the selection score.
         per_seed_sources[method] = [
-            float(np.mean([t["sources"][e]["mean"] / experts[e]["mean"] for e in suite.sources]))
+            float(np.mean([normalized(e, t["sources"][e]["mean"]) for e in suite.sources]))
             for t in trains
         ]
         row["source_score_per_seed"] = per_seed_sources[method]
@@ -899,7 +922,8 @@ def summarize(suite: Suite, config, seeds: int, methods, stages: list[Stage]) ->
             verdicts[f"{method} -> {short(target)}"] = verdict
     selection = {
         method: {
-            "criterion": "mean over sources of the source learner's true return / its expert's",
+            "criterion": "mean over sources of the source learner's true return, 0 at random "
+            "actions' and 1 at the expert's",
             "scores": per_seed_sources[method],
             "chosen_seed": int(np.argmax(per_seed_sources[method])),
         }

@@ -179,11 +179,19 @@ def test_a_committed_training_of_another_recipe_is_refused(smoke_run):
     )
     with pytest.raises(SystemExit, match=r"another recipe \(differs in \['kl_weight'\]"):
         runner.check_trainings(other)
-    # A baseline builds no VAE: the decoder's sharing does not concern its stage.
-    _, _, baseline = runner.plan(
-        "smoke", "smoke", 1, ("AIRL-ME",), {"shared_decoder": True}, None, work, results
-    )
+    # A baseline builds no VAE: the VAE's fields do not concern its stage.
+    vae = {"shared_decoder": False, "latent_size": 7, "encoder_hidden": (8,)}
+    _, _, baseline = runner.plan("smoke", "smoke", 1, ("AIRL-ME",), vae, None, work, results)
     runner.check_trainings(baseline)
+    # Nor f-IRL's, whose states are not encoded; its critic's are.
+    methods = ("f-IRL (ground)",)
+    _, _, ground = runner.plan("smoke", "smoke", 1, methods, vae, None, work, results)
+    assert any(s.name == "train-f-irl-ground-seed0" and s.done() for s in ground)
+    runner.check_trainings(ground)
+    critic = {"critic_hidden": (8,)}
+    _, _, ground = runner.plan("smoke", "smoke", 1, methods, critic, None, work, results)
+    with pytest.raises(SystemExit, match="critic_hidden"):
+        runner.check_trainings(ground)
 
 
 def test_set_parses_booleans_numbers_and_words():
@@ -311,3 +319,21 @@ def test_the_failure_case_and_its_one_shot_suite_plan_their_stages(tmp_path):
     assert source_model.endswith(
         "ant-failure-cpu/stages/train-trairl-seed0.source_model.safetensors"
     )
+
+
+def test_a_transfer_only_recipe_reuses_the_untagged_trainings(tmp_path):
+    runner = load_runner()
+    work, results = tmp_path / "work", tmp_path / "results"
+
+    def folders(overrides, tag):
+        _, _, stages = runner.plan(
+            "assistive", "cpu", 1, ("TraIRL",), overrides, tag, work, results
+        )
+        by = {s.name: s.folder for s in stages}
+        return by["train-trairl-seed0"], by["transfer-trairl-scratchitch-static-seed0"]
+
+    train, transfer = folders({"goal_bonus": 0.0}, "no-shaping")
+    assert train == results / "assistive-cpu" / "stages"
+    assert transfer == results / "assistive-cpu-no-shaping" / "stages"
+    train, _ = folders({"kl_weight": 0.5}, "kl")
+    assert train == results / "assistive-cpu-kl" / "stages"
