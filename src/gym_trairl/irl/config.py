@@ -284,11 +284,22 @@ ASSISTIVE_PAPER: dict = {
 ASSISTIVE_GOAL_BONUS = 1.0
 ASSISTIVE = {**ASSISTIVE_PAPER, "goal_bonus": ASSISTIVE_GOAL_BONUS}
 
-#: ``cpu``'s assistive budget, read off the source tasks' experts alone: the same PPO
+#: ``cpu``'s assistive values, chosen on the source tasks alone. The budget: the same PPO
 #: reached the goal on Feeding-Static in 300k steps and on Feeding-Tremor in 600k
 #: (docs/assistive_experts.md), so each source learner gets 150 iterations (307k steps) and
-#: a target learner 600k steps.
-ASSISTIVE_CPU = {**ASSISTIVE, "iterations": 150, "transfer_steps": 600_000}
+#: a target learner 600k steps. The VAE: the package's own sizes (latent 10, encoder
+#: [32, 32, 32], decoder [64, 64, 64]) instead of the paper's FeedingSawyer ones (4, [16, 16],
+#: [16, 16, 16]); with those the critic's W1 fell to ~0 within 40 iterations while the
+#: source learners stayed at random actions' return, goal rate 0 / 0 (seed 0; with the
+#: package's sizes 0.40 / 0, docs/training_notes.md, "Assistive").
+ASSISTIVE_CPU = {
+    **ASSISTIVE,
+    "latent_size": 10,
+    "encoder_hidden": (32, 32, 32),
+    "decoder_hidden": (64, 64, 64),
+    "iterations": 150,
+    "transfer_steps": 600_000,
+}
 
 PAPER = TraIRLConfig(
     name="paper",
@@ -343,11 +354,14 @@ CPU_DEVIATIONS: dict[str, str] = {
     "evaluation episodes ended after 162 and 83 steps (0.05 and 0.03 of the experts); with "
     "'offset' they survive but barely walk (0.28 and 0.31), validation 750 against the "
     "oracle's 2,488 (0.30). "
-    "Assistive: the paper's FeedingSawyer sizes "
-    "and learning rates (ASSISTIVE_PAPER), as in paper; goal_bonus ASSISTIVE_GOAL_BONUS, as "
-    "in paper (which does not state its c); iterations 150 (307k steps per source) and "
-    "transfer_steps 600k: the budgets this PPO needed to train the source experts "
-    "(Feeding-Static 300k, Feeding-Tremor 600k), read off the sources alone (ASSISTIVE_CPU)",
+    "Assistive (ASSISTIVE_CPU): the paper's FeedingSawyer critic, reward and learning "
+    "rates, but the package's own VAE (latent 10, encoder [32, 32, 32], decoder [64, 64, 64]): "
+    "with the paper's latent 4 and [16, 16] encoder the critic's W1 fell to ~0 and the source "
+    "learners stayed at random actions' return (goal 0 / 0, seed 0), with these 0.40 / 0; "
+    "goal_bonus ASSISTIVE_GOAL_BONUS, as in paper (which does not state its c); iterations "
+    "150 (307k steps per source) and transfer_steps 600k: the budgets this PPO needed to "
+    "train the source experts (Feeding-Static 300k, Feeding-Tremor 600k). All chosen on the "
+    "sources alone",
     "warmup_steps": "500 VAE and critic steps before the first reward step: without them the "
     "young critic's W1 had a random sign for ~10 iterations and the reward learned the wrong "
     "direction",
