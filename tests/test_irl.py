@@ -492,10 +492,15 @@ def test_a_learner_that_ignores_terminations_wraps_its_env(tmp_path):
 
 
 def test_the_assistive_domain_uses_the_papers_feeding_sawyer_column():
-    for preset in ("paper", "cpu"):
-        feeding = get_config(preset).for_task("TraIRLFeeding-Static-v0")
-        assert (feeding.latent_size, feeding.encoder_hidden) == (4, (16, 16))
-        assert (feeding.decoder_hidden, feeding.critic_hidden) == ((16, 16, 16), (16, 16))
+    feeding = get_config("paper").for_task("TraIRLFeeding-Static-v0")
+    assert (feeding.latent_size, feeding.encoder_hidden) == (4, (16, 16))
+    assert feeding.decoder_hidden == (16, 16, 16)
+    # cpu keeps the paper's critic, reward and learning rates, and the package's VAE.
+    cpu = get_config("cpu").for_task("TraIRLFeeding-Static-v0")
+    assert (cpu.latent_size, cpu.encoder_hidden) == (10, (32, 32, 32))
+    assert (cpu.iterations, cpu.transfer_steps) == (150, 600_000)
+    for feeding in (feeding, cpu):
+        assert feeding.critic_hidden == (16, 16)
         assert feeding.lr == feeding.reward_lr == 5e-4
     assert get_config("paper").for_task("TraIRLAnt-Legs12Disabled-v0") == PAPER
 
@@ -568,7 +573,7 @@ def test_an_overridden_field_replaces_the_domains_own_value():
     assert get_config("cpu").for_task(ant).learner_termination == "offset"
     assert get_config("cpu", learner_termination="env").for_task(ant).learner_termination == "env"
     shaped = get_config("cpu", goal_bonus=0.0).for_task("TraIRLScratchItch-Static-v0")
-    assert shaped.goal_bonus == 0.0 and shaped.latent_size == 4
+    assert shaped.goal_bonus == 0.0 and shaped.latent_size == 10
     assert get_config("cpu", iterations=3).for_task(ant).iterations == 3
 
 

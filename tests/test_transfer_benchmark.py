@@ -212,13 +212,13 @@ def test_a_resumed_stage_records_its_whole_wall_time(tmp_path):
     assert stage.load()["wall_clock_s"] == 12.0
 
 
-def test_the_assistive_suite_plans_its_target_with_the_feeding_sawyer_sizes(tmp_path):
+def test_the_assistive_suite_plans_its_target_with_the_assistive_values(tmp_path):
     runner = load_runner()
     suite, config, stages = runner.plan(
         "assistive", "cpu", 1, ("TraIRL",), {}, None, tmp_path / "w", tmp_path / "r"
     )
     assert "transfer-trairl-scratchitch-static-seed0" in {s.name for s in stages}
-    assert config.for_task(suite.sources[0]).latent_size == 4
+    assert config.for_task(suite.sources[0]).critic_hidden == (16, 16)  # the paper's
     assert config.for_task(suite.targets[0]).transfer_steps == 600_000
 
 
