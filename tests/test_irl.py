@@ -499,9 +499,9 @@ def test_the_assistive_domain_uses_the_papers_feeding_sawyer_column():
     cpu = get_config("cpu").for_task("TraIRLFeeding-Static-v0")
     assert (cpu.latent_size, cpu.encoder_hidden) == (10, (32, 32, 32))
     assert (cpu.iterations, cpu.transfer_steps) == (150, 600_000)
-    for feeding in (feeding, cpu):
-        assert feeding.critic_hidden == (16, 16)
-        assert feeding.lr == feeding.reward_lr == 5e-4
+    for config in (feeding, cpu):
+        assert config.critic_hidden == (16, 16)
+        assert config.lr == config.reward_lr == 5e-4
     assert get_config("paper").for_task("TraIRLAnt-Legs12Disabled-v0") == PAPER
 
 
