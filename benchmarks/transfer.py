@@ -987,10 +987,7 @@ def markdown(name: str, suite: Suite, args, config, overrides, summary, stages, 
         f"({config.for_task(suite.targets[0]).transfer_steps:,} steps, {config.learner} / "
         f"{config.learner_backend}).",
         "",
-        "| | "
-        + " | ".join(f"{short(c)}{tags[kind]}" for kind, c in columns)
-        + " | target per seed | torso flipped (share of steps), per seed |",
-        "|---|" + "---:|" * len(columns) + "---|---|",
+        *_header(columns, tags, ("target per seed", "torso flipped (share of steps), per seed")),
     ]
     for label, row in rows.items():
         cells = []
@@ -1102,6 +1099,15 @@ def markdown(name: str, suite: Suite, args, config, overrides, summary, stages, 
     return "\n".join(lines)
 
 
+def _header(columns: list, tags: dict, extra: tuple[str, ...]) -> list[str]:
+    """A table's two header lines: a column per task, then the ``extra`` text columns."""
+    names = [f"{short(c)}{tags[kind]}" for kind, c in columns]
+    return [
+        "| | " + " | ".join([*names, *extra]) + " |",
+        "|---|" + "---:|" * len(columns) + "---|" * len(extra),
+    ]
+
+
 def _goal_table(rows: dict, columns: list, tags: dict, episodes: int) -> list[str]:
     """The goal rate table (share of evaluation episodes that reached the goal) of a suite
     whose tasks report ``info["goal_reached"]``; no lines for one whose tasks do not."""
@@ -1119,10 +1125,7 @@ def _goal_table(rows: dict, columns: list, tags: dict, episodes: int) -> list[st
         f"Goal rate: the share of the {episodes} evaluation episodes in which "
         '`info["goal_reached"]` held at some step (mean over seeds; per seed on the right).',
         "",
-        "| | "
-        + " | ".join(f"{short(c)}{tags[kind]}" for kind, c in columns)
-        + " | target per seed |",
-        "|---|" + "---:|" * len(columns) + "---|",
+        *_header(columns, tags, ("target per seed",)),
     ]
     for label, cells in cells_of.items():
         text = ["" if g is None else f"{g:.2f}" for g in cells]
