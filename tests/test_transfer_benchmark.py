@@ -115,7 +115,22 @@ def test_ray_runs_the_smoke_suite_to_the_same_table(smoke_run, tmp_path):
     finally:
         ray.shutdown()
     assert set(on_ray["rows"]) == {"TraIRL", "RIME", "Oracle", "Random", "Expert (shipped)"}
-    assert all(on_ray["rows"][k] == data["rows"][k] for k in on_ray["rows"])
+
+    def without_pearson(row: dict) -> tuple[dict, list[float]]:
+        # Pearson r is recomputed from rollouts by whichever process ran the stage: equal
+        # to rounding, not to the bit.
+        row = json.loads(json.dumps(row))
+        rs = [
+            p["r"] for c in row.get("targets", {}).values() for p in c.pop("pearson_per_seed", [])
+        ]
+        return row, rs
+
+    for k in on_ray["rows"]:
+        (ray_row, ray_r), (local_row, local_r) = map(
+            without_pearson, (on_ray["rows"][k], data["rows"][k])
+        )
+        assert ray_row == local_row
+        assert ray_r == pytest.approx(local_r, abs=1e-6)
 
 
 @pytest.mark.skipif(sys.platform != "linux", reason="reads /proc for the worker processes")
