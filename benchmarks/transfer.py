@@ -865,10 +865,9 @@ def summarize(suite: Suite, config, seeds: int, methods, stages: list[Stage]) ->
         for env_id in suite.sources:
             means = [t["sources"][env_id]["mean"] for t in trains]
             row["sources"][env_id] = {"mean": float(np.mean(means)), "per_seed": means}
-            goals = [t["sources"][env_id].get("goal_share") for t in trains]
-            if all(g is not None for g in goals):
-                row["sources"][env_id]["goal_share"] = float(np.mean(goals))
-                row["sources"][env_id]["goal_per_seed"] = goals
+            row["sources"][env_id].update(
+                _goal_fields([t["sources"][env_id].get("goal_share") for t in trains])
+            )
         # How close each seed's source learners came to their experts: the selection score.
         per_seed_sources[method] = [
             float(np.mean([normalized(e, t["sources"][e]["mean"]) for e in suite.sources]))
@@ -895,7 +894,6 @@ def summarize(suite: Suite, config, seeds: int, methods, stages: list[Stage]) ->
     rows["Oracle"] = oracle
     for label, key in (("Random", "evaluate-random"), ("Expert (shipped)", "evaluate-experts")):
         res = by[key]["result"]
-
         rows[label] = {
             "sources": {e: _evaluation_cell(res[e]) for e in suite.sources},
             "targets": {e: _evaluation_cell(res[e]) for e in suite.targets if e in res},
@@ -933,6 +931,14 @@ def summarize(suite: Suite, config, seeds: int, methods, stages: list[Stage]) ->
     return {"rows": rows, "verdicts": verdicts, "selection": selection, "timing": timing}
 
 
+def _goal_fields(shares: list) -> dict:
+    """Per-seed goal shares as a cell's ``goal_share`` (their mean) and ``goal_per_seed``;
+    nothing where a seed's task reports no goal."""
+    if not shares or any(g is None for g in shares):
+        return {}
+    return {"goal_share": float(np.mean(shares)), "goal_per_seed": shares}
+
+
 def _evaluation_cell(evaluation: dict) -> dict:
     out = {"mean": evaluation["mean"], "std": evaluation["std"]}
     if evaluation.get("goal_share") is not None:
@@ -949,10 +955,7 @@ def _target_cell(records: list[dict]) -> dict:
         "per_seed": [r["evaluation"]["mean"] for r in records],
         "flipped_per_seed": [f for f in flipped if f is not None],
     }
-    goals = [r["evaluation"].get("goal_share") for r in records]
-    if all(g is not None for g in goals):
-        out["goal_share"] = float(np.mean(goals))
-        out["goal_per_seed"] = goals
+    out.update(_goal_fields([r["evaluation"].get("goal_share") for r in records]))
     if all("pearson" in r for r in records):
         # Pearson r of the learned and the true reward on the target (transferred policy's
         # and the target expert's states together, else the transferred policy's alone).
@@ -1111,13 +1114,10 @@ def _header(columns: list, tags: dict, extra: tuple[str, ...]) -> list[str]:
 def _goal_table(rows: dict, columns: list, tags: dict, episodes: int) -> list[str]:
     """The goal rate table (share of evaluation episodes that reached the goal) of a suite
     whose tasks report ``info["goal_reached"]``; no lines for one whose tasks do not."""
-    cells_of = {}
-    for label, row in rows.items():
-        cells = []
-        for kind, c in columns:
-            cell = row.get(kind, {}).get(c)
-            cells.append(None if cell is None else cell.get("goal_share"))
-        cells_of[label] = cells
+    cells_of = {
+        label: [row.get(kind, {}).get(c, {}).get("goal_share") for kind, c in columns]
+        for label, row in rows.items()
+    }
     if all(g is None for cells in cells_of.values() for g in cells):
         return []
     lines = [
