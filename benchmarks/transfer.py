@@ -53,6 +53,8 @@ from common import RESULTS_DIR, machine, machine_line, one_core  # noqa: E402
 
 from gym_trairl.atomic_files import write_bytes_atomic, write_json_atomic  # noqa: E402
 from gym_trairl.experts import PAPER_EXPERT_RETURNS  # noqa: E402
+from gym_trairl.irl.config import CANDIDATE_SELECTION_EPISODES  # noqa: E402
+from gym_trairl.irl.transfer import candidate_seed, choose_candidate  # noqa: E402
 
 REAR, FRONT, NONE, WEAKENED, STRENGTHENED = (
     "TraIRLHalfCheetah-RearDisabled-v0",
@@ -410,7 +412,11 @@ def stage_transfer(
         write_bytes_atomic(reward_path, reward)
     # Every reward goes through the same transfer: the reward learner's name is not used.
     skip = ("trainer", *TRAINER_OPTIONS)
-    config = _config(preset, {k: v for k, v in overrides.items() if k not in skip})
+    # One learner per stage: the runner plans a stage per candidate (transfer_candidates).
+    config = _config(
+        preset,
+        {**{k: v for k, v in overrides.items() if k not in skip}, "transfer_candidates": 1},
+    )
     resume = (run_dir / "checkpoint").exists() or (run_dir / "result.json").exists()
     _, record = transfer(
         target, reward_path, config, run_dir, seed=seed, resume=resume, progress=_progress()
@@ -657,6 +663,18 @@ def parse_set(items: list[str] | None) -> dict:
     return out
 
 
+def _try(k: int) -> str:
+    """The suffix of candidate ``k``'s stage and run folder (none for candidate 0, so a
+    suite with one candidate per transfer keeps its names)."""
+    return f"-try{k}" if k else ""
+
+
+def transfer_stage_name(method: str, target: str, seed: int, k: int = 0) -> str:
+    """The stage of candidate ``k`` of ``method``'s transfer to ``target`` (``"oracle"``
+    for the oracle's)."""
+    return f"transfer-{slug(method)}-{short(target).lower()}-seed{seed}" + _try(k)
+
+
 def plan(suite_name: str, preset: str, seeds: int, methods, overrides: dict, tag, work, results):
     """The stages of one suite invocation, and the folders they write."""
     suite = SUITES[suite_name]
@@ -722,43 +740,46 @@ def plan(suite_name: str, preset: str, seeds: int, methods, overrides: dict, tag
             stages.append(train)
             for target in suite.targets:
                 reward_file = train_own / f"{train.name}.reward.safetensors"
+                for k in range(config.for_task(target).transfer_candidates):
+                    stages.append(
+                        Stage(
+                            transfer_stage_name(method, target, seed, k),
+                            own,
+                            stage_transfer,
+                            (
+                                work_dir,
+                                f"{prefix}transfer/{slug(method)}/{short(target)}/seed{seed}"
+                                + _try(k),
+                                target,
+                                reward_file.read_bytes,
+                                preset,
+                                m_over,
+                                candidate_seed(seed, k),
+                            ),
+                            needs=(train.name,),
+                            budget=transfer_budget,
+                        )
+                    )
+    for target in suite.targets:
+        for seed in range(seeds):
+            for k in range(config.for_task(target).transfer_candidates):
                 stages.append(
                     Stage(
-                        f"transfer-{slug(method)}-{short(target).lower()}-seed{seed}",
-                        own,
+                        transfer_stage_name("oracle", target, seed, k),
+                        base,
                         stage_transfer,
                         (
                             work_dir,
-                            f"{prefix}transfer/{slug(method)}/{short(target)}/seed{seed}",
+                            f"oracle/{short(target)}/seed{seed}" + _try(k),
                             target,
-                            reward_file.read_bytes,
+                            None,
                             preset,
-                            m_over,
-                            seed,
+                            overrides,
+                            candidate_seed(seed, k),
                         ),
-                        needs=(train.name,),
                         budget=transfer_budget,
                     )
                 )
-    for target in suite.targets:
-        for seed in range(seeds):
-            stages.append(
-                Stage(
-                    f"transfer-oracle-{short(target).lower()}-seed{seed}",
-                    base,
-                    stage_transfer,
-                    (
-                        work_dir,
-                        f"oracle/{short(target)}/seed{seed}",
-                        target,
-                        None,
-                        preset,
-                        overrides,
-                        seed,
-                    ),
-                    budget=transfer_budget,
-                )
-            )
     for policy in ("random", "experts"):
         stages.append(
             Stage(f"evaluate-{policy}", base, stage_evaluate, (suite, policy, config.eval_episodes))
@@ -768,7 +789,14 @@ def plan(suite_name: str, preset: str, seeds: int, methods, overrides: dict, tag
 
 #: Config fields that do not change what a reward learner trains: where its results go,
 #: the transfer's budget and evaluation, and the per-domain table (already applied).
-NOT_TRAINING_FIELDS = ("name", "transfer_steps", "eval_episodes", "goal_bonus", "domain_values")
+NOT_TRAINING_FIELDS = (
+    "name",
+    "transfer_steps",
+    "transfer_candidates",
+    "eval_episodes",
+    "goal_bonus",
+    "domain_values",
+)
 #: Config fields that only the VAE reads: a method without one (f-IRL on ground states,
 #: the baselines) trains the same reward whatever they are.
 VAE_FIELDS = (
@@ -879,18 +907,15 @@ def summarize(suite: Suite, config, seeds: int, methods, stages: list[Stage]) ->
             sum(t["irl_time_s"] for t in trains) / max(sum(t["wall_time_s"] for t in trains), 1e-9)
         )
         for target in suite.targets:
-            recs = [
-                by[f"transfer-{slug(method)}-{short(target).lower()}-seed{s}"]["result"]
-                for s in range(seeds)
-            ]
-            row["targets"][target] = _target_cell(recs)
+            row["targets"][target] = _target_cell(
+                [_chosen(by, method, target, s, config) for s in range(seeds)]
+            )
         rows[method] = row
     oracle = {"targets": {}}
     for target in suite.targets:
-        recs = [
-            by[f"transfer-oracle-{short(target).lower()}-seed{s}"]["result"] for s in range(seeds)
-        ]
-        oracle["targets"][target] = _target_cell(recs)
+        oracle["targets"][target] = _target_cell(
+            [_chosen(by, "oracle", target, s, config) for s in range(seeds)]
+        )
     rows["Oracle"] = oracle
     for label, key in (("Random", "evaluate-random"), ("Expert (shipped)", "evaluate-experts")):
         res = by[key]["result"]
@@ -931,6 +956,43 @@ def summarize(suite: Suite, config, seeds: int, methods, stages: list[Stage]) ->
     return {"rows": rows, "verdicts": verdicts, "selection": selection, "timing": timing}
 
 
+def _learner_returns(record: dict, oracle: bool) -> dict:
+    """A transfer record's ``learner_returns``. An oracle's record written before they
+    were recorded has the same figures in its monitor's episodes (``training_episodes``):
+    the oracle's own reward is the true reward."""
+    if "learner_returns" in record:
+        return record["learner_returns"]
+    if not oracle:
+        raise SystemExit(
+            "a transfer stage on a learned reward has no learner_returns to choose among "
+            "candidates by: remove that stage file to rerun it"
+        )
+    returns = [e[0] for e in record.get("training_episodes", [])][-CANDIDATE_SELECTION_EPISODES:]
+    mean = float(np.mean(returns)) if returns else None
+    return {"episodes": len(returns), "mean": mean, "returns": returns}
+
+
+def _chosen(by: dict, method: str, target: str, seed: int, config) -> dict:
+    """The record of the candidate kept for ``method``'s transfer to ``target`` (seed
+    ``seed``), with every candidate's figures under ``candidates`` when there are several."""
+    count = config.for_task(target).transfer_candidates
+    records = [by[transfer_stage_name(method, target, seed, k)]["result"] for k in range(count)]
+    if count == 1:
+        return records[0]
+    records = [{**r, "learner_returns": _learner_returns(r, method == "oracle")} for r in records]
+    k = choose_candidate(records)
+    candidates = [
+        {
+            "seed": r["seed"],
+            "learner_return": r["learner_returns"]["mean"],
+            "true_return": r["evaluation"]["mean"],
+            "flipped_share": r["evaluation"].get("flipped_share"),
+        }
+        for r in records
+    ]
+    return {**records[k], "chosen_candidate": k, "candidates": candidates}
+
+
 def _goal_fields(shares: list) -> dict:
     """Per-seed goal shares as a cell's ``goal_share`` (their mean) and ``goal_per_seed``;
     nothing where a seed's task reports no goal."""
@@ -956,6 +1018,9 @@ def _target_cell(records: list[dict]) -> dict:
         "flipped_per_seed": [f for f in flipped if f is not None],
     }
     out.update(_goal_fields([r["evaluation"].get("goal_share") for r in records]))
+    if all("candidates" in r for r in records):
+        out["chosen_candidate_per_seed"] = [r["chosen_candidate"] for r in records]
+        out["candidates_per_seed"] = [r["candidates"] for r in records]
     if all("pearson" in r for r in records):
         # Pearson r of the learned and the true reward on the target (transferred policy's
         # and the target expert's states together, else the transferred policy's alone).
@@ -1056,6 +1121,35 @@ def markdown(name: str, suite: Suite, args, config, overrides, summary, stages, 
                 else ""
             )
         )
+    for label, row in rows.items():
+        for target, cell in row.get("targets", {}).items():
+            if "candidates_per_seed" not in cell:
+                continue
+            lines.append(
+                f"- {label} -> {short(target)}: {len(cell['candidates_per_seed'][0])} "
+                "candidates per seed, true return [mean return of its last "
+                f"{CANDIDATE_SELECTION_EPISODES} training episodes on its own reward, which "
+                "chose the one in bold]: "
+                + "; ".join(
+                    f"seed {s}: "
+                    + " / ".join(
+                        (
+                            f"**{c['true_return']:,.0f}**"
+                            if k == chosen
+                            else f"{c['true_return']:,.0f}"
+                        )
+                        + f" [{c['learner_return']:,.1f}]"
+                        for k, c in enumerate(cands)
+                    )
+                    for s, (cands, chosen) in enumerate(
+                        zip(
+                            cell["candidates_per_seed"],
+                            cell["chosen_candidate_per_seed"],
+                            strict=True,
+                        )
+                    )
+                )
+            )
     for method, sel in summary["selection"].items():
         lines.append(
             f"- {method}'s reward to ship, chosen on the sources alone ({sel['criterion']}): "
@@ -1138,7 +1232,7 @@ def _goal_table(rows: dict, columns: list, tags: dict, episodes: int) -> list[st
     return lines
 
 
-def curves(suite: Suite, methods, seeds: int, stages: list[Stage], path: Path) -> None:
+def curves(suite: Suite, config, methods, seeds: int, stages: list[Stage], path: Path) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -1162,18 +1256,34 @@ def curves(suite: Suite, methods, seeds: int, stages: list[Stage], path: Path) -
                 axes[i].plot(
                     steps, ys, color=colors[method], alpha=0.7, label=method if seed == 0 else None
                 )
+    records = {s.name: s.load() for s in stages if s.name.startswith("transfer-")}
     for j, target in enumerate(suite.targets):
         ax = axes[len(suite.sources) + j]
         for method in [*methods, "Oracle"]:
             for seed in range(seeds):
-                name = f"transfer-{slug(method)}-{short(target).lower()}-seed{seed}"
-                episodes = by[name].load()["result"]["training_episodes"]
-                if episodes:
-                    r = np.array([e[0] for e in episodes])
-                    x = np.cumsum([e[1] for e in episodes])
-                    ax.plot(
-                        x, r, color=colors[method], alpha=0.7, label=method if seed == 0 else None
+                # Every candidate's curve; the ones not kept faint.
+                chosen = _chosen(
+                    records,
+                    "oracle" if method == "Oracle" else method,
+                    target,
+                    seed,
+                    config,
+                ).get("chosen_candidate", 0)
+                for k in range(config.for_task(target).transfer_candidates):
+                    name = transfer_stage_name(
+                        "oracle" if method == "Oracle" else method, target, seed, k
                     )
+                    episodes = records[name]["result"]["training_episodes"]
+                    if episodes:
+                        r = np.array([e[0] for e in episodes])
+                        x = np.cumsum([e[1] for e in episodes])
+                        ax.plot(
+                            x,
+                            r,
+                            color=colors[method],
+                            alpha=0.7 if k == chosen else 0.2,
+                            label=method if seed == 0 and k == chosen else None,
+                        )
     for ax, env_id in zip(axes, [*suite.sources, *suite.targets], strict=True):
         ax.set_title(
             ("target: " if env_id in suite.targets else "source: ") + short(env_id), fontsize=9
@@ -1309,7 +1419,7 @@ def main(argv: list[str] | None = None, executor=None) -> dict:
     write_json_atomic(out / f"{name}.json", data)
     text = markdown(args.suite, suite, args, config, overrides, summary, stages, meta)
     write_bytes_atomic(out / f"{name}.md", text.encode())
-    curves(suite, methods, args.seeds, stages, out / f"{name}.png")
+    curves(suite, config, methods, args.seeds, stages, out / f"{name}.png")
     print(text)
     return data
 

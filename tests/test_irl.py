@@ -422,6 +422,57 @@ def test_transfer_trains_on_the_learned_reward_and_evaluates_on_the_true_one(
     np.testing.assert_allclose(replay.returns, evaluation.returns, rtol=1e-4, atol=1e-3)
 
 
+def test_transfer_candidates_keep_the_learner_its_own_reward_rates_highest(
+    tmp_path, cheetah_reward_file, capsys
+):
+    from gym_trairl.cli import main
+
+    # 1,024 steps: each candidate finishes one 1,000-step episode to be ranked by.
+    run = tmp_path / "t"
+    argv = ["transfer", TARGET, "--reward", str(cheetah_reward_file), "--preset", "smoke"]
+    argv += ["--run-dir", str(run), "--seed", "3", "--steps", "1024", "--candidates", "2"]
+    assert main([*argv, "--no-progress"]) == 0
+    assert capsys.readouterr().out.count("(kept)") == 1
+    record = json.loads((run / "result.json").read_text())
+    candidates = record["candidates"]
+    assert [c["seed"] for c in candidates] == [3, 1003]
+    scores = [c["learner_returns"]["mean"] for c in candidates]
+    assert all(c["learner_returns"]["episodes"] == 1 for c in candidates)
+    assert record["chosen_candidate"] == int(np.argmax(scores))
+    chosen = run / f"candidate{record['chosen_candidate']}"
+    assert record["evaluation"] == json.loads((chosen / "result.json").read_text())["evaluation"]
+    assert (run / "policy.safetensors").read_bytes() == (chosen / "policy.safetensors").read_bytes()
+    config = get_config("smoke", transfer_steps=1024, transfer_candidates=2)
+    with pytest.raises(FileExistsError):
+        transfer(TARGET, cheetah_reward_file, config, run, seed=3, progress=False)
+
+
+def test_the_oracles_own_returns_are_its_monitored_true_returns(tmp_path):
+    import csv
+
+    config = get_config("smoke", transfer_steps=2048)
+    _, record = transfer(TARGET, None, config, tmp_path / "o", seed=0, progress=False)
+    rows = list(
+        csv.reader((tmp_path / "o" / "learner" / "monitor.csv").read_text().splitlines()[2:])
+    )
+    np.testing.assert_allclose(
+        record["learner_returns"]["returns"], [float(r[0]) for r in rows], atol=1e-3
+    )
+
+
+def test_choose_candidate_takes_the_highest_own_return_and_refuses_records_without_one():
+    from gym_trairl.irl.transfer import choose_candidate
+
+    records = [{"learner_returns": {"mean": m}} for m in (1.0, 3.0, 3.0, -2.0)]
+    assert choose_candidate(records) == 1  # the first of a tie
+    with pytest.raises(ValueError, match="at least one"):
+        choose_candidate([])
+    with pytest.raises(ValueError, match="record 1 has no learner_returns"):
+        choose_candidate([records[0], {"learner_returns": {"mean": None}}])
+    with pytest.raises(ValueError, match="transfer_candidates must be positive"):
+        get_config("smoke", transfer_candidates=0)
+
+
 def test_transfer_rejects_a_reward_of_another_domain(tmp_path, cheetah_reward_file):
     with pytest.raises(ValueError, match=r"shape \(17,\)"):
         transfer("TraIRLAnt-Legs13Disabled-v0", cheetah_reward_file, get_config("smoke"), tmp_path)

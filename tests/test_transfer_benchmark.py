@@ -352,3 +352,27 @@ def test_a_transfer_only_recipe_reuses_the_untagged_trainings(tmp_path):
     assert transfer == results / "assistive-cpu-no-shaping" / "stages"
     train, _ = folders({"kl_weight": 0.5}, "kl")
     assert train == results / "assistive-cpu-kl" / "stages"
+
+
+def test_transfer_candidates_run_as_stages_and_the_table_keeps_each_ones_best(tmp_path):
+    runner = load_runner()
+    argv = ["smoke-weakened", "--seeds", "1", "--workers", "2", "--methods", "TraIRL"]
+    argv += ["--work-dir", str(tmp_path / "work"), "--results-dir", str(tmp_path / "results")]
+    # 1,024 steps: every candidate finishes a 1,000-step episode to be ranked by.
+    argv += ["--set", "transfer_candidates=2", "--set", "transfer_steps=1024", "--tag", "k2"]
+    data = runner.main(argv)
+    target = data["targets"][0]
+    own = tmp_path / "results" / "smoke-weakened-smoke-k2" / "stages"
+    assert (own / "transfer-trairl-halfcheetah-weakened-seed0-try1.json").exists()
+    shared = tmp_path / "results" / "smoke-weakened-smoke" / "stages"
+    assert (shared / "transfer-oracle-halfcheetah-weakened-seed0-try1.json").exists()
+    # A transfer-only recipe: the trainings are the untagged ones.
+    assert (tmp_path / "results" / "smoke-smoke" / "stages" / "train-trairl-seed0.json").exists()
+    for row in ("TraIRL", "Oracle"):
+        cell = data["rows"][row]["targets"][target]
+        candidates, chosen = cell["candidates_per_seed"][0], cell["chosen_candidate_per_seed"][0]
+        assert [c["seed"] for c in candidates] == [0, 1000]
+        assert chosen == max(range(2), key=lambda k: (candidates[k]["learner_return"], -k))
+        assert cell["per_seed"][0] == candidates[chosen]["true_return"]
+    text = (tmp_path / "results" / "smoke-weakened_transfer-k2_smoke.md").read_text()
+    assert "TraIRL -> HalfCheetah-Weakened: 2 candidates per seed" in text

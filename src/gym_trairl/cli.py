@@ -109,6 +109,8 @@ def _config_from(args):
         overrides["iterations"] = args.iterations
     if getattr(args, "steps", None):
         overrides["transfer_steps"] = args.steps
+    if getattr(args, "candidates", None):
+        overrides["transfer_candidates"] = args.candidates
     if getattr(args, "learner_backend", None):
         overrides["learner_backend"] = args.learner_backend
     return get_config(args.preset, **overrides)
@@ -187,6 +189,12 @@ def _transfer(args) -> int:
         resume=args.resume,
         progress=not args.no_progress,
     )
+    for k, c in enumerate(record.get("candidates", [])):
+        kept = " (kept)" if k == record["chosen_candidate"] else ""
+        print(
+            f"candidate {k} (seed {c['seed']}): own-reward return "
+            f"{c['learner_returns']['mean']:,.1f}, true return {c['evaluation_mean']:,.1f}{kept}"
+        )
     print(
         f"{args.target}: {record['env_steps']} steps on the learned reward; "
         f"true return {evaluation}"
@@ -325,6 +333,13 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--run-dir", required=True)
     tr.add_argument("--seed", type=int, default=0)
     tr.add_argument("--steps", type=int, default=None, help="override transfer_steps")
+    tr.add_argument(
+        "--candidates",
+        type=int,
+        default=None,
+        help="override transfer_candidates: train K learners, keep the one whose last "
+        "training episodes score highest on the learned reward",
+    )
     tr.add_argument("--resume", action="store_true")
     tr.add_argument("--learner-backend", choices=["sb3", "sbx"], default=None, help=backend_help)
     tr.add_argument("--no-progress", action="store_true")

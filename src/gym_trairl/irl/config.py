@@ -14,6 +14,12 @@ from dataclasses import asdict, dataclass, field, fields, replace
 from gym_trairl.experts.presets import PAPER_SAC as PAPER_SAC_SETTINGS
 from gym_trairl.experts.presets import PAPER_SAC_NET_ARCH, RL_ZOO_HALFCHEETAH_PPO
 
+#: Finished training episodes whose mean return on a transfer learner's own reward ranks
+#: the candidates of ``TraIRLConfig.transfer_candidates`` (the last ones of each learner).
+CANDIDATE_SELECTION_EPISODES = 10
+#: Candidate ``k`` of a transfer with seed ``s`` trains with seed ``s + k * this``.
+CANDIDATE_SEED_STRIDE = 1000
+
 
 @dataclass(frozen=True)
 class TraIRLConfig:
@@ -118,6 +124,12 @@ class TraIRLConfig:
             alike; never the oracle, never the source learners. 0: no shaping. The
             assistive domain sets it (``domain_values``); the env must report
             ``goal_reached``.
+        transfer_candidates: K, the fresh learners Algorithm 2 trains in the target, each
+            with the full ``transfer_steps`` and its own seed (``seed + 1000 k``); the one
+            kept is the one with the highest mean return on the reward it trained on over
+            its last ``CANDIDATE_SELECTION_EPISODES`` training episodes (the learned reward:
+            no true return of the target is read; the oracle: its true reward, so that it
+            gets the same K and the same rule). 1 is the paper: one learner.
         eval_episodes: episodes of each true-return evaluation (paper, Section 5: 25).
 
     Domains:
@@ -182,6 +194,7 @@ class TraIRLConfig:
     transfer_steps: int = 1_000_000
     learner_termination: str = "env"
     goal_bonus: float = 0.0
+    transfer_candidates: int = 1
     eval_episodes: int = 25
     domain_values: dict = field(default_factory=dict)
 
@@ -215,7 +228,13 @@ class TraIRLConfig:
                 "background_min must be in [0, background_scale), got "
                 f"{self.background_min} and {self.background_scale}"
             )
-        for key in ("iterations", "learner_steps_per_iteration", "batch_size", "transfer_steps"):
+        for key in (
+            "iterations",
+            "learner_steps_per_iteration",
+            "batch_size",
+            "transfer_steps",
+            "transfer_candidates",
+        ):
             if getattr(self, key) < 1:
                 raise ValueError(f"{key} must be positive, got {getattr(self, key)}")
 

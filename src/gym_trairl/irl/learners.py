@@ -17,6 +17,7 @@ except for the oracle (``reward_fn=None``), which learns from it.
 from __future__ import annotations
 
 import os
+from collections import deque
 from collections.abc import Callable
 from pathlib import Path
 
@@ -239,6 +240,10 @@ class Learner:
         # VecNormalize cannot do it here, since the rewards are only known after relabelling.
         self.return_rms = RunningMeanStd(shape=())
         self._running_return = np.zeros(venv.num_envs)
+        # Returns of finished training episodes on the reward this learner maximizes (see
+        # recent_learner_returns), and the running sum of the episode in progress.
+        self._learner_returns: deque[float] = deque(maxlen=100)
+        self._learner_episode_return = 0.0
         self.model = self._new_model(seed)
         self.log_dir = log_dir
         self._setup()
@@ -386,12 +391,14 @@ class Learner:
         model = self.model
         states, env_rewards = self._pending
         model._update_current_progress_remaining(model.num_timesteps, self._horizon)
+        # The rewards of these transitions as this learner sees them, before normalization.
+        rewards = env_rewards if self.reward_fn is None else self._scaled(states)
+        if self.goal_bonus:
+            rewards = rewards + self.goal_bonus * self.recorders[0].last_goals
+        self._log_learner_returns(rewards)
         if self.config.learner == "PPO":
             buffer = model.rollout_buffer
             # The buffer holds only SB3's timeout bootstrap terms (the env emitted 0).
-            rewards = env_rewards if self.reward_fn is None else self._scaled(states)
-            if self.goal_bonus:
-                rewards = rewards + self.goal_bonus * self.recorders[0].last_goals
             rewards = rewards.reshape(buffer.rewards.shape)
             if self.config.learner_normalize_reward:
                 rewards = self._normalized(rewards, buffer.episode_starts)
@@ -407,6 +414,18 @@ class Learner:
                 self._store_true_rewards(env_rewards)
             if model.num_timesteps > model.learning_starts:
                 model.train(gradient_steps=self.steps, batch_size=model.batch_size)
+
+    def _log_learner_returns(self, rewards: np.ndarray) -> None:
+        """Add the rewards of the last rollout's transitions to the episode in progress and
+        keep the return of every episode that ended among them."""
+        ends = self.recorders[0].last_episode_ends
+        total = self._learner_episode_return
+        for reward, ended in zip(np.asarray(rewards, dtype=float).reshape(-1), ends, strict=True):
+            total += reward
+            if ended:
+                self._learner_returns.append(float(total))
+                total = 0.0
+        self._learner_episode_return = total
 
     def _normalized(self, rewards: np.ndarray, episode_starts: np.ndarray) -> np.ndarray:
         """Divide by the running std of discounted returns (VecNormalize's reward scaling)."""
@@ -435,6 +454,14 @@ class Learner:
     def recent_true_returns(self) -> list[float]:
         """True returns of the episodes in SB3's info buffer (the last 100 finished)."""
         return [float(e["r"]) for e in self.model.ep_info_buffer]
+
+    def recent_learner_returns(self) -> list[float]:
+        """Returns of the last (up to 100) finished training episodes on the reward this
+        learner maximizes: the learned reward as it was when each rollout was relabelled
+        (with ``reward_scale``, the ``offset`` of ``learner_termination`` and the goal
+        bonus), before any normalization; for the oracle, the true reward. A transfer can
+        compare its learners by it without the target's true reward."""
+        return list(self._learner_returns)
 
     @property
     def last_transitions(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -524,6 +551,7 @@ class Learner:
             var=rms.var,
             count=rms.count,
             running=self._running_return,
+            learner_returns=np.asarray(self._learner_returns, dtype=float),
         )
         if hasattr(self.venv, "obs_rms"):
             self.venv.save(f"{prefix}.vecnormalize.pkl")
@@ -543,6 +571,9 @@ class Learner:
         self.return_rms.mean, self.return_rms.var = saved["mean"], saved["var"]
         self.return_rms.count = float(saved["count"])
         self._running_return = saved["running"]
+        if "learner_returns" in saved:  # the episode in progress restarts from a reset
+            self._learner_returns = deque(saved["learner_returns"].tolist(), maxlen=100)
+        self._learner_episode_return = 0.0
         self._setup()
 
     def close(self) -> None:

@@ -7,6 +7,12 @@ the true reward is used only afterwards, to evaluate the policy over 25 episodes
 paper's assistive targets). With
 ``reward=None`` the same learner trains on the true reward instead: the oracle of the
 benchmark, with the same algorithm and step budget.
+
+With ``config.transfer_candidates`` K > 1, K fresh learners train (each the full budget, its
+own seed) and the one whose last training episodes scored highest on the reward it trained
+on is kept (:func:`choose_candidate`): a learner that settled in a poor local optimum (a
+cheetah running on its back) is set aside by the learned reward itself, without reading the
+target's true return. The oracle gets the same K and rule on its own reward.
 """
 
 from __future__ import annotations
@@ -17,12 +23,44 @@ import shutil
 import time
 from pathlib import Path
 
+import numpy as np
+
 from gym_trairl.atomic_files import write_json_atomic
 from gym_trairl.evaluation import Evaluation, evaluate
-from gym_trairl.irl.config import TraIRLConfig
+from gym_trairl.irl.config import (
+    CANDIDATE_SEED_STRIDE,
+    CANDIDATE_SELECTION_EPISODES,
+    TraIRLConfig,
+)
 from gym_trairl.irl.learners import Learner
 from gym_trairl.irl.tasks import EnvLike, make_env, task_name
 from gym_trairl.rewards import RewardModel, as_reward_model
+
+
+def candidate_seed(seed: int, k: int) -> int:
+    """The seed of candidate ``k`` of a transfer with ``seed`` (candidate 0: ``seed``)."""
+    return seed + k * CANDIDATE_SEED_STRIDE
+
+
+def choose_candidate(records: list[dict]) -> int:
+    """The index of the candidate to keep: the highest ``learner_returns["mean"]`` (the mean
+    return on its own training reward over its last training episodes); the first on a tie.
+
+    Raises:
+        ValueError: for no records, or a record without ``learner_returns``.
+    """
+    if not records:
+        raise ValueError("choose_candidate needs at least one transfer record, found none")
+    scores = []
+    for i, record in enumerate(records):
+        score = (record.get("learner_returns") or {}).get("mean")
+        if score is None:
+            raise ValueError(
+                f"transfer record {i} has no learner_returns (the mean return of its last "
+                "training episodes on its own reward) to choose by"
+            )
+        scores.append(float(score))
+    return int(max(range(len(scores)), key=lambda i: (scores[i], -i)))
 
 
 def transfer(
@@ -37,6 +75,12 @@ def transfer(
 ) -> tuple[Evaluation, dict]:
     """Train a fresh learner in ``target`` on ``reward``; evaluate it on the true reward
     (``config.eval_episodes`` episodes, 25 in the paper and cpu presets).
+
+    With ``config.transfer_candidates`` K > 1, K learners train one after the other (seeds
+    :func:`candidate_seed`, run folders ``run_dir/candidate{k}``) and the one
+    :func:`choose_candidate` keeps is the result: its policy is copied to
+    ``run_dir/policy.safetensors`` and its record, with every candidate's, to
+    ``run_dir/result.json``.
 
     Args:
         target: the target task, a registered env ID or a callable returning a new env (no
@@ -54,6 +98,72 @@ def transfer(
         to ``run_dir/result.json``, and the trained policy to ``run_dir/policy.safetensors``
         (deterministic, numpy: ``gym_trairl.experts.policy.ExpertPolicy.load``).
     """
+    config_k = config.for_task(task_name(target))
+    if config_k.transfer_candidates == 1:
+        return _transfer_one(
+            target, reward, config, run_dir, seed, resume, checkpoint_every, progress
+        )
+    run_dir = Path(run_dir)
+    result_path = run_dir / "result.json"
+    if result_path.exists() and not resume:
+        raise FileExistsError(f"{run_dir} already holds a finished transfer; use resume=True")
+    if result_path.exists():
+        record = json.loads(result_path.read_text())
+        return Evaluation.from_dict(record["evaluation"]), record
+    one = config.replace(
+        transfer_candidates=1,
+        domain_values={
+            d: {k: v for k, v in values.items() if k != "transfer_candidates"}
+            for d, values in config.domain_values.items()
+        },
+    )
+    records = []
+    for k in range(config_k.transfer_candidates):
+        folder = run_dir / f"candidate{k}"
+        _, record = _transfer_one(
+            target,
+            reward,
+            one,
+            folder,
+            candidate_seed(seed, k),
+            resume or (folder / "checkpoint").exists(),
+            checkpoint_every,
+            progress,
+        )
+        records.append(record)
+    chosen = choose_candidate(records)
+    shutil.copyfile(
+        run_dir / f"candidate{chosen}" / "policy.safetensors", run_dir / "policy.tmp.safetensors"
+    )
+    os.replace(run_dir / "policy.tmp.safetensors", run_dir / "policy.safetensors")
+    record = {
+        **records[chosen],
+        "seed": seed,
+        "chosen_candidate": chosen,
+        "candidates": [
+            {
+                "seed": r["seed"],
+                "learner_returns": r["learner_returns"],
+                "evaluation_mean": r["evaluation"]["mean"],
+            }
+            for r in records
+        ],
+    }
+    write_json_atomic(result_path, record)
+    return Evaluation.from_dict(record["evaluation"]), record
+
+
+def _transfer_one(
+    target: EnvLike,
+    reward: RewardModel | str | os.PathLike | None,
+    config: TraIRLConfig,
+    run_dir: str | os.PathLike,
+    seed: int,
+    resume: bool,
+    checkpoint_every: int,
+    progress: bool,
+) -> tuple[Evaluation, dict]:
+    """One learner of :func:`transfer` (``config.transfer_candidates`` is not read)."""
     from tqdm.auto import tqdm
 
     run_dir = Path(run_dir)
@@ -127,8 +237,20 @@ def transfer(
         "env_steps": learner.env_steps,
         "seed": seed,
         "wall_time_s": round(state["wall_time"], 1),
+        "learner_returns": _last_returns(learner),
         "evaluation": evaluation.to_dict(),
     }
     learner.close()
     write_json_atomic(result_path, record)
     return evaluation, record
+
+
+def _last_returns(learner: Learner) -> dict:
+    """The learner's last training episodes' returns on its own reward: what
+    :func:`choose_candidate` ranks candidates by."""
+    returns = learner.recent_learner_returns()[-CANDIDATE_SELECTION_EPISODES:]
+    return {
+        "episodes": len(returns),
+        "mean": float(np.mean(returns)) if returns else None,
+        "returns": [round(r, 3) for r in returns],
+    }
