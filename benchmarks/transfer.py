@@ -956,20 +956,21 @@ def summarize(suite: Suite, config, seeds: int, methods, stages: list[Stage]) ->
     return {"rows": rows, "verdicts": verdicts, "selection": selection, "timing": timing}
 
 
-def _learner_returns(record: dict, oracle: bool) -> dict:
-    """A transfer record's ``learner_returns``. An oracle's record written before they
-    were recorded has the same figures in its monitor's episodes (``training_episodes``):
-    the oracle's own reward is the true reward."""
-    if "learner_returns" in record:
-        return record["learner_returns"]
+def _own_reward_return(record: dict, oracle: bool) -> dict:
+    """A transfer record's ``own_reward_return`` (its policy's return on the reward it
+    trained on). An oracle record written before it was recorded, whose policy is gone,
+    stands in with its evaluation: the same deterministic policy on the same reward, over
+    its 25 evaluation episodes instead of 5 selection episodes (``"from": "evaluation"``)."""
+    if "own_reward_return" in record:
+        return record["own_reward_return"]
     if not oracle:
         raise SystemExit(
-            "a transfer stage on a learned reward has no learner_returns to choose among "
-            "candidates by: remove that stage file to rerun it"
+            "a transfer stage on a learned reward has no own_reward_return to choose among "
+            "candidates by: remove that stage file to rerun it (a finished run folder is "
+            "reused and only the return is computed)"
         )
-    returns = [e[0] for e in record.get("training_episodes", [])][-CANDIDATE_SELECTION_EPISODES:]
-    mean = float(np.mean(returns)) if returns else None
-    return {"episodes": len(returns), "mean": mean, "returns": returns}
+    evaluation = record["evaluation"]
+    return {"episodes": evaluation["episodes"], "mean": evaluation["mean"], "from": "evaluation"}
 
 
 def _chosen(by: dict, method: str, target: str, seed: int, config) -> dict:
@@ -979,12 +980,14 @@ def _chosen(by: dict, method: str, target: str, seed: int, config) -> dict:
     records = [by[transfer_stage_name(method, target, seed, k)]["result"] for k in range(count)]
     if count == 1:
         return records[0]
-    records = [{**r, "learner_returns": _learner_returns(r, method == "oracle")} for r in records]
+    records = [
+        {**r, "own_reward_return": _own_reward_return(r, method == "oracle")} for r in records
+    ]
     k = choose_candidate(records)
     candidates = [
         {
             "seed": r["seed"],
-            "learner_return": r["learner_returns"]["mean"],
+            "own_reward_return": r["own_reward_return"]["mean"],
             "true_return": r["evaluation"]["mean"],
             "flipped_share": r["evaluation"].get("flipped_share"),
         }
@@ -1127,8 +1130,8 @@ def markdown(name: str, suite: Suite, args, config, overrides, summary, stages, 
                 continue
             lines.append(
                 f"- {label} -> {short(target)}: {len(cell['candidates_per_seed'][0])} "
-                "candidates per seed, true return [mean return of its last "
-                f"{CANDIDATE_SELECTION_EPISODES} training episodes on its own reward, which "
+                "candidates per seed, true return [its policy's mean return over "
+                f"{CANDIDATE_SELECTION_EPISODES} episodes on the reward it trained on, which "
                 "chose the one in bold]: "
                 + "; ".join(
                     f"seed {s}: "
@@ -1138,7 +1141,7 @@ def markdown(name: str, suite: Suite, args, config, overrides, summary, stages, 
                             if k == chosen
                             else f"{c['true_return']:,.0f}"
                         )
-                        + f" [{c['learner_return']:,.1f}]"
+                        + f" [{c['own_reward_return']:,.1f}]"
                         for k, c in enumerate(cands)
                     )
                     for s, (cands, chosen) in enumerate(

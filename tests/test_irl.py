@@ -9,6 +9,7 @@ import subprocess
 import sys
 import time
 
+import gymnasium as gym
 import numpy as np
 import pytest
 import torch
@@ -436,8 +437,8 @@ def test_transfer_candidates_keep_the_learner_its_own_reward_rates_highest(
     record = json.loads((run / "result.json").read_text())
     candidates = record["candidates"]
     assert [c["seed"] for c in candidates] == [3, 1003]
-    scores = [c["learner_returns"]["mean"] for c in candidates]
-    assert all(c["learner_returns"]["episodes"] == 1 for c in candidates)
+    scores = [c["own_reward_return"]["mean"] for c in candidates]
+    assert all(c["own_reward_return"]["episodes"] == 5 for c in candidates)
     assert record["chosen_candidate"] == int(np.argmax(scores))
     chosen = run / f"candidate{record['chosen_candidate']}"
     assert record["evaluation"] == json.loads((chosen / "result.json").read_text())["evaluation"]
@@ -460,15 +461,48 @@ def test_the_oracles_own_returns_are_its_monitored_true_returns(tmp_path):
     )
 
 
+def test_own_reward_return_is_the_policys_return_on_the_reward_it_trained_on(
+    tmp_path, cheetah_reward_file
+):
+    from gym_trairl.evaluation import EVAL_SEED_OFFSET, evaluate
+    from gym_trairl.experts import load_expert
+    from gym_trairl.irl.config import CANDIDATE_SELECTION_SEED_OFFSET
+    from gym_trairl.irl.transfer import own_reward_return
+
+    config = get_config("smoke", transfer_steps=512)
+    _, record = transfer(TARGET, None, config, tmp_path / "o", seed=2, progress=False)
+    policy = tmp_path / "o" / "policy.safetensors"
+    # The oracle's own reward is the true reward: its evaluation at the selection seeds.
+    seeds = CANDIDATE_SELECTION_SEED_OFFSET - EVAL_SEED_OFFSET + 2
+    true = evaluate(TARGET, load_expert(policy), episodes=5, seed=seeds)
+    np.testing.assert_allclose(record["own_reward_return"]["returns"], true.returns)
+    # On a learned reward: the learned reward of every state reached, summed.
+    model = RewardModel.load(cheetah_reward_file)
+    env = AbstractRewardWrapper(gym.make(TARGET), model)
+    obs, _ = env.reset(seed=CANDIDATE_SELECTION_SEED_OFFSET + 2)
+    total, done, actor = 0.0, False, load_expert(policy)
+    while not done:
+        obs, reward, terminated, truncated, _ = env.step(actor(obs))
+        total, done = total + reward, terminated or truncated
+    learned = own_reward_return(TARGET, model, config, policy, seed=2, episodes=1)
+    assert learned["returns"][0] == pytest.approx(total, rel=1e-6)
+    # A finished run recorded before the field existed gets it on its next read.
+    saved = json.loads((tmp_path / "o" / "result.json").read_text())
+    del saved["own_reward_return"]
+    (tmp_path / "o" / "result.json").write_text(json.dumps(saved))
+    _, again = transfer(TARGET, None, config, tmp_path / "o", seed=2, resume=True, progress=False)
+    assert again["own_reward_return"] == record["own_reward_return"]
+
+
 def test_choose_candidate_takes_the_highest_own_return_and_refuses_records_without_one():
     from gym_trairl.irl.transfer import choose_candidate
 
-    records = [{"learner_returns": {"mean": m}} for m in (1.0, 3.0, 3.0, -2.0)]
+    records = [{"own_reward_return": {"mean": m}} for m in (1.0, 3.0, 3.0, -2.0)]
     assert choose_candidate(records) == 1  # the first of a tie
     with pytest.raises(ValueError, match="at least one"):
         choose_candidate([])
-    with pytest.raises(ValueError, match="record 1 has no learner_returns"):
-        choose_candidate([records[0], {"learner_returns": {"mean": None}}])
+    with pytest.raises(ValueError, match="record 1 has no own_reward_return"):
+        choose_candidate([records[0], {"own_reward_return": {"mean": None}}])
     with pytest.raises(ValueError, match="transfer_candidates must be positive"):
         get_config("smoke", transfer_candidates=0)
 

@@ -372,7 +372,7 @@ def test_transfer_candidates_run_as_stages_and_the_table_keeps_each_ones_best(tm
         cell = data["rows"][row]["targets"][target]
         candidates, chosen = cell["candidates_per_seed"][0], cell["chosen_candidate_per_seed"][0]
         assert [c["seed"] for c in candidates] == [0, 1000]
-        assert chosen == max(range(2), key=lambda k: (candidates[k]["learner_return"], -k))
+        assert chosen == max(range(2), key=lambda k: (candidates[k]["own_reward_return"], -k))
         assert cell["per_seed"][0] == candidates[chosen]["true_return"]
     text = (tmp_path / "results" / "smoke-weakened_transfer-k2_smoke.md").read_text()
     assert "TraIRL -> HalfCheetah-Weakened: 2 candidates per seed" in text

@@ -192,8 +192,8 @@ def _transfer(args) -> int:
     for k, c in enumerate(record.get("candidates", [])):
         kept = " (kept)" if k == record["chosen_candidate"] else ""
         print(
-            f"candidate {k} (seed {c['seed']}): own-reward return "
-            f"{c['learner_returns']['mean']:,.1f}, true return {c['evaluation_mean']:,.1f}{kept}"
+            f"candidate {k} (seed {c['seed']}): return on its own reward "
+            f"{c['own_reward_return']['mean']:,.1f}, true return {c['evaluation_mean']:,.1f}{kept}"
         )
     print(
         f"{args.target}: {record['env_steps']} steps on the learned reward; "
@@ -337,8 +337,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--candidates",
         type=int,
         default=None,
-        help="override transfer_candidates: train K learners, keep the one whose last "
-        "training episodes score highest on the learned reward",
+        help="override transfer_candidates: train K learners, keep the one whose policy "
+        "scores highest on the learned reward",
     )
     tr.add_argument("--resume", action="store_true")
     tr.add_argument("--learner-backend", choices=["sb3", "sbx"], default=None, help=backend_help)

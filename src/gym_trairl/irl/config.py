@@ -14,9 +14,12 @@ from dataclasses import asdict, dataclass, field, fields, replace
 from gym_trairl.experts.presets import PAPER_SAC as PAPER_SAC_SETTINGS
 from gym_trairl.experts.presets import PAPER_SAC_NET_ARCH, RL_ZOO_HALFCHEETAH_PPO
 
-#: Finished training episodes whose mean return on a transfer learner's own reward ranks
-#: the candidates of ``TraIRLConfig.transfer_candidates`` (the last ones of each learner).
-CANDIDATE_SELECTION_EPISODES = 10
+#: Episodes of a trained transfer policy (deterministic) whose mean return on the learner's
+#: own reward ranks the candidates of ``TraIRLConfig.transfer_candidates``.
+CANDIDATE_SELECTION_EPISODES = 5
+#: Selection episode ``i`` of a transfer with seed ``s`` resets with seed ``this + s + i``:
+#: disjoint from the evaluation episodes (``gym_trairl.evaluation.EVAL_SEED_OFFSET``).
+CANDIDATE_SELECTION_SEED_OFFSET = 2_000_000
 #: Candidate ``k`` of a transfer with seed ``s`` trains with seed ``s + k * this``.
 CANDIDATE_SEED_STRIDE = 1000
 
@@ -126,10 +129,11 @@ class TraIRLConfig:
             ``goal_reached``.
         transfer_candidates: K, the fresh learners Algorithm 2 trains in the target, each
             with the full ``transfer_steps`` and its own seed (``seed + 1000 k``); the one
-            kept is the one with the highest mean return on the reward it trained on over
-            its last ``CANDIDATE_SELECTION_EPISODES`` training episodes (the learned reward:
-            no true return of the target is read; the oracle: its true reward, so that it
-            gets the same K and the same rule). 1 is the paper: one learner.
+            kept is the one whose trained (deterministic) policy has the highest mean return
+            on the reward it trained on over ``CANDIDATE_SELECTION_EPISODES`` episodes of
+            their own seeds (the learned reward, as the learner saw it: no true return of
+            the target is read; the oracle: its true reward, so that it gets the same K and
+            the same rule). 1 is the paper: one learner.
         eval_episodes: episodes of each true-return evaluation (paper, Section 5: 25).
 
     Domains:

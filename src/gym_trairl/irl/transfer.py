@@ -9,8 +9,8 @@ paper's assistive targets). With
 benchmark, with the same algorithm and step budget.
 
 With ``config.transfer_candidates`` K > 1, K fresh learners train (each the full budget, its
-own seed) and the one whose last training episodes scored highest on the reward it trained
-on is kept (:func:`choose_candidate`): a learner that settled in a poor local optimum (a
+own seed) and the one whose trained policy scores highest on the reward it trained on is
+kept (:func:`choose_candidate`): a learner that settled in a poor local optimum (a
 cheetah running on its back) is set aside by the learned reward itself, without reading the
 target's true return. The oracle gets the same K and rule on its own reward.
 """
@@ -30,9 +30,10 @@ from gym_trairl.evaluation import Evaluation, evaluate
 from gym_trairl.irl.config import (
     CANDIDATE_SEED_STRIDE,
     CANDIDATE_SELECTION_EPISODES,
+    CANDIDATE_SELECTION_SEED_OFFSET,
     TraIRLConfig,
 )
-from gym_trairl.irl.learners import Learner
+from gym_trairl.irl.learners import IgnoreTermination, Learner, reward_lower_bound
 from gym_trairl.irl.tasks import EnvLike, make_env, task_name
 from gym_trairl.rewards import RewardModel, as_reward_model
 
@@ -43,21 +44,22 @@ def candidate_seed(seed: int, k: int) -> int:
 
 
 def choose_candidate(records: list[dict]) -> int:
-    """The index of the candidate to keep: the highest ``learner_returns["mean"]`` (the mean
-    return on its own training reward over its last training episodes); the first on a tie.
+    """The index of the candidate to keep: the highest ``own_reward_return["mean"]`` (its
+    trained policy's mean return on the reward it trained on, :func:`own_reward_return`);
+    the first on a tie.
 
     Raises:
-        ValueError: for no records, or a record without ``learner_returns``.
+        ValueError: for no records, or a record without ``own_reward_return``.
     """
     if not records:
         raise ValueError("choose_candidate needs at least one transfer record, found none")
     scores = []
     for i, record in enumerate(records):
-        score = (record.get("learner_returns") or {}).get("mean")
+        score = (record.get("own_reward_return") or {}).get("mean")
         if score is None:
             raise ValueError(
-                f"transfer record {i} has no learner_returns (the mean return of its last "
-                "training episodes on its own reward) to choose by"
+                f"transfer record {i} has no own_reward_return (its policy's return on the "
+                "reward it trained on) to choose by"
             )
         scores.append(float(score))
     return int(max(range(len(scores)), key=lambda i: (scores[i], -i)))
@@ -143,7 +145,7 @@ def transfer(
         "candidates": [
             {
                 "seed": r["seed"],
-                "learner_returns": r["learner_returns"],
+                "own_reward_return": r["own_reward_return"],
                 "evaluation_mean": r["evaluation"]["mean"],
             }
             for r in records
@@ -179,6 +181,12 @@ def _transfer_one(
     env.close()
     if result_path.exists():
         record = json.loads(result_path.read_text())
+        if "own_reward_return" not in record and (run_dir / "policy.safetensors").exists():
+            # A transfer finished before its policy's own-reward return was recorded.
+            record["own_reward_return"] = own_reward_return(
+                target, model, config, run_dir / "policy.safetensors", seed
+            )
+            write_json_atomic(result_path, record)
         return Evaluation.from_dict(record["evaluation"]), record
 
     iterations = -(-config.transfer_steps // config.learner_steps_per_iteration)
@@ -238,6 +246,9 @@ def _transfer_one(
         "seed": seed,
         "wall_time_s": round(state["wall_time"], 1),
         "learner_returns": _last_returns(learner),
+        "own_reward_return": own_reward_return(
+            target, model, config, run_dir / "policy.safetensors", seed
+        ),
         "evaluation": evaluation.to_dict(),
     }
     learner.close()
@@ -245,9 +256,62 @@ def _transfer_one(
     return evaluation, record
 
 
+def own_reward_return(
+    target: EnvLike,
+    reward: RewardModel | None,
+    config: TraIRLConfig,
+    policy_path: str | os.PathLike,
+    seed: int,
+    episodes: int = CANDIDATE_SELECTION_EPISODES,
+) -> dict:
+    """The return of a trained transfer policy on the reward its learner trained on: what
+    :func:`choose_candidate` ranks candidates by. The target's true reward is not read
+    unless ``reward`` is ``None`` (the oracle, whose own reward it is).
+
+    Per step, as the learner saw it (:class:`Learner`): ``reward_scale`` times the learned
+    reward of the state reached (plus the ``offset`` of ``learner_termination``), plus
+    ``goal_bonus`` where the target reports ``goal_reached``; in the env the learner trained
+    in (without terminations for ``learner_termination="ignore"``). The policy is the
+    deterministic one of ``policy_path``; episode ``i`` resets with seed
+    ``CANDIDATE_SELECTION_SEED_OFFSET + seed + i``.
+
+    Returns:
+        ``{"episodes", "mean", "returns"}``.
+    """
+    from gym_trairl.experts import load_expert
+
+    config = config.for_task(task_name(target))
+    policy = load_expert(policy_path)
+    env = make_env(target)
+    if config.learner_termination == "ignore":
+        env = IgnoreTermination(env)
+    offset = 0.0
+    if reward is not None and config.learner_termination == "offset":
+        offset = -reward_lower_bound(reward)
+    goal_bonus = config.goal_bonus if reward is not None else 0.0
+    returns = []
+    try:
+        for i in range(episodes):
+            obs, _ = env.reset(seed=CANDIDATE_SELECTION_SEED_OFFSET + seed + i)
+            total, done = 0.0, False
+            while not done:
+                obs, env_reward, terminated, truncated, info = env.step(policy(obs))
+                if reward is None:
+                    total += float(env_reward)
+                else:
+                    total += config.reward_scale * (float(reward.score_one(obs)) + offset)
+                    if goal_bonus and info.get("goal_reached"):
+                        total += goal_bonus
+                done = terminated or truncated
+            returns.append(total)
+    finally:
+        env.close()
+    return {"episodes": episodes, "mean": float(np.mean(returns)), "returns": returns}
+
+
 def _last_returns(learner: Learner) -> dict:
-    """The learner's last training episodes' returns on its own reward: what
-    :func:`choose_candidate` ranks candidates by."""
+    """The learner's last training episodes' returns on its own reward (a diagnostic: the
+    stochastic training policy's, mostly below its deterministic policy's)."""
     returns = learner.recent_learner_returns()[-CANDIDATE_SELECTION_EPISODES:]
     return {
         "episodes": len(returns),
