@@ -151,6 +151,26 @@ def reward_lower_bound(reward_fn) -> float | None:
     )
 
 
+def alive_offset(reward_fn, config: TraIRLConfig) -> float:
+    """What a learner adds to each step's learned reward: minus its lower bound with
+    ``learner_termination="offset"`` (so that staying alive is never worse than ending),
+    else 0; always 0 for the true reward (``reward_fn=None``).
+
+    Raises:
+        ValueError: for ``"offset"`` and a reward without a lower bound.
+    """
+    if reward_fn is None or config.learner_termination != "offset":
+        return 0.0
+    bound = reward_lower_bound(reward_fn)
+    if bound is None:
+        raise ValueError(
+            "learner_termination='offset' needs a reward with a lower bound (a reward "
+            "file with tanh, clip or softplus output and no support penalty), found "
+            f"{reward_fn!r}"
+        )
+    return -bound
+
+
 class IgnoreTermination(gym.Wrapper):
     """Episodes that end only when truncated (the time limit): ``terminated`` is always
     False, and ``info["terminated_by_env"]`` says when the env would have ended it
@@ -287,16 +307,7 @@ class Learner:
     def set_reward(self, reward_fn: RewardFn | None) -> None:
         """Use ``reward_fn`` from now on (also for samples already in SAC's buffer)."""
         self.reward_fn = reward_fn
-        self.alive_offset = 0.0
-        if reward_fn is not None and self.config.learner_termination == "offset":
-            bound = reward_lower_bound(reward_fn)
-            if bound is None:
-                raise ValueError(
-                    "learner_termination='offset' needs a reward with a lower bound (a reward "
-                    "file with tanh, clip or softplus output and no support penalty), found "
-                    f"{reward_fn!r}"
-                )
-            self.alive_offset = -bound
+        self.alive_offset = alive_offset(reward_fn, self.config)
         if self.config.learner == "SAC":
             self.model.replay_buffer.reward_fn = self._scaled if reward_fn is not None else None
 

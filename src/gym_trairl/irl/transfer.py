@@ -33,7 +33,7 @@ from gym_trairl.irl.config import (
     CANDIDATE_SELECTION_SEED_OFFSET,
     TraIRLConfig,
 )
-from gym_trairl.irl.learners import IgnoreTermination, Learner, reward_lower_bound
+from gym_trairl.irl.learners import IgnoreTermination, Learner, alive_offset
 from gym_trairl.irl.tasks import EnvLike, make_env, task_name
 from gym_trairl.rewards import RewardModel, as_reward_model
 
@@ -285,9 +285,7 @@ def own_reward_return(
     env = make_env(target)
     if config.learner_termination == "ignore":
         env = IgnoreTermination(env)
-    offset = 0.0
-    if reward is not None and config.learner_termination == "offset":
-        offset = -reward_lower_bound(reward)
+    offset = alive_offset(reward, config)
     goal_bonus = config.goal_bonus if reward is not None else 0.0
     returns = []
     try:
