@@ -1235,7 +1235,9 @@ def _goal_table(rows: dict, columns: list, tags: dict, episodes: int) -> list[st
     return lines
 
 
-def curves(suite: Suite, config, methods, seeds: int, stages: list[Stage], path: Path) -> None:
+def curves(
+    suite: Suite, table_rows: dict, methods, seeds: int, stages: list[Stage], path: Path
+) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -1264,18 +1266,13 @@ def curves(suite: Suite, config, methods, seeds: int, stages: list[Stage], path:
         ax = axes[len(suite.sources) + j]
         for method in [*methods, "Oracle"]:
             for seed in range(seeds):
-                # Every candidate's curve; the ones not kept faint.
-                chosen = _chosen(
-                    records,
-                    "oracle" if method == "Oracle" else method,
-                    target,
-                    seed,
-                    config,
-                ).get("chosen_candidate", 0)
-                for k in range(config.for_task(target).transfer_candidates):
-                    name = transfer_stage_name(
-                        "oracle" if method == "Oracle" else method, target, seed, k
-                    )
+                # Every candidate's curve (the summary's choice); the ones not kept faint.
+                cell = table_rows[method]["targets"][target]
+                chosen = cell.get("chosen_candidate_per_seed", [0] * seeds)[seed]
+                count = len(cell.get("candidates_per_seed", [[None]] * seeds)[seed])
+                stage_method = "oracle" if method == "Oracle" else method
+                for k in range(count):
+                    name = transfer_stage_name(stage_method, target, seed, k)
                     episodes = records[name]["result"]["training_episodes"]
                     if episodes:
                         r = np.array([e[0] for e in episodes])
@@ -1422,7 +1419,7 @@ def main(argv: list[str] | None = None, executor=None) -> dict:
     write_json_atomic(out / f"{name}.json", data)
     text = markdown(args.suite, suite, args, config, overrides, summary, stages, meta)
     write_bytes_atomic(out / f"{name}.md", text.encode())
-    curves(suite, config, methods, args.seeds, stages, out / f"{name}.png")
+    curves(suite, summary["rows"], methods, args.seeds, stages, out / f"{name}.png")
     print(text)
     return data
 
