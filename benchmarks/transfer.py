@@ -27,7 +27,9 @@ No stage reads a target's demonstrations, and nothing here is chosen on a target
 the reward a suite would ship is the seed whose source learners came closest to their
 experts (mean over sources of learner / expert true return), recorded in the JSON.
 
-Writes ``benchmarks/results/<suite>_transfer[-<tag>]_<preset>.{json,md,png}``.
+Writes ``benchmarks/results/<suite>_transfer[-<tag>][-<rows>]_<preset>.{json,md,png}``, where
+``<rows>`` names the ``--methods`` (groups or methods) that are not among the suite's own rows,
+so that a table of extra rows (``--methods TraIRL ablations``) never replaces the suite's table.
 """
 
 from __future__ import annotations
@@ -89,6 +91,10 @@ class Suite:
             one demonstration the one-shot methods adapt to.
         goal_features: cross-domain suites: zero-shot's goal criterion, ``{observation
             index: expert-level value}`` (relabelled into the learner's states).
+        oracle_suites: ``{target env ID: suite}``: the suite whose oracle stages of that
+            target serve this one. The oracle trains on the target's true reward alone, so
+            its stages of one target, seed and learner are the same in every suite; they
+            are trained (and resumed) once, in that suite's folders.
     """
 
     description: str
@@ -102,6 +108,7 @@ class Suite:
     train_suite: str | None = None
     source_model_suite: str | None = None
     goal_features: dict = field(default_factory=dict)
+    oracle_suites: dict = field(default_factory=dict)
 
 
 ANT12, ANT03, ANT13, ANT02, ANT01, ANT123 = (
@@ -211,6 +218,23 @@ SUITES: dict[str, Suite] = {
         methods=("TraIRL",),
         role="validation",
     ),
+    # The appendix's single-source table: each HalfCheetah task alone as the source, its
+    # reward transferred to all three tasks (its own task included). The oracles are those
+    # of the suites that already target each task.
+    **{
+        f"halfcheetah-single-{name}": Suite(
+            f"appendix single-source table: {name} alone -> all three HalfCheetah tasks",
+            (source,),
+            (REAR, FRONT, NONE),
+            methods=("TraIRL",),
+            oracle_suites={
+                REAR: "halfcheetah-val-rear",
+                FRONT: "halfcheetah-val-front",
+                NONE: "halfcheetah",
+            },
+        )
+        for name, source in (("rear", REAR), ("front", FRONT), ("none", NONE))
+    },
     "smoke": Suite(
         "seconds, for the tests: the HalfCheetah split with the smoke preset",
         (REAR, FRONT),
@@ -298,6 +322,21 @@ LEARNER_FIELDS = (
 def expand_methods(names) -> list[str]:
     """Method names with each group of :data:`METHOD_GROUPS` replaced by its methods."""
     return [m for n in names for m in METHOD_GROUPS.get(n, (n,))]
+
+
+def table_name(suite_name: str, tag, requested, preset: str) -> str:
+    """The results' file stem: suite, ``--tag`` and the requested rows beyond the suite's own.
+
+    ``requested`` is what ``--methods`` named (groups unexpanded), or None for the suite's rows.
+    """
+    own = SUITES[suite_name].methods
+    extra = [slug(n) for n in requested or () if n not in own]
+    return (
+        f"{suite_name}_transfer"
+        + (f"-{tag}" if tag else "")
+        + (f"-{'-'.join(extra)}" if extra else "")
+        + f"_{preset}"
+    )
 
 
 def slug(name: str) -> str:
@@ -681,6 +720,12 @@ def plan(suite_name: str, preset: str, seeds: int, methods, overrides: dict, tag
     config = _config(preset, overrides)  # raises early on an unknown field or value
     if suite.train_suite is not None and SUITES[suite.train_suite].sources != suite.sources:
         raise ValueError(f"suite {suite_name!r} reuses the training of a suite with other sources")
+    for target, other in suite.oracle_suites.items():
+        if target not in SUITES[other].targets:
+            raise ValueError(
+                f"suite {suite_name!r} takes its {short(target)} oracle from {other!r}, "
+                f"whose targets are {[short(t) for t in SUITES[other].targets]}"
+            )
 
     def folders(name: str) -> tuple[Path, Path, str]:
         base = results / f"{name}-{preset}" / "stages"
@@ -761,15 +806,18 @@ def plan(suite_name: str, preset: str, seeds: int, methods, overrides: dict, tag
                         )
                     )
     for target in suite.targets:
+        oracle_base, oracle_work = base, work_dir
+        if target in suite.oracle_suites:
+            oracle_base, _, oracle_work = folders(suite.oracle_suites[target])
         for seed in range(seeds):
             for k in range(config.for_task(target).transfer_candidates):
                 stages.append(
                     Stage(
                         transfer_stage_name("oracle", target, seed, k),
-                        base,
+                        oracle_base,
                         stage_transfer,
                         (
-                            work_dir,
+                            oracle_work,
                             f"oracle/{short(target)}/seed{seed}" + _try(k),
                             target,
                             None,
@@ -1359,6 +1407,7 @@ def main(argv: list[str] | None = None, executor=None) -> dict:
     os.environ["TRAIRL_STAGE_PROGRESS"] = "0" if args.no_progress else "1"
     if overrides and not args.tag:
         parser.error("--set changes the recipe: name its result folder with --tag")
+    requested = args.methods
     if args.methods:
         args.methods = list(dict.fromkeys(expand_methods(args.methods)))
     methods = () if args.shared_only else tuple(args.methods or suite.methods)
@@ -1389,7 +1438,7 @@ def main(argv: list[str] | None = None, executor=None) -> dict:
     if args.shared_only or args.methods_only:
         return {}
     summary = summarize(suite, config, args.seeds, methods, stages)
-    name = f"{args.suite}_transfer" + (f"-{args.tag}" if args.tag else "") + f"_{args.preset}"
+    name = table_name(args.suite, args.tag, requested, args.preset)
     data = {
         "suite": args.suite,
         "role": suite.role,

@@ -376,3 +376,39 @@ def test_transfer_candidates_run_as_stages_and_the_table_keeps_each_ones_best(tm
         assert cell["per_seed"][0] == candidates[chosen]["true_return"]
     text = (tmp_path / "results" / "smoke-weakened_transfer-k2_smoke.md").read_text()
     assert "TraIRL -> HalfCheetah-Weakened: 2 candidates per seed" in text
+
+
+def test_a_table_of_extra_rows_gets_its_own_name():
+    runner = load_runner()
+    assert runner.table_name("halfcheetah", None, None, "cpu") == "halfcheetah_transfer_cpu"
+    # The suite's own rows (or some of them) keep the suite's table name.
+    assert runner.table_name("halfcheetah", None, ["TraIRL"], "cpu") == "halfcheetah_transfer_cpu"
+    assert (
+        runner.table_name("halfcheetah", "gp", ["TraIRL", "ablations"], "cpu")
+        == "halfcheetah_transfer-gp-ablations_cpu"
+    )
+    assert (
+        runner.table_name("halfcheetah-val-weakened", None, ["TraIRL (lambda_GP 100)"], "cpu")
+        == "halfcheetah-val-weakened_transfer-trairl-lambda_gp100_cpu"
+    )
+
+
+def test_single_source_suites_take_their_oracles_from_the_suites_that_target_each_task(tmp_path):
+    runner = load_runner()
+    work, results = tmp_path / "work", tmp_path / "results"
+    _, _, stages = runner.plan(
+        "halfcheetah-single-rear", "cpu", 2, ("TraIRL",), {}, None, work, results
+    )
+    by = {s.name: s for s in stages}
+    assert [s for s in by if s.startswith("train-")] == ["train-trairl-seed0", "train-trairl-seed1"]
+    rear = by["transfer-oracle-halfcheetah-reardisabled-seed1"]
+    assert rear.folder == results / "halfcheetah-val-rear-cpu" / "stages"
+    assert rear.args[0] == str(work / "halfcheetah-val-rear-cpu")
+    none = by["transfer-oracle-halfcheetah-nodisability-seed0"]
+    assert none.folder == results / "halfcheetah-cpu" / "stages"
+    # The reward learned on the one source goes to all three tasks, its own included.
+    own = results / "halfcheetah-single-rear-cpu" / "stages"
+    assert by["transfer-trairl-halfcheetah-reardisabled-seed0"].folder == own
+    assert {s.args[2] for s in stages if s.name.startswith("transfer-trairl")} == set(
+        runner.SUITES["halfcheetah-single-rear"].targets
+    )
