@@ -209,18 +209,27 @@ def build_parser() -> argparse.ArgumentParser:
     esub = expert.add_subparsers(dest="expert_command", required=True)
 
     train = esub.add_parser("train", help="train an expert with Stable-Baselines3")
-    train.add_argument("env_id")
-    train.add_argument("--preset", default="cpu", choices=["paper", "cpu", "cpu-sac"])
-    train.add_argument("--seed", type=int, default=0)
+    train.add_argument("env_id", help="the task, e.g. TraIRLHalfCheetah-RearDisabled-v0")
+    train.add_argument(
+        "--preset",
+        default="cpu",
+        choices=["paper", "cpu", "cpu-sac"],
+        help="SB3 settings: the paper's SAC, rl-zoo's PPO (cpu, default) or a smaller SAC",
+    )
+    train.add_argument("--seed", type=int, default=0, help="seed of the learner and envs (0)")
     train.add_argument("--timesteps", type=int, default=None, help="override the preset's budget")
-    train.add_argument("--run-dir", default=None)
+    train.add_argument(
+        "--run-dir", default=None, help="default: runs/experts/ENV_ID/PRESET-seedSEED"
+    )
     train.add_argument("--resume", action="store_true", help="continue the run's checkpoint")
-    train.add_argument("--checkpoint-every", type=int, default=25_000)
+    train.add_argument(
+        "--checkpoint-every", type=int, default=25_000, help="env steps between checkpoints"
+    )
     train.add_argument(
         "--ship", action="store_true", help="copy the result into the package if it meets its bar"
     )
     train.add_argument("--force", action="store_true", help="with --ship: also below the bar")
-    train.add_argument("--no-progress", action="store_true")
+    train.add_argument("--no-progress", action="store_true", help="no progress bar")
     train.add_argument(
         "--hyperparams",
         nargs="+",
@@ -242,18 +251,18 @@ def build_parser() -> argparse.ArgumentParser:
     train.set_defaults(func=_expert_train)
 
     ev = esub.add_parser("eval", help="mean ± std of an expert's true return")
-    ev.add_argument("env_id")
+    ev.add_argument("env_id", help="the task")
     ev.add_argument(
         "--expert",
         default=None,
         help="expert file, or a run folder for its latest checkpoint (default: the shipped one)",
     )
-    ev.add_argument("--episodes", type=int, default=25)
-    ev.add_argument("--seed", type=int, default=0)
+    ev.add_argument("--episodes", type=int, default=25, help="evaluation episodes (25)")
+    ev.add_argument("--seed", type=int, default=0, help="reset seed of the first episode (0)")
     ev.set_defaults(func=_expert_eval)
 
     ship = esub.add_parser("ship", help="copy a finished run's expert into the package")
-    ship.add_argument("run_dir")
+    ship.add_argument("run_dir", help="a finished `trairl expert train` run folder")
     ship.add_argument("--force", action="store_true", help="ship even below the quality bar")
     ship.add_argument(
         "--reevaluate",
@@ -271,12 +280,16 @@ def build_parser() -> argparse.ArgumentParser:
     plot.set_defaults(func=_expert_plot)
 
     collect = esub.add_parser("collect", help="roll out an expert into a Minari dataset")
-    collect.add_argument("env_id")
-    collect.add_argument("--episodes", type=int, default=50)
-    collect.add_argument("--seed", type=int, default=0)
+    collect.add_argument("env_id", help="the task")
+    collect.add_argument("--episodes", type=int, default=50, help="episodes to record (50)")
+    collect.add_argument("--seed", type=int, default=0, help="reset seed of the first episode (0)")
     collect.add_argument("--expert", default=None, help="expert file (default: the shipped one)")
-    collect.add_argument("--dataset-id", default=None)
-    collect.add_argument("--overwrite", action="store_true")
+    collect.add_argument(
+        "--dataset-id", default=None, help="the Minari dataset ID (default: the task's own)"
+    )
+    collect.add_argument(
+        "--overwrite", action="store_true", help="replace a dataset of that ID that exists"
+    )
     collect.set_defaults(func=_expert_collect)
 
     from gym_trairl.baselines import REWARD_LEARNERS
@@ -301,11 +314,17 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         help="Minari dataset IDs, one per source (default: each source's)",
     )
-    train.add_argument("--preset", default="cpu", choices=presets)
-    train.add_argument("--run-dir", required=True)
-    train.add_argument("--seed", type=int, default=0)
-    train.add_argument("--resume", action="store_true")
-    train.add_argument("--iterations", type=int, default=None)
+    train.add_argument(
+        "--preset", default="cpu", choices=presets, help="hyperparameters (default: cpu)"
+    )
+    train.add_argument(
+        "--run-dir", required=True, help="checkpoints, log.csv and reward.safetensors go here"
+    )
+    train.add_argument("--seed", type=int, default=0, help="seed of networks and learners (0)")
+    train.add_argument("--resume", action="store_true", help="continue the run's checkpoint")
+    train.add_argument(
+        "--iterations", type=int, default=None, help="override the preset's iterations"
+    )
     train.add_argument(
         "--stop-after",
         type=int,
@@ -323,15 +342,15 @@ def build_parser() -> argparse.ArgumentParser:
         "--no-encoder-wgan", action="store_true", help="ablation: no L_WGAN on the encoder"
     )
     train.add_argument("--learner-backend", choices=["sb3", "sbx"], default=None, help=backend_help)
-    train.add_argument("--no-progress", action="store_true")
+    train.add_argument("--no-progress", action="store_true", help="no progress bar")
     train.set_defaults(func=_train)
 
     tr = sub.add_parser("transfer", help="train a fresh policy on a learned reward (Algorithm 2)")
     tr.add_argument("target", help="target task ID")
     tr.add_argument("--reward", required=True, help="reward file (.safetensors)")
-    tr.add_argument("--preset", default="cpu", choices=presets)
-    tr.add_argument("--run-dir", required=True)
-    tr.add_argument("--seed", type=int, default=0)
+    tr.add_argument("--preset", default="cpu", choices=presets, help="hyperparameters (cpu)")
+    tr.add_argument("--run-dir", required=True, help="checkpoints and the policy go here")
+    tr.add_argument("--seed", type=int, default=0, help="seed of the learner (0)")
     tr.add_argument("--steps", type=int, default=None, help="override transfer_steps")
     tr.add_argument(
         "--candidates",
@@ -340,9 +359,9 @@ def build_parser() -> argparse.ArgumentParser:
         help="override transfer_candidates: train K learners, keep the one whose policy "
         "scores highest on the learned reward",
     )
-    tr.add_argument("--resume", action="store_true")
+    tr.add_argument("--resume", action="store_true", help="continue the run's checkpoint")
     tr.add_argument("--learner-backend", choices=["sb3", "sbx"], default=None, help=backend_help)
-    tr.add_argument("--no-progress", action="store_true")
+    tr.add_argument("--no-progress", action="store_true", help="no progress bar")
     tr.set_defaults(func=_transfer)
 
     os_ = sub.add_parser(
@@ -359,14 +378,14 @@ def build_parser() -> argparse.ArgumentParser:
     os_.add_argument(
         "--demos", default=None, help="the target's dataset ID (default: the target's own)"
     )
-    os_.add_argument("--preset", default="cpu", choices=presets)
-    os_.add_argument("--run-dir", required=True)
-    os_.add_argument("--seed", type=int, default=0)
-    os_.add_argument("--iterations", type=int, default=None)
+    os_.add_argument("--preset", default="cpu", choices=presets, help="hyperparameters (cpu)")
+    os_.add_argument("--run-dir", required=True, help="checkpoints, log and reward go here")
+    os_.add_argument("--seed", type=int, default=0, help="seed of networks and learner (0)")
+    os_.add_argument("--iterations", type=int, default=None, help="override the preset's")
     os_.add_argument("--cycle-weight", type=float, default=1.0, help="lambda_Cycle (0: none)")
     os_.add_argument("--wgan-weight", type=float, default=1.0, help="lambda_WGAN")
-    os_.add_argument("--resume", action="store_true")
-    os_.add_argument("--no-progress", action="store_true")
+    os_.add_argument("--resume", action="store_true", help="continue the run's checkpoint")
+    os_.add_argument("--no-progress", action="store_true", help="no progress bar")
     os_.set_defaults(func=_one_shot)
 
     sm = sub.add_parser(
@@ -384,13 +403,13 @@ def build_parser() -> argparse.ArgumentParser:
     who.add_argument("--policy", help="a policy file, or a transfer run folder")
     who.add_argument("--random", action="store_true", help="uniformly random actions")
     rd.add_argument("--out", required=True, help="output file, .gif or .mp4")
-    rd.add_argument("--episodes", type=int, default=1)
+    rd.add_argument("--episodes", type=int, default=1, help="episodes to record (1)")
     rd.add_argument("--steps", type=int, default=None, help="steps per episode at most")
-    rd.add_argument("--seed", type=int, default=0)
-    rd.add_argument("--fps", type=int, default=None)
+    rd.add_argument("--seed", type=int, default=0, help="reset seed of the first episode")
+    rd.add_argument("--fps", type=int, default=None, help="default: the env's render_fps / --every")
     rd.add_argument("--every", type=int, default=1, help="keep every N-th frame")
-    rd.add_argument("--width", type=int, default=480)
-    rd.add_argument("--height", type=int, default=320)
+    rd.add_argument("--width", type=int, default=480, help="frame width in pixels")
+    rd.add_argument("--height", type=int, default=320, help="frame height in pixels")
     rd.set_defaults(func=_render)
 
     ck = sub.add_parser(
@@ -405,9 +424,9 @@ def build_parser() -> argparse.ArgumentParser:
     ck.add_argument("--episodes", type=int, default=10, help="episodes per behaviour and task")
     ck.add_argument("--horizon", type=int, default=200, help="steps per episode")
     ck.add_argument("--sample", type=int, default=1000, help="rows per set for the exact W1")
-    ck.add_argument("--critic-steps", type=int, default=1000)
+    ck.add_argument("--critic-steps", type=int, default=1000, help="W1 critic steps")
     ck.add_argument("--threshold", type=float, default=None, help="bound on w1_ratio (1.5)")
-    ck.add_argument("--seed", type=int, default=0)
+    ck.add_argument("--seed", type=int, default=0, help="seed of rollouts and critic")
     ck.add_argument("--json", default=None, help="also write the result here")
     ck.set_defaults(func=_check)
 

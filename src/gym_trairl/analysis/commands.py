@@ -291,15 +291,23 @@ def add_parser(sub) -> None:
 
     def common(p: argparse.ArgumentParser) -> None:
         p.add_argument("reward", help="a reward file")
-        p.add_argument("--episodes", type=int, default=3)
-        p.add_argument("--seed", type=int, default=0)
-        p.add_argument("--out-dir", default=str(DEFAULT_OUT))
+        p.add_argument(
+            "--episodes", type=int, default=3, help="expert episodes rolled out per task (3)"
+        )
+        p.add_argument("--seed", type=int, default=0, help="seed of the rollouts (0)")
+        p.add_argument(
+            "--out-dir",
+            default=str(DEFAULT_OUT),
+            help=f"where the .md, .json and .png go ({DEFAULT_OUT})",
+        )
         p.add_argument("--name", default=None, help="file name stem of the outputs")
 
     p = asub.add_parser("sensitivity", help="Algorithm 3: which state dimensions phi keeps")
     common(p)
     p.add_argument("--env", nargs="+", default=None, help="tasks whose experts give the states")
-    p.add_argument("--eps", type=float, default=0.1)
+    p.add_argument(
+        "--eps", type=float, default=0.1, help="the perturbation epsilon of Algorithm 3 (0.1)"
+    )
     p.add_argument(
         "--relative",
         action="store_true",
@@ -310,15 +318,26 @@ def add_parser(sub) -> None:
 
     p = asub.add_parser("w1", help="W1 between expert densities, abstract vs ground space")
     common(p)
-    p.add_argument("--tasks", nargs="+", required=True)
-    p.add_argument("--pairs", nargs="+", default=None, metavar="A:B")
+    p.add_argument(
+        "--tasks", nargs="+", required=True, help="env IDs whose experts' states are compared"
+    )
+    p.add_argument(
+        "--pairs",
+        nargs="+",
+        default=None,
+        metavar="A:B",
+        help="pairs of --tasks env IDs to compare (default: the reward's sources with each "
+        "other and with every other task)",
+    )
     p.add_argument("--sample", type=int, default=1000, help="states per side for exact OT")
-    p.add_argument("--critic-steps", type=int, default=2000)
+    p.add_argument(
+        "--critic-steps", type=int, default=2000, help="training steps of the W1 critic (2000)"
+    )
     p.set_defaults(func=w1)
 
     p = asub.add_parser("pearson", help="Pearson r of the learned and the true reward")
     common(p)
-    p.add_argument("--target", required=True)
+    p.add_argument("--target", required=True, help="the env ID whose true reward is compared")
     p.add_argument(
         "--policy", nargs="+", default=None, help="policy files, transfer run dirs, or 'random'"
     )
@@ -326,7 +345,9 @@ def add_parser(sub) -> None:
 
     p = asub.add_parser("tsne", help="t-SNE of abstract vs ground states, by task and policy")
     common(p)
-    p.add_argument("--tasks", nargs="+", required=True)
+    p.add_argument(
+        "--tasks", nargs="+", required=True, help="env IDs whose expert and random states are drawn"
+    )
     p.add_argument("--per-set", type=int, default=500, help="states drawn from each set")
-    p.add_argument("--perplexity", type=float, default=30.0)
+    p.add_argument("--perplexity", type=float, default=30.0, help="t-SNE's perplexity (30)")
     p.set_defaults(func=tsne)
