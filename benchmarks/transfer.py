@@ -287,8 +287,8 @@ METHODS: dict[str, dict] = {
     "TraIRL (no L_VAE)": {"use_vae_loss": False},
     "TraIRL (no L_WGAN)": {"wgan_weight": 0.0},  # the critic gets no signal, nor the reward
     "TraIRL (no L_F)": {"reward_weight": 0.0},  # the reward is never updated
-    "TraIRL (no encoder WGAN)": {"use_encoder_wgan": False},
     "TraIRL (no background)": {"background_share": 0.0},
+    "TraIRL (no encoder WGAN)": {"use_encoder_wgan": False},  # last: under cpu, TraIRL's recipe
     **{f"TraIRL (lambda_D {v})": {"kl_weight": v} for v in (0.05, 0.25, 0.5)},
     **{f"TraIRL (lambda_GP {v})": {"gradient_penalty": float(v)} for v in (1, 100)},
 }
