@@ -679,3 +679,39 @@ def test_the_offset_termination_shifts_the_learned_reward_by_its_lower_bound():
     unbounded = make_reward_model(output="identity")[0]
     with pytest.raises(ValueError, match="needs a reward with a lower bound"):
         Learner(TARGET, config, seed=0, reward_fn=unbounded)
+
+
+def test_the_quantile_offset_lifts_all_but_that_share_of_random_states_to_zero():
+    from gym_trairl.irl.learners import (
+        OFFSET_STATES_STEPS,
+        Learner,
+        alive_offset,
+        random_action_states,
+    )
+    from tests.conftest import make_reward_model
+
+    reward = make_reward_model(output="identity")[0]  # unbounded: the quantile needs no bound
+    config = get_config("smoke", learner_termination="offset", offset_quantile=0.1)
+    states = random_action_states(TARGET, steps=300)
+    assert states.shape == (300, 17)
+    np.testing.assert_array_equal(states, random_action_states(TARGET, steps=300))
+    offset = alive_offset(reward, config, states)
+    lifted = reward(states) + offset
+    assert np.mean(lifted < -1e-9) <= 0.1 + 1e-9
+    assert offset == max(0.0, -float(np.quantile(reward(states), 0.1)))
+    # Never negative: a reward already above zero on random states is left as it is.
+    assert alive_offset(lambda s: np.ones(len(s)), config, states) == 0.0
+    with pytest.raises(ValueError, match="random actions"):
+        alive_offset(reward, config, None)
+    # The learner draws its own states (the same seeded ones) and recomputes on a new reward.
+    lrn = Learner(TARGET, config, seed=3, reward_fn=reward)
+    assert len(lrn._offset_states) == OFFSET_STATES_STEPS
+    full = random_action_states(TARGET)
+    assert lrn.alive_offset == pytest.approx(alive_offset(reward, config, full))
+    lower = lambda s: reward(s) - 10.0  # noqa: E731
+    lrn.set_reward(lower)
+    assert lrn.alive_offset == pytest.approx(10.0 - np.quantile(reward(full), 0.1))
+    assert lrn.alive_offset > 0
+    lrn.close()
+    with pytest.raises(ValueError, match="offset_quantile must be None or in"):
+        get_config("smoke", offset_quantile=1.0)

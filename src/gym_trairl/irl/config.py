@@ -121,6 +121,15 @@ class TraIRLConfig:
             (``reward_output`` tanh: +1, clip: +reward_clip) so that every step alive is
             worth at least as much as ending the episode (the oracle's true reward is left
             as it is). Evaluations use the unchanged env.
+        offset_quantile: with ``learner_termination="offset"``: ``None`` shifts by minus the
+            reward's lower bound (above); ``q`` in (0, 1) shifts by minus the ``q``-quantile
+            of the learned reward over random actions' states in the learner's own task
+            (``OFFSET_STATES_STEPS`` seeded steps, the same for every learner of that task;
+            recomputed whenever the learner's reward changes; never negative), so that
+            staying alive is worth at least ending in all but a share ``q`` of the states
+            random actions reach, without a constant that dwarfs the reward's differences
+            between states (a clipped reward's bound of 10 against per-step differences of
+            about 1).
         goal_bonus: c of the paper's goal shaping in the target (appendix "Fine-tuning with
             reward shaping"): Algorithm 2's learner on a learned reward sees
             ``R(phi(s')) + c * 1[info["goal_reached"]]``, for TraIRL and every baseline
@@ -197,6 +206,7 @@ class TraIRLConfig:
     learner_normalize_reward: bool = True
     transfer_steps: int = 1_000_000
     learner_termination: str = "env"
+    offset_quantile: float | None = None
     goal_bonus: float = 0.0
     transfer_candidates: int = 1
     eval_episodes: int = 25
@@ -220,6 +230,10 @@ class TraIRLConfig:
                 raise ValueError(f"{key} must be one of {allowed}, got {getattr(self, key)!r}")
         if not (math.isfinite(self.goal_bonus) and self.goal_bonus >= 0):
             raise ValueError(f"goal_bonus must be a finite number >= 0, got {self.goal_bonus}")
+        if self.offset_quantile is not None and not 0.0 < self.offset_quantile < 1.0:
+            raise ValueError(
+                f"offset_quantile must be None or in (0, 1), got {self.offset_quantile!r}"
+            )
         if not 0.0 <= self.background_share < 1.0:
             raise ValueError(f"background_share must be in [0, 1), got {self.background_share}")
         if self.support_penalty < 0 or self.support_margin < 0:

@@ -151,16 +151,60 @@ def reward_lower_bound(reward_fn) -> float | None:
     )
 
 
-def alive_offset(reward_fn, config: TraIRLConfig) -> float:
-    """What a learner adds to each step's learned reward: minus its lower bound with
-    ``learner_termination="offset"`` (so that staying alive is never worse than ending),
-    else 0; always 0 for the true reward (``reward_fn=None``).
+#: Random-action steps whose learned reward sets ``offset_quantile``'s offset, and their seed:
+#: one seed for every learner, so that every learner of one task and reward (and the
+#: candidates' ranking, :func:`gym_trairl.irl.transfer.own_reward_return`) shifts it alike.
+OFFSET_STATES_STEPS = 2_000
+OFFSET_STATES_SEED = 3_000_000
+
+
+def needs_offset_states(config: TraIRLConfig) -> bool:
+    """Whether :func:`alive_offset` reads random actions' states (``offset_quantile``)."""
+    return config.learner_termination == "offset" and config.offset_quantile is not None
+
+
+def random_action_states(
+    env: EnvLike, steps: int = OFFSET_STATES_STEPS, seed: int = OFFSET_STATES_SEED
+) -> np.ndarray:
+    """The next states ``(steps, d)`` of uniform random actions in a fresh ``env``, reset
+    (seeds ``seed``, ``seed + 1``, ...) whenever an episode ends."""
+    e = make_env(env)
+    try:
+        e.action_space.seed(seed)
+        e.reset(seed=seed)
+        states, episode = [], 0
+        while len(states) < steps:
+            obs, _, terminated, truncated, _ = e.step(e.action_space.sample())
+            states.append(np.asarray(obs, dtype=np.float64))
+            if terminated or truncated:
+                episode += 1
+                e.reset(seed=seed + episode)
+    finally:
+        e.close()
+    return np.asarray(states)
+
+
+def alive_offset(reward_fn, config: TraIRLConfig, states: np.ndarray | None = None) -> float:
+    """What a learner adds to each step's learned reward with ``learner_termination=
+    "offset"``: minus the reward's lower bound (so that staying alive is never worse than
+    ending), or with ``offset_quantile`` q, minus the q-quantile of the reward on
+    ``states`` (random actions' states, :func:`random_action_states`), at least 0. Else 0;
+    always 0 for the true reward (``reward_fn=None``).
 
     Raises:
-        ValueError: for ``"offset"`` and a reward without a lower bound.
+        ValueError: for ``"offset"`` and a reward without a lower bound, or ``offset_quantile``
+            without ``states``.
     """
     if reward_fn is None or config.learner_termination != "offset":
         return 0.0
+    if config.offset_quantile is not None:
+        if states is None or len(states) == 0:
+            raise ValueError(
+                "offset_quantile needs the states of random actions in the learner's task "
+                "(random_action_states), found none"
+            )
+        values = np.asarray(reward_fn(states), dtype=np.float64)
+        return max(0.0, -float(np.quantile(values, config.offset_quantile)))
     bound = reward_lower_bound(reward_fn)
     if bound is None:
         raise ValueError(
@@ -256,6 +300,8 @@ class Learner:
             venv = LeanVecNormalize(venv, norm_obs=True, norm_reward=False)
         self.venv = venv
         self.reward_fn = reward_fn
+        # offset_quantile's states: random actions' in this task, collected once.
+        self._offset_states = random_action_states(env) if needs_offset_states(config) else None
         # Running variance of discounted returns, as VecNormalize(norm_reward=True) keeps:
         # VecNormalize cannot do it here, since the rewards are only known after relabelling.
         self.return_rms = RunningMeanStd(shape=())
@@ -307,7 +353,7 @@ class Learner:
     def set_reward(self, reward_fn: RewardFn | None) -> None:
         """Use ``reward_fn`` from now on (also for samples already in SAC's buffer)."""
         self.reward_fn = reward_fn
-        self.alive_offset = alive_offset(reward_fn, self.config)
+        self.alive_offset = alive_offset(reward_fn, self.config, self._offset_states)
         if self.config.learner == "SAC":
             self.model.replay_buffer.reward_fn = self._scaled if reward_fn is not None else None
 

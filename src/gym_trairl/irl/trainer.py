@@ -484,6 +484,8 @@ class TraIRLTrainer:
             self.reward_model = self.export(expert_sample=False)
             for i, learner in enumerate(self.learners):
                 learner.set_reward(self.learner_reward(i))
+                if self.config.learner_termination == "offset":
+                    stats[f"alive_offset/source{i}"] = learner.alive_offset
             irl_done = time.monotonic()
             for learner in self.learners:  # line 10: the last rollout, on the updated reward
                 learner.update()

@@ -33,7 +33,13 @@ from gym_trairl.irl.config import (
     CANDIDATE_SELECTION_SEED_OFFSET,
     TraIRLConfig,
 )
-from gym_trairl.irl.learners import IgnoreTermination, Learner, alive_offset
+from gym_trairl.irl.learners import (
+    IgnoreTermination,
+    Learner,
+    alive_offset,
+    needs_offset_states,
+    random_action_states,
+)
 from gym_trairl.irl.tasks import EnvLike, make_env, task_name
 from gym_trairl.rewards import RewardModel, as_reward_model
 
@@ -242,6 +248,7 @@ def _transfer_one(
         "learner": config.learner,
         "learner_backend": config.learner_backend,
         "goal_bonus": goal_bonus,
+        "alive_offset": learner.alive_offset,
         "env_steps": learner.env_steps,
         "seed": seed,
         "wall_time_s": round(state["wall_time"], 1),
@@ -285,7 +292,8 @@ def own_reward_return(
     env = make_env(target)
     if config.learner_termination == "ignore":
         env = IgnoreTermination(env)
-    offset = alive_offset(reward, config)
+    states = random_action_states(target) if needs_offset_states(config) else None
+    offset = alive_offset(reward, config, states)
     goal_bonus = config.goal_bonus if reward is not None else 0.0
     returns = []
     try:
