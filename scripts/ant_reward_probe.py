@@ -95,9 +95,7 @@ def main(argv=None) -> dict:
             "standing": _still_states(task, args.seed),
         }
         if task in shipped:
-            rollouts[task]["expert"] = rollout_states(
-                task, load_expert(task), EPISODES, args.seed
-            )
+            rollouts[task]["expert"] = rollout_states(task, load_expert(task), EPISODES, args.seed)
     rows = {}
     for path, model in models.items():
         row = {}
