@@ -686,6 +686,36 @@ def method_stage_names(stages: list[Stage], methods) -> set[str]:
     return {s.name for s in stages if s.name.startswith(prefixes)}
 
 
+def finished_rows(stages: list[Stage], methods, suite: Suite, config, seeds: int):
+    """For ``--table-only``: the stages and methods of the rows whose every stage has
+    finished, and the methods left out.
+
+    Raises:
+        SystemExit: when a stage no method owns (demonstrations, oracle, random, expert) has
+            not finished: no row can be read against it.
+    """
+
+    def own(method: str) -> set[str]:
+        names = {f"train-{slug(method)}-seed{i}" for i in range(seeds)}
+        for target in suite.targets:
+            for i in range(seeds):
+                for k in range(config.for_task(target).transfer_candidates):
+                    names.add(transfer_stage_name(method, target, i, k))
+        return names
+
+    owned = {m: own(m) for m in methods}
+    everyone = set().union(*owned.values()) if owned else set()
+    # A stage's result file is what the table reads (not what it left in the work dir).
+    finished = {s.name for s in stages if s.path.exists()}
+    unfinished = [s.name for s in stages if s.name not in everyone | finished]
+    if unfinished:
+        raise SystemExit(f"--table-only: shared stages not finished: {unfinished}")
+    done = tuple(m for m in methods if owned[m] <= finished)
+    keep = (set(finished) - everyone) | set().union(*(owned[m] for m in done))
+    left_out = tuple(m for m in methods if m not in done)
+    return [s for s in stages if s.name in keep], done, left_out
+
+
 def parse_set(items: list[str] | None) -> dict:
     out = {}
     for item in items or []:
@@ -1384,6 +1414,13 @@ def main(argv: list[str] | None = None, executor=None) -> dict:
         "table: the counterpart of --shared-only, for two invocations side by side",
     )
     parser.add_argument(
+        "--table-only",
+        action="store_true",
+        help="run nothing: write the table from the stages already finished, with the rows "
+        "whose every stage has finished (the others are named in the table and left out); "
+        "the oracle, random and expert stages must have finished",
+    )
+    parser.add_argument(
         "--ship",
         action="store_true",
         help="copy the TraIRL reward chosen on the sources into the package "
@@ -1432,9 +1469,18 @@ def main(argv: list[str] | None = None, executor=None) -> dict:
     check_oracles(stages, config)
     check_trainings(stages)
     meta = machine()
-    if executor is None and args.ray_address:
-        executor = RayExecutor(args.ray_address)
-    run_stages(stages, args.workers, meta, executor, args.first_core)
+    left_out: tuple[str, ...] = ()
+    if args.table_only:
+        if args.shared_only or args.methods_only:
+            parser.error("--table-only writes a table; --shared-only and --methods-only write none")
+        stages, methods, left_out = finished_rows(stages, methods, suite, config, args.seeds)
+        if not methods:
+            raise SystemExit(f"--table-only: no row has finished all its stages ({left_out})")
+        args.methods = list(methods)
+    else:
+        if executor is None and args.ray_address:
+            executor = RayExecutor(args.ray_address)
+        run_stages(stages, args.workers, meta, executor, args.first_core)
     if args.shared_only or args.methods_only:
         return {}
     summary = summarize(suite, config, args.seeds, methods, stages)
@@ -1451,6 +1497,7 @@ def main(argv: list[str] | None = None, executor=None) -> dict:
         "targets": suite.targets,
         "methods": methods,
         **summary,
+        "rows_not_finished": list(left_out),
         "stage_wall_clock_s": {s.name: s.load()["wall_clock_s"] for s in stages},
         "machine": meta,
     }
@@ -1467,6 +1514,8 @@ def main(argv: list[str] | None = None, executor=None) -> dict:
     out = args.results_dir
     write_json_atomic(out / f"{name}.json", data)
     text = markdown(args.suite, suite, args, config, overrides, summary, stages, meta)
+    if left_out:
+        text += f"\nNot finished, left out of this table (`--table-only`): {', '.join(left_out)}.\n"
     write_bytes_atomic(out / f"{name}.md", text.encode())
     curves(suite, summary["rows"], methods, args.seeds, stages, out / f"{name}.png")
     print(text)

@@ -412,3 +412,28 @@ def test_single_source_suites_take_their_oracles_from_the_suites_that_target_eac
     assert {s.args[2] for s in stages if s.name.startswith("transfer-trairl")} == set(
         runner.SUITES["halfcheetah-single-rear"].targets
     )
+
+
+def test_table_only_keeps_the_rows_whose_every_stage_has_finished(tmp_path):
+    runner = load_runner()
+    suite, config, stages = runner.plan(
+        "smoke", "smoke", 2, ("TraIRL", "f-IRL (ground)"), {}, None, tmp_path / "w", tmp_path / "r"
+    )
+    irl = {s.name for s in stages if "-f-irl-ground-" in s.name}
+    for s in stages:
+        if s.name not in irl:
+            s.path.write_text("{}")
+    kept, done, left_out = runner.finished_rows(
+        stages, ("TraIRL", "f-IRL (ground)"), suite, config, 2
+    )
+    assert done == ("TraIRL",) and left_out == ("f-IRL (ground)",)
+    assert {s.name for s in kept} == {s.name for s in stages} - irl
+    # One of f-IRL's stages finished is not enough: all of its seeds and targets are needed.
+    next(s for s in stages if s.name == "train-f-irl-ground-seed0").path.write_text("{}")
+    assert runner.finished_rows(stages, ("TraIRL", "f-IRL (ground)"), suite, config, 2)[1] == (
+        "TraIRL",
+    )
+    # A row is read against the oracle: without it there is no table.
+    next(s for s in stages if s.name.startswith("transfer-oracle-")).path.unlink()
+    with pytest.raises(SystemExit, match="shared stages not finished: \\['transfer-oracle-"):
+        runner.finished_rows(stages, ("TraIRL", "f-IRL (ground)"), suite, config, 2)
