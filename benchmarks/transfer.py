@@ -680,30 +680,29 @@ def run_stages(
             signal.signal(signal.SIGTERM, previous)
 
 
-def method_stage_names(stages: list[Stage], methods) -> set[str]:
-    """The names of the stages that train or transfer one of ``methods``."""
-    prefixes = tuple(f"{kind}-{slug(m)}-" for m in methods for kind in ("train", "transfer"))
+def method_stage_names(stages: list[Stage], methods, targets) -> set[str]:
+    """The names of the stages that train or transfer one of ``methods`` to ``targets``
+    (exactly: TraIRL's are not those of a ``TraIRL (...)`` row)."""
+    prefixes = tuple(
+        prefix
+        for m in methods
+        for prefix in (
+            f"train-{slug(m)}-seed",
+            *(f"transfer-{slug(m)}-{short(t).lower()}-seed" for t in targets),
+        )
+    )
     return {s.name for s in stages if s.name.startswith(prefixes)}
 
 
-def finished_rows(stages: list[Stage], methods, suite: Suite, config, seeds: int):
-    """For ``--table-only``: the stages and methods of the rows whose every stage has
-    finished, and the methods left out.
+def finished_rows(stages: list[Stage], methods, suite: Suite):
+    """For ``--table-only``: the stages and methods of the rows whose every stage (of
+    :func:`plan`'s ``stages``) has finished, and the methods left out.
 
     Raises:
         SystemExit: when a stage no method owns (demonstrations, oracle, random, expert) has
             not finished: no row can be read against it.
     """
-
-    def own(method: str) -> set[str]:
-        names = {f"train-{slug(method)}-seed{i}" for i in range(seeds)}
-        for target in suite.targets:
-            for i in range(seeds):
-                for k in range(config.for_task(target).transfer_candidates):
-                    names.add(transfer_stage_name(method, target, i, k))
-        return names
-
-    owned = {m: own(m) for m in methods}
+    owned = {m: method_stage_names(stages, (m,), suite.targets) for m in methods}
     everyone = set().union(*owned.values()) if owned else set()
     # A stage's result file is what the table reads (not what it left in the work dir).
     finished = {s.name for s in stages if s.path.exists()}
@@ -1461,7 +1460,7 @@ def main(argv: list[str] | None = None, executor=None) -> dict:
     if args.shared_only and args.methods_only:
         parser.error("--shared-only and --methods-only exclude each other")
     if args.methods_only:
-        own = method_stage_names(stages, methods)
+        own = method_stage_names(stages, methods, suite.targets)
         stages = [s for s in stages if s.name == "demonstrations" or s.name in own]
     if not any("demonstrations" in s.needs for s in stages):
         # Nothing here reads them (--shared-only): leave them to the invocation beside this one.
@@ -1473,7 +1472,7 @@ def main(argv: list[str] | None = None, executor=None) -> dict:
     if args.table_only:
         if args.shared_only or args.methods_only:
             parser.error("--table-only writes a table; --shared-only and --methods-only write none")
-        stages, methods, left_out = finished_rows(stages, methods, suite, config, args.seeds)
+        stages, methods, left_out = finished_rows(stages, methods, suite)
         if not methods:
             raise SystemExit(f"--table-only: no row has finished all its stages ({left_out})")
         args.methods = list(methods)

@@ -270,13 +270,24 @@ def test_methods_only_and_shared_only_split_a_suite_between_two_invocations(tmp_
     _, _, stages = runner.plan(
         "ant", "cpu", 2, methods, {}, None, tmp_path / "work", tmp_path / "results"
     )
-    own = runner.method_stage_names(stages, methods)
+    targets = runner.SUITES["ant"].targets
+    own = runner.method_stage_names(stages, methods, targets)
     assert "train-f-irl-ground-seed1" in own and "transfer-trairl-ant-legs02disabled-seed0" in own
     assert not any("oracle" in n or n.startswith("evaluate") or n == "demonstrations" for n in own)
     assert len(own) == 2 * 2 * (1 + 2)  # methods x seeds x (a training and two transfers)
-    assert runner.method_stage_names(stages, ("TraIRL",)) < own
+    assert runner.method_stage_names(stages, ("TraIRL",), targets) < own
     with pytest.raises(SystemExit):
         runner.main(["ant", "--shared-only", "--methods-only", "--work-dir", str(tmp_path)])
+    # Exactly each method's: TraIRL's stages are not those of a "TraIRL (...)" row.
+    swept = ("TraIRL", "TraIRL (lambda_GP 1)")
+    _, _, stages = runner.plan(
+        "halfcheetah", "cpu", 1, swept, {}, None, tmp_path / "w", tmp_path / "r"
+    )
+    targets = runner.SUITES["halfcheetah"].targets
+    assert runner.method_stage_names(stages, ("TraIRL",), targets) == {
+        "train-trairl-seed0",
+        "transfer-trairl-halfcheetah-nodisability-seed0",
+    }
 
 
 def test_method_groups_expand_to_the_ablation_and_sweep_rows(tmp_path):
@@ -416,24 +427,20 @@ def test_single_source_suites_take_their_oracles_from_the_suites_that_target_eac
 
 def test_table_only_keeps_the_rows_whose_every_stage_has_finished(tmp_path):
     runner = load_runner()
-    suite, config, stages = runner.plan(
+    suite, _, stages = runner.plan(
         "smoke", "smoke", 2, ("TraIRL", "f-IRL (ground)"), {}, None, tmp_path / "w", tmp_path / "r"
     )
     irl = {s.name for s in stages if "-f-irl-ground-" in s.name}
     for s in stages:
         if s.name not in irl:
             s.path.write_text("{}")
-    kept, done, left_out = runner.finished_rows(
-        stages, ("TraIRL", "f-IRL (ground)"), suite, config, 2
-    )
+    kept, done, left_out = runner.finished_rows(stages, ("TraIRL", "f-IRL (ground)"), suite)
     assert done == ("TraIRL",) and left_out == ("f-IRL (ground)",)
     assert {s.name for s in kept} == {s.name for s in stages} - irl
     # One of f-IRL's stages finished is not enough: all of its seeds and targets are needed.
     next(s for s in stages if s.name == "train-f-irl-ground-seed0").path.write_text("{}")
-    assert runner.finished_rows(stages, ("TraIRL", "f-IRL (ground)"), suite, config, 2)[1] == (
-        "TraIRL",
-    )
+    assert runner.finished_rows(stages, ("TraIRL", "f-IRL (ground)"), suite)[1] == ("TraIRL",)
     # A row is read against the oracle: without it there is no table.
     next(s for s in stages if s.name.startswith("transfer-oracle-")).path.unlink()
     with pytest.raises(SystemExit, match="shared stages not finished: \\['transfer-oracle-"):
-        runner.finished_rows(stages, ("TraIRL", "f-IRL (ground)"), suite, config, 2)
+        runner.finished_rows(stages, ("TraIRL", "f-IRL (ground)"), suite)
