@@ -30,25 +30,6 @@ STILL_STEPS = 300
 SLOPE_STEPS = (-1.0, -0.5, 0.5, 1.0)
 
 
-def _still_states(env_id: str, seed: int) -> tuple[np.ndarray, np.ndarray]:
-    """States and true rewards of an ant given zero actions (it settles and stands)."""
-    import gymnasium as gym
-
-    env = gym.make(env_id)
-    try:
-        obs, _ = env.reset(seed=seed)
-        states, rewards = [], []
-        for _ in range(STILL_STEPS):
-            obs, reward, terminated, truncated, _ = env.step(np.zeros(env.action_space.shape))
-            states.append(np.asarray(obs, dtype=np.float64))
-            rewards.append(float(reward))
-            if terminated or truncated:
-                break
-    finally:
-        env.close()
-    return np.asarray(states), np.asarray(rewards)
-
-
 def _spread(x: np.ndarray) -> dict:
     lo, mid, hi = np.percentile(x, [5, 50, 95])
     return {"median": float(mid), "p5": float(lo), "p95": float(hi)}
@@ -75,6 +56,8 @@ def main(argv=None) -> dict:
     if missing:
         parser.error(f"reward files expected, not found: {', '.join(missing)}")
 
+    import gymnasium as gym
+
     import gym_trairl  # noqa: F401  (registers the tasks)
     from gym_trairl.analysis.abstraction import rollout_states
     from gym_trairl.atomic_files import write_bytes_atomic, write_json_atomic
@@ -90,9 +73,15 @@ def main(argv=None) -> dict:
     shipped = load_manifest()
     rollouts: dict[str, dict[str, tuple[np.ndarray, np.ndarray]]] = {}
     for task in tasks:
+        env = gym.make(task)
+        zeros = np.zeros(env.action_space.shape)
+        env.close()
         rollouts[task] = {
             "random": rollout_states(task, None, EPISODES, args.seed),
-            "standing": _still_states(task, args.seed),
+            # zero actions: the ant settles and stands
+            "standing": rollout_states(
+                task, lambda obs, a=zeros: a, 1, args.seed, max_steps=STILL_STEPS
+            ),
         }
         if task in shipped:
             rollouts[task]["expert"] = rollout_states(task, load_expert(task), EPISODES, args.seed)
