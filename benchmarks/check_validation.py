@@ -11,15 +11,22 @@ ratio, over all transfers and per suite.
 The check itself reads no target return; the returns here are only the validation's
 yardstick. Each task's exploration rollouts are made once and shared by every reward.
 
-    python benchmarks/check_validation.py [--suites halfcheetah ...] [--limit N]
+The check is seeded, so a transfer already in ``check.json`` keeps its figures when its
+reward file has the same SHA-256 and the code the check runs (``CHECK_CODE``) is unchanged in
+git between the commit that measured the row and now; only new or changed transfers are
+checked again (``--fresh`` checks every one). Each row names the commit that measured it.
+
+    python benchmarks/check_validation.py [--suites halfcheetah ...] [--limit N] [--fresh]
     python benchmarks/check_validation.py --rescore   # the summary again from check.json
 """
 
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import re
+import subprocess
 import sys
 import time
 from pathlib import Path
@@ -31,6 +38,23 @@ from common import RESULTS_DIR, machine, machine_line, one_core  # noqa: E402
 
 from gym_trairl.atomic_files import write_bytes_atomic, write_json_atomic  # noqa: E402
 
+#: What the check's figures depend on besides the reward file: a row measured at a commit
+#: where any of these differs from the working tree is checked again.
+CHECK_CODE = (
+    "src/gym_trairl/analysis/check.py",
+    "src/gym_trairl/analysis/abstraction.py",
+    "src/gym_trairl/rewards",
+    "src/gym_trairl/envs",
+    "src/gym_trairl/data/experts",
+)
+CHECK_FIGURES = (
+    "w1_ratio",
+    "w1_ratio_critic",
+    "reward_gap_ratio",
+    "verdict",
+    "threshold",
+    "expert_sample",
+)
 STAGE = re.compile(r"transfer-(?P<method>.+)-(?P<target>[a-z]+-[a-z0-9]+)-seed(?P<seed>\d+)\.json")
 
 
@@ -85,6 +109,36 @@ def finished_transfers(results: Path, preset: str, suites=None) -> list[dict]:
     return out
 
 
+def sha256(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def code_unchanged_since(commit: str, repo: Path) -> bool:
+    """Whether ``CHECK_CODE`` is the same at ``commit`` as in the working tree."""
+    if not commit or commit.endswith("+uncommitted changes"):
+        return False
+    done = subprocess.run(
+        ["git", "diff", "--quiet", commit, "--", *CHECK_CODE], cwd=repo, capture_output=True
+    )
+    return done.returncode == 0
+
+
+def reusable_rows(previous: list[dict], repo: Path) -> dict[tuple, dict]:
+    """The rows of an earlier ``check.json`` whose figures still hold, by (reward file,
+    target, reward SHA-256)."""
+    unchanged: dict[str, bool] = {}
+    out = {}
+    for r in previous:
+        commit = r.get("measured_at", "")
+        if "reward_sha256" not in r:
+            continue
+        if commit not in unchanged:
+            unchanged[commit] = code_unchanged_since(commit, repo)
+        if unchanged[commit]:
+            out[(r["reward_file"], r["target"], r["reward_sha256"])] = r
+    return out
+
+
 def spearman(x, y) -> dict:
     from scipy.stats import spearmanr
 
@@ -104,6 +158,11 @@ def main(argv=None) -> dict:
     parser.add_argument("--results-dir", type=Path, default=RESULTS_DIR)
     parser.add_argument("--core", type=int, default=None, help="pin to this core")
     parser.add_argument(
+        "--fresh",
+        action="store_true",
+        help="check every transfer, also those whose figures check.json already holds",
+    )
+    parser.add_argument(
         "--rescore",
         action="store_true",
         help="only recompute the summary and the Markdown from check.json's rows",
@@ -115,6 +174,12 @@ def main(argv=None) -> dict:
     rows = finished_transfers(args.results_dir, args.preset, args.suites)[: args.limit]
     if not rows:
         raise SystemExit("no finished transfer with a committed reward file was found")
+    repo = args.results_dir.parent.parent
+    previous_file = args.results_dir / "analysis" / "check.json"
+    previous = {}
+    if previous_file.exists() and not args.fresh:
+        previous = reusable_rows(json.loads(previous_file.read_text())["transfers"], repo)
+    commit = machine()["git_commit"]
     explore_cache: dict = {}
     expert_cache: dict = {}
 
@@ -124,9 +189,16 @@ def main(argv=None) -> dict:
         return explore_cache[env_id]
 
     started = time.monotonic()
-    repo = args.results_dir.parent.parent
+    reused = 0
     for i, row in enumerate(rows):
         from gym_trairl.rewards import RewardModel
+
+        row["reward_sha256"] = sha256(repo / row["reward_file"])
+        old = previous.get((row["reward_file"], row["target"], row["reward_sha256"]))
+        if old is not None:
+            row.update({k: old[k] for k in CHECK_FIGURES}, measured_at=old["measured_at"])
+            reused += 1
+            continue
 
         model = RewardModel.load(repo / row["reward_file"])
         experts = {}
@@ -143,6 +215,7 @@ def main(argv=None) -> dict:
             verdict=result["verdict"],
             threshold=result["threshold"],
             expert_sample=result["expert_sample"]["from"],
+            measured_at=commit,
         )
         print(
             f"[{i + 1}/{len(rows)}] {row['suite']} {row['tag'] or ''} {row['method']} "
@@ -151,6 +224,7 @@ def main(argv=None) -> dict:
             flush=True,
         )
     wall_clock = time.monotonic() - started
+    print(f"{reused} of {len(rows)} transfers kept their figures from {previous_file}")
     return write(rows, args, wall_clock)
 
 
@@ -262,17 +336,25 @@ def markdown(data: dict, meta: dict) -> str:
         f"(mean ratio {fmt(v['unlikely']['mean_ratio'])}).",
         "",
         "| suite | tag | method | seed | target | ratio | w1_ratio exact | w1_ratio critic | "
-        "reward_gap_ratio | verdict |",
-        "|---|---|---|---:|---|---:|---:|---:|---:|---|",
+        "reward_gap_ratio | verdict | checked at |",
+        "|---|---|---|---:|---|---:|---:|---:|---:|---|---|",
     ]
     for r in data["transfers"]:
         lines.append(
             f"| {r['suite']} | {r['tag'] or ''} | {r['method']} | {r['seed']} | "
             f"{r['target'].removeprefix('TraIRL').removesuffix('-v0')} | {r['ratio']:.2f} | "
             f"{r['w1_ratio']:.2f} | {r['w1_ratio_critic']:.2f} | "
-            f"{fmt(r['reward_gap_ratio'])} | {r['verdict']} |"
+            f"{fmt(r['reward_gap_ratio'])} | {r['verdict']} | {r.get('measured_at', '')} |"
         )
-    lines += ["", f"Wall clock {data['wall_clock_s'] / 60:.1f} min. {machine_line(meta)}", ""]
+    lines += [
+        "",
+        "`checked at`: the commit whose code computed the row's check figures (a row is "
+        "checked again when its reward file or the check's code has changed since).",
+        "",
+        f"Wall clock of the checks this run made {data['wall_clock_s'] / 60:.1f} min. "
+        f"{machine_line(meta)}",
+        "",
+    ]
     return "\n".join(lines)
 
 

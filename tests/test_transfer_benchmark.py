@@ -444,3 +444,36 @@ def test_table_only_keeps_the_rows_whose_every_stage_has_finished(tmp_path):
     next(s for s in stages if s.name.startswith("transfer-oracle-")).path.unlink()
     with pytest.raises(SystemExit, match="shared stages not finished: \\['transfer-oracle-"):
         runner.finished_rows(stages, ("TraIRL", "f-IRL (ground)"), suite)
+
+
+def load_check_validation():
+    load_runner()  # puts benchmarks/ on sys.path
+    return importlib.import_module("check_validation")
+
+
+def test_check_validation_reuses_a_row_only_while_its_reward_and_the_check_code_are_unchanged(
+    tmp_path,
+):
+    import subprocess
+
+    cv = load_check_validation()
+    repo = tmp_path / "repo"
+    code = repo / cv.CHECK_CODE[0]
+    code.parent.mkdir(parents=True)
+    code.write_text("v1\n")
+    git = ["git", "-C", str(repo), "-c", "user.name=t", "-c", "user.email=t@t"]
+    subprocess.run(["git", "init", "-q", str(repo)], check=True)
+    subprocess.run([*git, "add", "."], check=True)
+    subprocess.run([*git, "commit", "-qm", "v1"], check=True)
+    commit = subprocess.run(
+        [*git, "rev-parse", "--short", "HEAD"], check=True, capture_output=True, text=True
+    ).stdout.strip()
+    row = {"reward_file": "r.safetensors", "target": "T-v0", "reward_sha256": "ab"}
+    rows = [
+        {**row, "measured_at": commit},
+        {**row, "target": "U-v0", "measured_at": commit + "+uncommitted changes"},
+        {"reward_file": "r.safetensors", "target": "V-v0", "measured_at": commit},  # no hash
+    ]
+    assert list(cv.reusable_rows(rows, repo)) == [("r.safetensors", "T-v0", "ab")]
+    code.write_text("v2\n")  # the check's code changed since the row was measured
+    assert cv.reusable_rows(rows, repo) == {}
