@@ -142,7 +142,7 @@ def reusable_rows(previous: list[dict], repo: Path) -> dict[tuple, dict]:
 def spearman(x, y) -> dict:
     from scipy.stats import spearmanr
 
-    if len(x) < 3:
+    if len(x) < 3 or np.ptp(x) == 0 or np.ptp(y) == 0:  # rho is not defined
         return {"rho": None, "p": None, "n": len(x)}
     rho, p = spearmanr(x, y)
     return {"rho": float(rho), "p": float(p), "n": len(x)}
@@ -189,16 +189,17 @@ def main(argv=None) -> dict:
         return explore_cache[env_id]
 
     started = time.monotonic()
-    reused = 0
-    for i, row in enumerate(rows):
-        from gym_trairl.rewards import RewardModel
-
+    for row in rows:
         row["reward_sha256"] = sha256(repo / row["reward_file"])
         old = previous.get((row["reward_file"], row["target"], row["reward_sha256"]))
         if old is not None:
             row.update({k: old[k] for k in CHECK_FIGURES}, measured_at=old["measured_at"])
-            reused += 1
-            continue
+    todo = [row for row in rows if "verdict" not in row]
+    print(
+        f"{len(rows) - len(todo)} of {len(rows)} transfers keep their figures from {previous_file}"
+    )
+    for i, row in enumerate(todo):
+        from gym_trairl.rewards import RewardModel
 
         model = RewardModel.load(repo / row["reward_file"])
         experts = {}
@@ -218,14 +219,17 @@ def main(argv=None) -> dict:
             measured_at=commit,
         )
         print(
-            f"[{i + 1}/{len(rows)}] {row['suite']} {row['tag'] or ''} {row['method']} "
+            f"[{i + 1}/{len(todo)}] {row['suite']} {row['tag'] or ''} {row['method']} "
             f"seed{row['seed']}: ratio {row['ratio']:.2f}, w1_ratio {row['w1_ratio']:.2f}, "
             f"gap {row['reward_gap_ratio']:.2f}",
             flush=True,
         )
-    wall_clock = time.monotonic() - started
-    print(f"{reused} of {len(rows)} transfers kept their figures from {previous_file}")
-    return write(rows, args, wall_clock)
+        if i + 1 < len(todo):
+            # What is checked so far, so that an interrupted run loses at most one check
+            # and the next run goes on from here.
+            done = [r for r in rows if "verdict" in r]
+            write(done, args, time.monotonic() - started, unchecked=len(rows) - len(done))
+    return write(rows, args, time.monotonic() - started, echo=True)
 
 
 def summarize(rows: list[dict]) -> dict:
@@ -262,7 +266,15 @@ def summarize(rows: list[dict]) -> dict:
     }
 
 
-def write(rows: list[dict], args, wall_clock: float, meta: dict | None = None) -> dict:
+def write(
+    rows: list[dict],
+    args,
+    wall_clock: float,
+    meta: dict | None = None,
+    unchecked: int = 0,
+    echo: bool = False,
+) -> dict:
+    """``check.{json,md}`` of ``rows``; ``unchecked`` finished transfers not yet among them."""
     meta = meta or machine()
     command = "python benchmarks/check_validation.py" + (
         f" --suites {' '.join(args.suites)}" if args.suites else ""
@@ -272,13 +284,15 @@ def write(rows: list[dict], args, wall_clock: float, meta: dict | None = None) -
         "transfers": rows,
         **summarize(rows),
         "wall_clock_s": wall_clock,
+        "unchecked": unchecked,
         "machine": meta,
     }
     out = args.results_dir / "analysis"
     out.mkdir(parents=True, exist_ok=True)
     write_json_atomic(out / "check.json", data)
     write_bytes_atomic(out / "check.md", markdown(data, meta).encode())
-    print(markdown(data, meta))
+    if echo:
+        print(markdown(data, meta))
     return data
 
 
@@ -290,7 +304,9 @@ def rescore(args) -> dict:
     transfer_roles = {name: suite.role for name, suite in _runner().SUITES.items()}
     for r in rows:
         r.setdefault("role", transfer_roles.get(r["suite"]))
-    return write(rows, args, data["wall_clock_s"], data["machine"])
+    return write(
+        rows, args, data["wall_clock_s"], data["machine"], data.get("unchecked", 0), echo=True
+    )
 
 
 def _runner():
@@ -320,6 +336,15 @@ def markdown(data: dict, meta: dict) -> str:
         "too. The verdict's criterion (`w1_ratio <= 1.5`) was fixed before this validation "
         "ran.",
         "",
+        *(
+            [
+                f"**Unfinished**: {data['unchecked']} finished transfers are not checked yet "
+                f"(`{data['command']}` goes on with them).",
+                "",
+            ]
+            if data.get("unchecked")
+            else []
+        ),
         "Spearman's rho against the ratio:",
         "",
         "| transfers | " + " | ".join(names) + " |",

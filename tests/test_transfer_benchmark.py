@@ -477,3 +477,75 @@ def test_check_validation_reuses_a_row_only_while_its_reward_and_the_check_code_
     assert list(cv.reusable_rows(rows, repo)) == [("r.safetensors", "T-v0", "ab")]
     code.write_text("v2\n")  # the check's code changed since the row was measured
     assert cv.reusable_rows(rows, repo) == {}
+
+
+def test_an_interrupted_check_validation_keeps_its_checks_and_the_next_run_goes_on(
+    tmp_path, monkeypatch, cheetah_reward_file
+):
+    import shutil
+
+    import gym_trairl.analysis.check as check
+
+    cv = load_check_validation()
+    results = tmp_path / "benchmarks" / "results"
+    stages = results / "halfcheetah-cpu" / "stages"
+    stages.mkdir(parents=True)
+    rows = []
+    for seed in range(3):
+        reward = stages / f"train-trairl-seed{seed}.reward.safetensors"
+        shutil.copy(cheetah_reward_file, reward)
+        rows.append(
+            {
+                "suite": "halfcheetah",
+                "role": "test",
+                "tag": None,
+                "method": "trairl",
+                "seed": seed,
+                "target": "TraIRLHalfCheetah-NoDisability-v0",
+                "reward_file": str(reward.relative_to(tmp_path)),
+                "return": 100.0 * seed,
+                "oracle_mean": 1000.0,
+                "ratio": 0.1 * seed,
+            }
+        )
+    monkeypatch.setattr(cv, "finished_transfers", lambda *a: [dict(r) for r in rows])
+    monkeypatch.setattr(check, "shipped_expert_states", lambda env_id: None)
+    monkeypatch.setattr(cv, "code_unchanged_since", lambda commit, repo: True)
+    figures = {
+        "w1_ratio_critic": 1.0,
+        "reward_gap_ratio": 0.5,
+        "verdict": "likely",
+        "threshold": 1.5,
+        "expert_sample": {"from": "test"},
+    }
+    calls = []
+
+    def fake_check(model, target, expert_states, explore):
+        calls.append(target)
+        if len(calls) == 3:
+            raise KeyboardInterrupt  # the run is stopped during its third check
+        return {**figures, "w1_ratio_exact": 1.0 + len(calls)}
+
+    monkeypatch.setattr(check, "check_transfer", fake_check)
+    argv = ["--results-dir", str(results)]
+    with pytest.raises(KeyboardInterrupt):
+        cv.main(argv)
+    saved = json.loads((results / "analysis" / "check.json").read_text())
+    assert [r["seed"] for r in saved["transfers"]] == [0, 1]
+    assert saved["unchecked"] == 1
+    assert (
+        "1 finished transfers are not checked yet"
+        in (results / "analysis" / "check.md").read_text()
+    )
+
+    again = []
+
+    def second_check(model, target, expert_states, explore):
+        again.append(target)
+        return {**figures, "w1_ratio_exact": 9.0}
+
+    monkeypatch.setattr(check, "check_transfer", second_check)
+    data = cv.main(argv)
+    assert len(again) == 1  # only the transfer the first run did not finish
+    assert [r["w1_ratio"] for r in data["transfers"]] == [2.0, 3.0, 9.0]
+    assert data["unchecked"] == 0
