@@ -715,3 +715,50 @@ def test_the_quantile_offset_lifts_all_but_that_share_of_random_states_to_zero()
     lrn.close()
     with pytest.raises(ValueError, match="offset_quantile must be None or in"):
         get_config("smoke", offset_quantile=1.0)
+
+
+class _FallsEveryFiveSteps(gym.Env):
+    """Terminates after 5 steps, whatever the actions: a learner's every episode ends early."""
+
+    observation_space = gym.spaces.Box(-1.0, 1.0, (3,), np.float32)
+    action_space = gym.spaces.Box(-1.0, 1.0, (1,), np.float32)
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        self._t = 0
+        return np.zeros(3, np.float32), {}
+
+    def step(self, action):
+        self._t += 1
+        return np.full(3, 0.1 * self._t, np.float32), 0.0, self._t == 5, False, {}
+
+
+def test_the_termination_penalty_is_the_offset_less_a_constant_per_episode():
+    from gym_trairl.irl.learners import Learner, alive_offset, termination_penalty
+    from tests.conftest import make_reward_model
+
+    clipped = make_reward_model(output="clip")[0]  # lower bound -0.05
+    config = get_config("smoke", learner_termination="penalty")
+    gamma = config.learner_kwargs["gamma"]
+    assert alive_offset(clipped, config) == 0.0
+    assert termination_penalty(clipped, config) == pytest.approx(gamma * 0.05 / (1 - gamma))
+    assert termination_penalty(None, config) == 0.0  # the oracle's true reward: none
+    with pytest.raises(ValueError, match="needs learner='PPO'"):
+        get_config("smoke", learner="SAC", learner_termination="penalty")
+
+    # A reward of -1 on every state, c = 1 (minus its median on random states): with "offset"
+    # each 5-step episode returns 0, with "penalty" -5 less gamma / (1 - gamma).
+    returns = {}
+    for mode in ("offset", "penalty"):
+        cfg = get_config("smoke", learner_termination=mode, offset_quantile=0.5)
+        lrn = Learner(_FallsEveryFiveSteps, cfg, seed=0, reward_fn=lambda s: -np.ones(len(s)))
+        lrn.collect_rollout()
+        lrn.update()
+        returns[mode] = lrn.recent_learner_returns()
+        lrn.close()
+    assert returns["offset"] and all(r == pytest.approx(0.0) for r in returns["offset"])
+    assert all(r == pytest.approx(-5 - gamma / (1 - gamma)) for r in returns["penalty"])
+    # Discounted from the first step, the two differ by c / (1 - gamma), whatever the length.
+    discount = gamma ** np.arange(5)
+    penalty_return = -discount.sum() - discount[-1] * gamma / (1 - gamma)
+    assert 0.0 - penalty_return == pytest.approx(1 / (1 - gamma))

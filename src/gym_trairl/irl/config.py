@@ -120,16 +120,22 @@ class TraIRLConfig:
             the env's terminations, and the learned reward shifted by minus its lower bound
             (``reward_output`` tanh: +1, clip: +reward_clip) so that every step alive is
             worth at least as much as ending the episode (the oracle's true reward is left
-            as it is). Evaluations use the unchanged env.
-        offset_quantile: with ``learner_termination="offset"``: ``None`` shifts by minus the
-            reward's lower bound (above); ``q`` in (0, 1) shifts by minus the ``q``-quantile
-            of the learned reward over random actions' states in the learner's own task
-            (``OFFSET_STATES_STEPS`` seeded steps, the same for every learner of that task;
-            recomputed whenever the learner's reward changes; never negative), so that
-            staying alive is worth at least ending in all but a share ``q`` of the states
-            random actions reach, without a constant that dwarfs the reward's differences
-            between states (a clipped reward's bound of 10 against per-step differences of
-            about 1).
+            as it is), or ``"penalty"`` (PPO only): the same incentive as ``"offset"``'s
+            shift c, as one penalty ``gamma * c / (1 - gamma)`` on the step that ends an
+            episode by termination (not by the time limit) instead of +c on every step. Per
+            episode the two returns differ by the constant ``c / (1 - gamma)`` alone, so the
+            best policy is the same; the values the critic has to learn lose that constant,
+            which with the clip bound (c = 10, gamma 0.98) is 500 against per-step
+            differences of about 1. Evaluations use the unchanged env.
+        offset_quantile: the shift c of ``learner_termination`` ``"offset"`` and
+            ``"penalty"``: ``None`` is minus the reward's lower bound (above); ``q`` in
+            (0, 1) is minus the ``q``-quantile of the learned reward over random actions'
+            states in the learner's own task (``OFFSET_STATES_STEPS`` seeded steps, the same
+            for every learner of that task; recomputed whenever the learner's reward
+            changes; never negative), so that staying alive is worth at least ending in all
+            but a share ``q`` of the states random actions reach, without a constant that
+            dwarfs the reward's differences between states (a clipped reward's bound of 10
+            against per-step differences of about 1).
         goal_bonus: c of the paper's goal shaping in the target (appendix "Fine-tuning with
             reward shaping"): Algorithm 2's learner on a learned reward sees
             ``R(phi(s')) + c * 1[info["goal_reached"]]``, for TraIRL and every baseline
@@ -220,7 +226,7 @@ class TraIRLConfig:
             "learner_backend": ("sb3", "sbx"),
             "learner_activation": ("relu", "tanh"),
             "background_anchor": ("learner", "expert"),
-            "learner_termination": ("env", "ignore", "offset"),
+            "learner_termination": ("env", "ignore", "offset", "penalty"),
         }
         for f in fields(self):
             if f.type == "bool" and not isinstance(getattr(self, f.name), bool):
@@ -230,6 +236,11 @@ class TraIRLConfig:
                 raise ValueError(f"{key} must be one of {allowed}, got {getattr(self, key)!r}")
         if not (math.isfinite(self.goal_bonus) and self.goal_bonus >= 0):
             raise ValueError(f"goal_bonus must be a finite number >= 0, got {self.goal_bonus}")
+        if self.learner_termination == "penalty" and self.learner != "PPO":
+            raise ValueError(
+                "learner_termination='penalty' needs learner='PPO' (SAC relabels its replay "
+                f"buffer from states alone, without the terminations), got {self.learner!r}"
+            )
         if self.offset_quantile is not None and not 0.0 < self.offset_quantile < 1.0:
             raise ValueError(
                 f"offset_quantile must be None or in (0, 1), got {self.offset_quantile!r}"

@@ -158,9 +158,15 @@ OFFSET_STATES_STEPS = 2_000
 OFFSET_STATES_SEED = 3_000_000
 
 
+#: The ``learner_termination`` values that shift the learned reward by c (per step, or as
+#: a penalty on termination).
+SHIFTED = ("offset", "penalty")
+
+
 def needs_offset_states(config: TraIRLConfig) -> bool:
-    """Whether :func:`alive_offset` reads random actions' states (``offset_quantile``)."""
-    return config.learner_termination == "offset" and config.offset_quantile is not None
+    """Whether :func:`alive_offset` or :func:`termination_penalty` reads random actions'
+    states (``offset_quantile``)."""
+    return config.learner_termination in SHIFTED and config.offset_quantile is not None
 
 
 def random_action_states(
@@ -186,17 +192,35 @@ def random_action_states(
 
 def alive_offset(reward_fn, config: TraIRLConfig, states: np.ndarray | None = None) -> float:
     """What a learner adds to each step's learned reward with ``learner_termination=
-    "offset"``: minus the reward's lower bound (so that staying alive is never worse than
-    ending), or with ``offset_quantile`` q, minus the q-quantile of the reward on
-    ``states`` (random actions' states, :func:`random_action_states`), at least 0. Else 0;
-    always 0 for the true reward (``reward_fn=None``).
-
-    Raises:
-        ValueError: for ``"offset"`` and a reward without a lower bound, or ``offset_quantile``
-            without ``states``.
-    """
+    "offset"``: the shift c of :func:`termination_shift`. Else 0; always 0 for the true
+    reward (``reward_fn=None``)."""
     if reward_fn is None or config.learner_termination != "offset":
         return 0.0
+    return termination_shift(reward_fn, config, states)
+
+
+def termination_penalty(reward_fn, config: TraIRLConfig, states: np.ndarray | None = None) -> float:
+    """What a learner subtracts from the learned reward of a step that ends its episode by
+    termination, with ``learner_termination="penalty"``: ``gamma * c / (1 - gamma)``, c of
+    :func:`termination_shift` and gamma the learner's discount. Per episode its discounted
+    return is then ``"offset"``'s less the constant ``c / (1 - gamma)``. Else 0; always 0
+    for the true reward."""
+    if reward_fn is None or config.learner_termination != "penalty":
+        return 0.0
+    gamma = float(config.learner_kwargs.get("gamma", 0.99))
+    return gamma * termination_shift(reward_fn, config, states) / (1.0 - gamma)
+
+
+def termination_shift(reward_fn, config: TraIRLConfig, states: np.ndarray | None = None) -> float:
+    """c of ``learner_termination`` ``"offset"`` and ``"penalty"``: minus the reward's lower
+    bound (so that staying alive is never worse than ending), or with ``offset_quantile``
+    q, minus the q-quantile of the reward on ``states`` (random actions' states,
+    :func:`random_action_states`), at least 0.
+
+    Raises:
+        ValueError: for a reward without a lower bound, or ``offset_quantile`` without
+            ``states``.
+    """
     if config.offset_quantile is not None:
         if states is None or len(states) == 0:
             raise ValueError(
@@ -208,9 +232,9 @@ def alive_offset(reward_fn, config: TraIRLConfig, states: np.ndarray | None = No
     bound = reward_lower_bound(reward_fn)
     if bound is None:
         raise ValueError(
-            "learner_termination='offset' needs a reward with a lower bound (a reward "
-            "file with tanh, clip or softplus output and no support penalty), found "
-            f"{reward_fn!r}"
+            f"learner_termination={config.learner_termination!r} needs a reward with a lower "
+            "bound (a reward file with tanh, clip or softplus output and no support "
+            f"penalty), found {reward_fn!r}"
         )
     return -bound
 
@@ -354,6 +378,7 @@ class Learner:
         """Use ``reward_fn`` from now on (also for samples already in SAC's buffer)."""
         self.reward_fn = reward_fn
         self.alive_offset = alive_offset(reward_fn, self.config, self._offset_states)
+        self.termination_penalty = termination_penalty(reward_fn, self.config, self._offset_states)
         if self.config.learner == "SAC":
             self.model.replay_buffer.reward_fn = self._scaled if reward_fn is not None else None
 
@@ -450,6 +475,9 @@ class Learner:
         model._update_current_progress_remaining(model.num_timesteps, self._horizon)
         # The rewards of these transitions as this learner sees them, before normalization.
         rewards = env_rewards if self.reward_fn is None else self._scaled(states)
+        if self.termination_penalty:
+            terminated = self.recorders[0].last_transitions[3]
+            rewards = rewards - self.config.reward_scale * self.termination_penalty * terminated
         if self.goal_bonus:
             rewards = rewards + self.goal_bonus * self.recorders[0].last_goals
         self._log_learner_returns(rewards)
@@ -515,8 +543,8 @@ class Learner:
     def recent_learner_returns(self) -> list[float]:
         """Returns of the last (up to 100) finished training episodes on the reward this
         learner maximizes: the learned reward as it was when each rollout was relabelled
-        (with ``reward_scale``, the ``offset`` of ``learner_termination`` and the goal
-        bonus), before any normalization; for the oracle, the true reward. A transfer can
+        (with ``reward_scale``, the offset or penalty of ``learner_termination`` and the
+        goal bonus), before any normalization; for the oracle, the true reward. A transfer can
         compare its learners by it without the target's true reward."""
         return list(self._learner_returns)
 

@@ -486,6 +486,8 @@ class TraIRLTrainer:
                 learner.set_reward(self.learner_reward(i))
                 if self.config.learner_termination == "offset":
                     stats[f"alive_offset/source{i}"] = learner.alive_offset
+                elif self.config.learner_termination == "penalty":
+                    stats[f"termination_penalty/source{i}"] = learner.termination_penalty
             irl_done = time.monotonic()
             for learner in self.learners:  # line 10: the last rollout, on the updated reward
                 learner.update()

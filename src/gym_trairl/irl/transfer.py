@@ -39,6 +39,7 @@ from gym_trairl.irl.learners import (
     alive_offset,
     needs_offset_states,
     random_action_states,
+    termination_penalty,
 )
 from gym_trairl.irl.tasks import EnvLike, make_env, task_name
 from gym_trairl.rewards import RewardModel, as_reward_model
@@ -249,6 +250,7 @@ def _transfer_one(
         "learner_backend": config.learner_backend,
         "goal_bonus": goal_bonus,
         "alive_offset": learner.alive_offset,
+        "termination_penalty": learner.termination_penalty,
         "env_steps": learner.env_steps,
         "seed": seed,
         "wall_time_s": round(state["wall_time"], 1),
@@ -276,9 +278,10 @@ def own_reward_return(
     unless ``reward`` is ``None`` (the oracle, whose own reward it is).
 
     Per step, as the learner saw it (:class:`Learner`): ``reward_scale`` times the learned
-    reward of the state reached (plus the ``offset`` of ``learner_termination``), plus
-    ``goal_bonus`` where the target reports ``goal_reached``; in the env the learner trained
-    in (without terminations for ``learner_termination="ignore"``). The policy is the
+    reward of the state reached (plus the offset, or less the penalty on termination, of
+    ``learner_termination``), plus ``goal_bonus`` where the target reports
+    ``goal_reached``; in the env the learner trained in (without terminations for
+    ``learner_termination="ignore"``). The policy is the
     deterministic one of ``policy_path``; episode ``i`` resets with seed
     ``CANDIDATE_SELECTION_SEED_OFFSET + seed + i``.
 
@@ -294,6 +297,7 @@ def own_reward_return(
         env = IgnoreTermination(env)
     states = random_action_states(target) if needs_offset_states(config) else None
     offset = alive_offset(reward, config, states)
+    penalty = termination_penalty(reward, config, states)
     goal_bonus = config.goal_bonus if reward is not None else 0.0
     returns = []
     try:
@@ -306,6 +310,8 @@ def own_reward_return(
                     total += float(env_reward)
                 else:
                     total += config.reward_scale * (float(reward.score_one(obs)) + offset)
+                    if terminated:
+                        total -= config.reward_scale * penalty
                     if goal_bonus and info.get("goal_reached"):
                         total += goal_bonus
                 done = terminated or truncated
