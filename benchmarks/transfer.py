@@ -930,16 +930,26 @@ def check_trainings(stages: list[Stage]) -> None:
             )
 
 
+def oracle_settings(settings: dict) -> dict:
+    """The learner settings as far as the oracle, which learns from the true reward, sees
+    them: ``learner_termination`` "offset" and "penalty" shift only a learned reward, so for
+    the oracle they are the env's own terminations ("ignore" is not)."""
+    out = dict(settings)
+    # Files written before learners could ignore terminations used the env's.
+    out.setdefault("learner_termination", "env")
+    if out["learner_termination"] in ("offset", "penalty"):
+        out["learner_termination"] = "env"
+    return out
+
+
 def check_oracles(stages: list[Stage], config) -> None:
     """A committed oracle stage must have been trained with the current learner settings."""
     for stage in stages:
         if stage.name.startswith("transfer-oracle") and stage.done():
             target = stage.args[2]  # stage_transfer(work, run, target, ...)
             wanted = {k: config.for_task(target).to_dict()[k] for k in LEARNER_FIELDS}
-            wanted = json.loads(json.dumps(wanted))
-            saved = dict(stage.load()["result"].get("learner_settings") or {})
-            # Files written before learners could ignore terminations used the env's.
-            saved.setdefault("learner_termination", "env")
+            wanted = oracle_settings(json.loads(json.dumps(wanted)))
+            saved = oracle_settings(stage.load()["result"].get("learner_settings") or {})
             if saved != wanted:
                 raise SystemExit(
                     f"{stage.path} was trained with other learner settings ({saved}); this run "

@@ -102,6 +102,16 @@ def test_an_oracle_trained_with_other_learner_settings_is_not_reused(smoke_run):
         runner.main([*argv, "--set", "transfer_steps=1024", "--tag", "longer"])
 
 
+def test_an_oracle_serves_every_termination_that_shifts_only_a_learned_reward():
+    runner = load_runner()
+    base = {"learner": "PPO", "transfer_steps": 10}
+    env = runner.oracle_settings({**base, "learner_termination": "env"})
+    for shifted in ("offset", "penalty"):
+        assert runner.oracle_settings({**base, "learner_termination": shifted}) == env
+    assert runner.oracle_settings(base) == env  # files from before the field existed
+    assert runner.oracle_settings({**base, "learner_termination": "ignore"}) != env
+
+
 def test_ray_runs_the_smoke_suite_to_the_same_table(smoke_run, tmp_path):
     ray = pytest.importorskip("ray")
     runner, root, argv, data = smoke_run
