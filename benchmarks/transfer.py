@@ -20,8 +20,10 @@ writes stage files; the stages run in ``--workers`` processes.
 
 ``--set FIELD=VALUE`` changes a field of the preset for every method (a recipe being tried;
 ``--tag`` names its result folder). The oracle, random and expert stages of a suite do not
-depend on the reward recipe and live in the untagged folder, shared by every tag (an oracle
-stage records its learner settings and is rerun if they differ).
+depend on the reward recipe and live in the untagged folder, shared by every tag; a recipe
+that changes the learner, its budget or the evaluation (``LEARNER_FIELDS``) gets oracle
+stages of its own in its tagged folder (each oracle stage records its learner settings, and
+one whose settings differ from the run's is refused).
 
 No stage reads a target's demonstrations, and nothing here is chosen on a target's return:
 the reward a suite would ship is the seed whose source learners came closest to their
@@ -835,8 +837,11 @@ def plan(suite_name: str, preset: str, seeds: int, methods, overrides: dict, tag
                         )
                     )
     for target in suite.targets:
-        oracle_base, oracle_work = base, work_dir
-        if target in suite.oracle_suites:
+        oracle_base, oracle_work, oracle_prefix = base, work_dir, ""
+        if tag and changes_oracle(preset, overrides, target):
+            # This recipe's learner is not the untagged oracle's: its own oracle, beside it.
+            oracle_base, oracle_prefix = own, prefix
+        elif target in suite.oracle_suites:
             oracle_base, _, oracle_work = folders(suite.oracle_suites[target])
         for seed in range(seeds):
             for k in range(config.for_task(target).transfer_candidates):
@@ -847,7 +852,7 @@ def plan(suite_name: str, preset: str, seeds: int, methods, overrides: dict, tag
                         stage_transfer,
                         (
                             oracle_work,
-                            f"oracle/{short(target)}/seed{seed}" + _try(k),
+                            f"{oracle_prefix}oracle/{short(target)}/seed{seed}" + _try(k),
                             target,
                             None,
                             preset,
@@ -940,6 +945,17 @@ def oracle_settings(settings: dict) -> dict:
     if out["learner_termination"] in ("offset", "penalty"):
         out["learner_termination"] = "env"
     return out
+
+
+def changes_oracle(preset: str, overrides: dict, target: str) -> bool:
+    """Whether ``overrides`` change what the oracle of ``target`` learns with (its learner,
+    budget or evaluation), so that the preset's own oracle stages do not serve them."""
+
+    def settings(over: dict) -> dict:
+        config = _config(preset, over).for_task(target).to_dict()
+        return oracle_settings(json.loads(json.dumps({k: config[k] for k in LEARNER_FIELDS})))
+
+    return settings(overrides) != settings({})
 
 
 def check_oracles(stages: list[Stage], config) -> None:

@@ -96,10 +96,39 @@ def test_a_recipe_change_needs_a_tag(smoke_run):
         runner.main([*argv, "--set", "background_share=0.1"])
 
 
-def test_an_oracle_trained_with_other_learner_settings_is_not_reused(smoke_run):
-    runner, _, argv, _ = smoke_run
+def test_an_oracle_trained_with_other_learner_settings_is_not_reused(smoke_run, tmp_path):
+    import shutil
+
+    runner, root, argv, _ = smoke_run
+    results = tmp_path / "results"
+    shutil.copytree(root / "results", results)
+    oracle = next((results / "smoke-smoke" / "stages").glob("transfer-oracle-*.json"))
+    saved = json.loads(oracle.read_text())
+    saved["result"]["learner_settings"]["transfer_steps"] += 1  # as if the preset had changed
+    oracle.write_text(json.dumps(saved))
     with pytest.raises(SystemExit, match="other learner settings"):
-        runner.main([*argv, "--set", "transfer_steps=1024", "--tag", "longer"])
+        runner.main([*argv[:-1], str(results)])
+
+
+def test_a_recipe_that_changes_the_learner_gets_oracle_stages_of_its_own(smoke_run):
+    runner, root, argv, _ = smoke_run
+    assert runner.changes_oracle(
+        "smoke", {"transfer_steps": 1024}, runner.SUITES["smoke"].targets[0]
+    )
+    assert not runner.changes_oracle(
+        "smoke", {"background_share": 0.1}, "TraIRLHalfCheetah-NoDisability-v0"
+    )
+    assert not runner.changes_oracle(
+        "smoke", {"learner_termination": "penalty"}, "TraIRLHalfCheetah-NoDisability-v0"
+    )
+    untagged = sorted((root / "results" / "smoke-smoke" / "stages").glob("transfer-oracle-*.json"))
+    before = [p.read_bytes() for p in untagged]
+    runner.main([*argv, "--methods", "TraIRL", "--set", "transfer_steps=1024", "--tag", "longer"])
+    tagged = sorted((root / "results" / "smoke-smoke-longer" / "stages").glob("transfer-oracle-*"))
+    assert [p.name for p in tagged if p.suffix == ".json"] == [p.name for p in untagged]
+    settings = json.loads(tagged[0].read_text())["result"]["learner_settings"]
+    assert settings["transfer_steps"] == 1024
+    assert [p.read_bytes() for p in untagged] == before  # the preset's own oracle is untouched
 
 
 def test_an_oracle_serves_every_termination_that_shifts_only_a_learned_reward():
