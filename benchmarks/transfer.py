@@ -345,6 +345,39 @@ def slug(name: str) -> str:
     return name.lower().replace(" ", "").replace("(", "-").replace(")", "")
 
 
+#: Rows whose recipe is TraIRL's under this invocation's preset and ``--set`` (filled by
+#: :func:`plan`): their stages are TraIRL's, not trained again.
+SAME_AS_TRAIRL: set[str] = set()
+
+
+def stage_slug(method: str) -> str:
+    """The slug of the stages that serve ``method``'s row (TraIRL's for a row with its
+    recipe, :data:`SAME_AS_TRAIRL`)."""
+    return slug("TraIRL" if method in SAME_AS_TRAIRL else method)
+
+
+def _effective_recipe(config) -> dict:
+    """A config's training fields with switches that do nothing set alike: the encoder's
+    WGAN term is off whether ``use_encoder_wgan`` is False or its weight is 0."""
+    d = config.to_dict()
+    off = not d["use_encoder_wgan"] or d["encoder_wgan_weight"] == 0
+    d["use_encoder_wgan"], d["encoder_wgan_weight"] = (
+        (False, 0.0) if off else (True, d["encoder_wgan_weight"])
+    )
+    return {k: v for k, v in d.items() if k != "name"}
+
+
+def same_recipe_as_trairl(method: str, preset: str, overrides: dict) -> bool:
+    """Whether ``method`` (a ``TraIRL (...)`` row) trains exactly TraIRL's reward under
+    ``preset`` and ``overrides`` (under ``cpu`` "TraIRL (no encoder WGAN)" does: its
+    encoder_wgan_weight is 0)."""
+    m_over = METHODS[method]
+    if method == "TraIRL" or "trainer" in m_over or not method.startswith("TraIRL"):
+        return False
+    ours = _config(preset, {**overrides, **m_over})
+    return _effective_recipe(ours) == _effective_recipe(_config(preset, overrides))
+
+
 def short(env_id: str) -> str:
     return env_id.removeprefix("TraIRL").rsplit("-v", 1)[0]
 
@@ -689,8 +722,8 @@ def method_stage_names(stages: list[Stage], methods, targets) -> set[str]:
         prefix
         for m in methods
         for prefix in (
-            f"train-{slug(m)}-seed",
-            *(f"transfer-{slug(m)}-{short(t).lower()}-seed" for t in targets),
+            f"train-{stage_slug(m)}-seed",
+            *(f"transfer-{stage_slug(m)}-{short(t).lower()}-seed" for t in targets),
         )
     )
     return {s.name for s in stages if s.name.startswith(prefixes)}
@@ -742,7 +775,7 @@ def _try(k: int) -> str:
 def transfer_stage_name(method: str, target: str, seed: int, k: int = 0) -> str:
     """The stage of candidate ``k`` of ``method``'s transfer to ``target`` (``"oracle"``
     for the oracle's)."""
-    return f"transfer-{slug(method)}-{short(target).lower()}-seed{seed}" + _try(k)
+    return f"transfer-{stage_slug(method)}-{short(target).lower()}-seed{seed}" + _try(k)
 
 
 def plan(suite_name: str, preset: str, seeds: int, methods, overrides: dict, tag, work, results):
@@ -783,7 +816,10 @@ def plan(suite_name: str, preset: str, seeds: int, methods, overrides: dict, tag
     domain = config.for_task(suite.sources[0])  # the suite's domain values (domain_values)
     train_budget = f"{domain.iterations} iterations x {domain.learner_steps_per_iteration:,} steps"
     transfer_budget = f"{domain.transfer_steps:,} steps"
-    for method in methods:
+    SAME_AS_TRAIRL.clear()
+    SAME_AS_TRAIRL.update(m for m in methods if same_recipe_as_trairl(m, preset, overrides))
+    # A row with TraIRL's recipe reads TraIRL's stages (planned once).
+    for method in dict.fromkeys("TraIRL" if m in SAME_AS_TRAIRL else m for m in methods):
         m_over = {**METHODS[method], **overrides}
         if m_over.get("trainer") in ("one-shot", "zero-shot") and suite.source_model_suite is None:
             raise SystemExit(f"{method!r} needs a cross-domain suite (source_model_suite)")
@@ -992,7 +1028,7 @@ def summarize(suite: Suite, config, seeds: int, methods, stages: list[Stage]) ->
     irl_share: dict[str, float] = {}
     for method in methods:
         row: dict = {"sources": {}, "targets": {}}
-        trains = [by[f"train-{slug(method)}-seed{s}"]["result"] for s in range(seeds)]
+        trains = [by[f"train-{stage_slug(method)}-seed{s}"]["result"] for s in range(seeds)]
         for env_id in suite.sources:
             means = [t["sources"][env_id]["mean"] for t in trains]
             row["sources"][env_id] = {"mean": float(np.mean(means)), "per_seed": means}
@@ -1354,7 +1390,7 @@ def curves(
     colors = dict(zip([*methods, "Oracle"], palette, strict=False))
     for method in methods:
         for seed in range(seeds):
-            stage = by[f"train-{slug(method)}-seed{seed}"]
+            stage = by[f"train-{stage_slug(method)}-seed{seed}"]
             rows = list(
                 csv.DictReader(io.StringIO((stage.folder / f"{stage.name}.log.csv").read_text()))
             )
@@ -1523,6 +1559,7 @@ def main(argv: list[str] | None = None, executor=None) -> dict:
         "methods": methods,
         **summary,
         "rows_not_finished": list(left_out),
+        "rows_same_as_trairl": [m for m in methods if m in SAME_AS_TRAIRL],
         "stage_wall_clock_s": {s.name: s.load()["wall_clock_s"] for s in stages},
         "machine": meta,
     }
@@ -1539,6 +1576,12 @@ def main(argv: list[str] | None = None, executor=None) -> dict:
     out = args.results_dir
     write_json_atomic(out / f"{name}.json", data)
     text = markdown(args.suite, suite, args, config, overrides, summary, stages, meta)
+    same = [m for m in methods if m in SAME_AS_TRAIRL]
+    if same:
+        text += (
+            f"\nSame recipe as TraIRL under `{args.preset}`, so the same stages and figures: "
+            f"{', '.join(same)}.\n"
+        )
     if left_out:
         text += f"\nNot finished, left out of this table (`--table-only`): {', '.join(left_out)}.\n"
     write_bytes_atomic(out / f"{name}.md", text.encode())

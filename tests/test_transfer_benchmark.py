@@ -485,6 +485,38 @@ def test_table_only_keeps_the_rows_whose_every_stage_has_finished(tmp_path):
         runner.finished_rows(stages, ("TraIRL", "f-IRL (ground)"), suite)
 
 
+def test_a_row_with_traIRLs_recipe_under_the_preset_reads_traIRLs_stages(tmp_path):
+    runner = load_runner()
+    row = "TraIRL (no encoder WGAN)"
+    # cpu's encoder_wgan_weight is 0: switching the term off changes nothing there.
+    assert runner.same_recipe_as_trairl(row, "cpu", {})
+    assert not runner.same_recipe_as_trairl(row, "paper", {})  # the paper's weight is 1
+    assert not runner.same_recipe_as_trairl(row, "cpu", {"encoder_wgan_weight": 0.1})
+    assert not runner.same_recipe_as_trairl("TraIRL (no L_F)", "cpu", {})
+    assert not runner.same_recipe_as_trairl("f-IRL (ground)", "cpu", {})
+    suite, _, stages = runner.plan(
+        "halfcheetah", "cpu", 2, ("TraIRL", row), {}, None, tmp_path / "w", tmp_path / "r"
+    )
+    trains = [s.name for s in stages if s.name.startswith("train-")]
+    assert trains == ["train-trairl-seed0", "train-trairl-seed1"]  # planned once
+    assert runner.method_stage_names(stages, (row,), suite.targets) == (
+        runner.method_stage_names(stages, ("TraIRL",), suite.targets)
+    )
+    assert runner.transfer_stage_name(row, suite.targets[0], 1) == (
+        "transfer-trairl-halfcheetah-nodisability-seed1"
+    )
+    # Alone, the row plans TraIRL's stages too.
+    _, _, alone = runner.plan(
+        "halfcheetah", "cpu", 1, (row,), {}, None, tmp_path / "w", tmp_path / "r"
+    )
+    assert "train-trairl-seed0" in {s.name for s in alone}
+    # Under the paper preset the row is an ablation of its own.
+    _, _, paper = runner.plan(
+        "halfcheetah", "paper", 1, ("TraIRL", row), {}, None, tmp_path / "w", tmp_path / "r"
+    )
+    assert "train-trairl-noencoderwgan-seed0" in {s.name for s in paper}
+
+
 def load_check_validation():
     load_runner()  # puts benchmarks/ on sys.path
     return importlib.import_module("check_validation")
