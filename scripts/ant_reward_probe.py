@@ -7,7 +7,11 @@ shipped expert gives random and standing states only): the learned reward per st
 and 5-95 % range), the same for the true reward, and the learned reward's slope along the
 forward velocity (observation 13, ``x_velocity``): the mean over the expert's states of
 ``R(s + v e_13) - R(s)`` per unit of ``v`` for ``v`` in -1..+1, beside the true reward's
-(``forward_reward_weight`` 1). A reward that makes PPO walk the way the true reward does
+(``forward_reward_weight`` 1); and where the learned reward rises from a standing ant: on
+the standing states (after ``SETTLE_STEPS``), the central difference of R along each
+observation dimension, in units of that dimension's std over the expert's states (the
+random actions' for a task without a shipped expert), the steepest dimension and the
+forward velocity's slope. A reward that makes PPO walk the way the true reward does
 pays for walking over standing about as much, relative to how much it pays for standing over
 flailing.
 
@@ -28,11 +32,35 @@ X_VELOCITY = 13  # qvel[0] in the 27-dim observation (qpos without x, y, then qv
 EPISODES = 2
 STILL_STEPS = 300
 SLOPE_STEPS = (-1.0, -0.5, 0.5, 1.0)
+SETTLE_STEPS = 100  # zero actions: the first steps, while the ant settles, are not standing
+GRADIENT_EPS = 0.1  # of a dimension's std, for the central differences at standing
 
 
 def _spread(x: np.ndarray) -> dict:
     lo, mid, hi = np.percentile(x, [5, 50, 95])
     return {"median": float(mid), "p5": float(lo), "p95": float(hi)}
+
+
+def _standing_gradient(model, sets: dict, task: str, names_of) -> dict:
+    """Central differences of the learned reward at the standing states, per dimension."""
+    states = sets["standing"][0][SETTLE_STEPS:]
+    scale_from = "expert" if "expert" in sets else "random"
+    std = sets[scale_from][0].std(axis=0) + 1e-8
+    per_std = np.empty(states.shape[1])
+    for d in range(states.shape[1]):
+        step = np.zeros(states.shape[1])
+        step[d] = GRADIENT_EPS * std[d]
+        up, down = np.asarray(model(states + step)), np.asarray(model(states - step))
+        per_std[d] = float(np.mean(up - down) / (2 * GRADIENT_EPS))
+    names = names_of(task, states.shape[1])
+    k = int(np.argmax(np.abs(per_std)))
+    return {
+        "per_std": dict(zip(names, per_std.tolist(), strict=True)),
+        "std_from": scale_from,
+        "steepest": names[k],
+        "steepest_per_std": float(per_std[k]),
+        "velocity_per_unit": float(per_std[X_VELOCITY] / std[X_VELOCITY]),
+    }
 
 
 def main(argv=None) -> dict:
@@ -60,6 +88,7 @@ def main(argv=None) -> dict:
 
     import gym_trairl  # noqa: F401  (registers the tasks)
     from gym_trairl.analysis.abstraction import rollout_states
+    from gym_trairl.analysis.commands import observation_names
     from gym_trairl.atomic_files import write_bytes_atomic, write_json_atomic
     from gym_trairl.experts import load_expert, load_manifest
     from gym_trairl.provenance import machine, machine_line
@@ -102,6 +131,7 @@ def main(argv=None) -> dict:
                     moved[:, X_VELOCITY] += v
                     slopes.append(float(np.mean(np.asarray(model(moved)) - base) / v))
                 entry["velocity_slope"] = float(np.mean(slopes))
+            entry["standing_gradient"] = _standing_gradient(model, sets, task, observation_names)
             row[task] = entry
         rows[path] = row
     meta = machine()
@@ -136,12 +166,21 @@ def main(argv=None) -> dict:
                     for k in ("learned", "true")
                 ]
                 lines.append(f"| `{label}` | {task} | {name} | {cells[0]} | {cells[1]} |")
-    lines += ["", "| reward | task | velocity slope of the learned reward |", "|---|---|---:|"]
+    lines += [
+        "",
+        "| reward | task | velocity slope on the expert's states (per m/s) | at standing: "
+        "velocity slope (per m/s) | at standing: steepest dimension (per std) |",
+        "|---|---|---:|---:|---|",
+    ]
     for path, row in rows.items():
         label = f"{Path(path).parent.parent.name}/{Path(path).name.split('.')[0]}"
         for task, entry in row.items():
-            if "velocity_slope" in entry:
-                lines.append(f"| `{label}` | {task} | {entry['velocity_slope']:.3f} |")
+            expert = f"{entry['velocity_slope']:.3f}" if "velocity_slope" in entry else ""
+            g = entry["standing_gradient"]
+            lines.append(
+                f"| `{label}` | {task} | {expert} | {g['velocity_per_unit']:.3f} | "
+                f"{g['steepest']} {g['steepest_per_std']:+.3f} |"
+            )
     lines += ["", machine_line(meta), ""]
     text = "\n".join(lines)
     write_bytes_atomic(args.out.with_suffix(".md"), text.encode())

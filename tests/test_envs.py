@@ -239,3 +239,22 @@ def test_ant_episode_ends_are_told_apart():
         ends[z] = module.episode_end(env, terminated=not base.is_healthy)
     assert ends == {1.05: "above ceiling", 0.1: "below floor", 0.6: "truncated"}
     env.close()
+
+
+def test_the_ant_reward_probe_measures_where_a_reward_rises_from_standing(tmp_path):
+    """scripts/ant_reward_probe.py on a random 27-dim reward and a task without an expert."""
+    from tests.conftest import make_reward_model
+
+    module = load_script("ant_reward_probe")
+    path = tmp_path / "ant.safetensors"
+    make_reward_model(obs_size=27, latent=16)[0].save(path)
+    data = module.main(
+        [str(path), "--task", "TraIRLAnt-Legs01Disabled-v0", "--out", str(tmp_path / "probe")]
+    )
+    entry = data["rewards"][str(path)]["TraIRLAnt-Legs01Disabled-v0"]
+    assert "expert" not in entry and "velocity_slope" not in entry  # no shipped expert
+    g = entry["standing_gradient"]
+    assert g["std_from"] == "random" and len(g["per_std"]) == 27
+    assert abs(g["steepest_per_std"]) == max(abs(v) for v in g["per_std"].values())
+    assert g["steepest"] in g["per_std"]
+    assert "at standing" in (tmp_path / "probe.md").read_text()
