@@ -414,8 +414,10 @@ def test_transfer_candidates_run_as_stages_and_the_table_keeps_each_ones_best(tm
     target = data["targets"][0]
     own = tmp_path / "results" / "smoke-weakened-smoke-k2" / "stages"
     assert (own / "transfer-trairl-halfcheetah-weakened-seed0-try1.json").exists()
+    # Its transfer budget is not the preset's, so the oracle's stages are its own too.
+    assert (own / "transfer-oracle-halfcheetah-weakened-seed0-try1.json").exists()
     shared = tmp_path / "results" / "smoke-weakened-smoke" / "stages"
-    assert (shared / "transfer-oracle-halfcheetah-weakened-seed0-try1.json").exists()
+    assert not list(shared.glob("transfer-oracle-*"))
     # A transfer-only recipe: the trainings are the untagged ones.
     assert (tmp_path / "results" / "smoke-smoke" / "stages" / "train-trairl-seed0.json").exists()
     for row in ("TraIRL", "Oracle"):
