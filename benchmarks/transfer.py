@@ -1202,22 +1202,27 @@ def markdown(name: str, suite: Suite, args, config, overrides, summary, stages, 
     for label, row in rows.items():
         cells = []
         for kind, c in columns:
-            other = "targets" if kind == "sources" else "sources"
-            cell = row.get(kind, {}).get(c) if kind in row else row.get(other, {}).get(c)
+            # The oracle has target cells only: a source that is also a target (the
+            # single-source suites) has no oracle in its source column.
+            cell = row.get(kind, {}).get(c)
             if cell is None:
                 cells.append("")
             elif "std" in cell:
                 cells.append(f"{cell['mean']:,.0f} ± {cell['std']:,.0f}")
             else:
                 cells.append(f"{cell['mean']:,.0f}")
-        per_seed = flips = ""
+        per_seed, flips = [], []
         for t in suite.targets:
             cell = row.get("targets", {}).get(t, {})
             if "per_seed" in cell:
-                per_seed = ", ".join(f"{x:,.0f}" for x in cell["per_seed"])
-                flips = ", ".join(f"{x:.2f}" for x in cell.get("flipped_per_seed", []))
-        lines.append(f"| {label} | " + " | ".join(cells) + f" | {per_seed} | {flips} |")
-    lines += _goal_table(rows, columns, tags, config.eval_episodes)
+                name = _target_prefix(suite, t)
+                per_seed.append(name + ", ".join(f"{x:,.0f}" for x in cell["per_seed"]))
+                if cell.get("flipped_per_seed"):
+                    flips.append(name + ", ".join(f"{x:.2f}" for x in cell["flipped_per_seed"]))
+        lines.append(
+            f"| {label} | " + " | ".join(cells) + f" | {'; '.join(per_seed)} | {'; '.join(flips)} |"
+        )
+    lines += _goal_table(suite, rows, columns, tags, config.eval_episodes)
     demos = next(s for s in stages if s.name == "demonstrations").load()["result"]
     lines += [
         "",
@@ -1347,7 +1352,7 @@ def _header(columns: list, tags: dict, extra: tuple[str, ...]) -> list[str]:
     ]
 
 
-def _goal_table(rows: dict, columns: list, tags: dict, episodes: int) -> list[str]:
+def _goal_table(suite: Suite, rows: dict, columns: list, tags: dict, episodes: int) -> list[str]:
     """The goal rate table (share of evaluation episodes that reached the goal) of a suite
     whose tasks report ``info["goal_reached"]``; no lines for one whose tasks do not."""
     cells_of = {
@@ -1365,13 +1370,20 @@ def _goal_table(rows: dict, columns: list, tags: dict, episodes: int) -> list[st
     ]
     for label, cells in cells_of.items():
         text = ["" if g is None else f"{g:.2f}" for g in cells]
-        per_seed = ""
+        per_seed = []
         for kind, c in columns:
             cell = rows[label].get(kind, {}).get(c, {})
             if kind == "targets" and "goal_per_seed" in cell:
-                per_seed = ", ".join(f"{g:.2f}" for g in cell["goal_per_seed"])
-        lines.append(f"| {label} | " + " | ".join(text) + f" | {per_seed} |")
+                per_seed.append(
+                    _target_prefix(suite, c) + ", ".join(f"{g:.2f}" for g in cell["goal_per_seed"])
+                )
+        lines.append(f"| {label} | " + " | ".join(text) + f" | {'; '.join(per_seed)} |")
     return lines
+
+
+def _target_prefix(suite: Suite, target: str) -> str:
+    """What names a target's per-seed figures in a table cell: nothing with one target."""
+    return f"{short(target)}: " if len(suite.targets) > 1 else ""
 
 
 def curves(
