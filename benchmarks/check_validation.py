@@ -109,6 +109,19 @@ def finished_transfers(results: Path, preset: str, suites=None) -> list[dict]:
     return out
 
 
+def _fmt(x) -> str:
+    return "n/a" if x is None else f"{x:.2f}"
+
+
+def _score_field(name: str) -> str:
+    """The row field behind a score of :func:`summarize`."""
+    return {
+        "w1_ratio (exact)": "w1_ratio",
+        "w1_ratio (critic)": "w1_ratio_critic",
+        "reward_gap_ratio": "reward_gap_ratio",
+    }[name]
+
+
 def sha256(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
@@ -221,7 +234,7 @@ def main(argv=None) -> dict:
         print(
             f"[{i + 1}/{len(todo)}] {row['suite']} {row['tag'] or ''} {row['method']} "
             f"seed{row['seed']}: ratio {row['ratio']:.2f}, w1_ratio {row['w1_ratio']:.2f}, "
-            f"gap {row['reward_gap_ratio']:.2f}",
+            f"gap {_fmt(row['reward_gap_ratio'])}",
             flush=True,
         )
         if i + 1 < len(todo):
@@ -242,10 +255,13 @@ def summarize(rows: list[dict]) -> dict:
     }
 
     def rhos(subset):
-        return {
-            k: spearman([f(r) for r in subset], [r["ratio"] for r in subset])
-            for k, f in scores.items()
-        }
+        out = {}
+        for k, f in scores.items():
+            # A reward that rates the experts and the sources' exploration alike has no
+            # reward gap (None): it is left out of that score's rho.
+            pairs = [(f(r), r["ratio"]) for r in subset if r[_score_field(k)] is not None]
+            out[k] = spearman([a for a, _ in pairs], [b for _, b in pairs])
+        return out
 
     groups = {"all transfers": rows}
     for role in ("validation", "test"):

@@ -622,3 +622,21 @@ def test_an_interrupted_check_validation_keeps_its_checks_and_the_next_run_goes_
     assert len(again) == 1  # only the transfer the first run did not finish
     assert [r["w1_ratio"] for r in data["transfers"]] == [2.0, 3.0, 9.0]
     assert data["unchecked"] == 0
+
+
+def test_check_validation_leaves_a_transfer_without_a_reward_gap_out_of_that_rho():
+    cv = load_check_validation()
+    rows = [
+        {
+            "suite": "halfcheetah",
+            "ratio": r,
+            "w1_ratio": w,
+            "w1_ratio_critic": w,
+            "reward_gap_ratio": g,
+            "verdict": "likely",
+        }
+        for r, w, g in ((0.1, 1.3, 0.2), (0.5, 1.1, 0.6), (0.9, 0.9, 0.9), (0.3, 1.0, None))
+    ]
+    rho = cv.summarize(rows)["spearman"]["all transfers"]
+    assert rho["w1_ratio (exact)"]["n"] == 4
+    assert rho["reward_gap_ratio"] == {"rho": 1.0, "p": pytest.approx(0.0), "n": 3}
