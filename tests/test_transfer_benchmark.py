@@ -293,14 +293,15 @@ def test_a_goal_suite_reports_goal_rates_and_pearson_r_per_seed():
     target = "TraIRLScratchItch-Static-v0"
     columns = [("targets", target)]
     rows = {"TraIRL": {"targets": {target: cell}}, "Random": {"targets": {target: {"mean": 1}}}}
-    lines = runner._goal_table(rows, columns, {"targets": " (target)"}, 25)
+    suite = runner.SUITES["assistive"]
+    lines = runner._goal_table(suite, rows, columns, {"targets": " (target)"}, 25)
     assert any(line.startswith("| TraIRL | 0.75 | 0.50, 1.00 |") for line in lines)
     assert any(line.startswith("| Random |  |") for line in lines)
     # Tasks without a goal: no goal table, no goal keys.
     plain = runner._target_cell([_transfer_record(10.0, None, 0.5)])
     assert "goal_share" not in plain
     rows = {"TraIRL": {"targets": {target: plain}}}
-    assert runner._goal_table(rows, columns, {"targets": ""}, 25) == []
+    assert runner._goal_table(suite, rows, columns, {"targets": ""}, 25) == []
 
 
 def test_methods_only_and_shared_only_split_a_suite_between_two_invocations(tmp_path):
