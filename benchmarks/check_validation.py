@@ -113,15 +113,6 @@ def _fmt(x) -> str:
     return "n/a" if x is None else f"{x:.2f}"
 
 
-def _score_field(name: str) -> str:
-    """The row field behind a score of :func:`summarize`."""
-    return {
-        "w1_ratio (exact)": "w1_ratio",
-        "w1_ratio (critic)": "w1_ratio_critic",
-        "reward_gap_ratio": "reward_gap_ratio",
-    }[name]
-
-
 def sha256(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
@@ -247,20 +238,21 @@ def main(argv=None) -> dict:
 
 def summarize(rows: list[dict]) -> dict:
     """Spearman's rho of each score against the ratio: all, per role, per suite; verdicts."""
+    # Each score's row field and sign: a likelier transfer has a smaller w1_ratio, so rho
+    # is taken of -w1_ratio against the ratio.
     scores = {
-        # A likelier transfer has a smaller w1_ratio: rho of -w1_ratio against the ratio.
-        "w1_ratio (exact)": lambda r: -r["w1_ratio"],
-        "w1_ratio (critic)": lambda r: -r["w1_ratio_critic"],
-        "reward_gap_ratio": lambda r: r["reward_gap_ratio"],
+        "w1_ratio (exact)": ("w1_ratio", -1.0),
+        "w1_ratio (critic)": ("w1_ratio_critic", -1.0),
+        "reward_gap_ratio": ("reward_gap_ratio", 1.0),
     }
 
     def rhos(subset):
         out = {}
-        for k, f in scores.items():
+        for name, (field, sign) in scores.items():
             # A reward that rates the experts and the sources' exploration alike has no
             # reward gap (None): it is left out of that score's rho.
-            pairs = [(f(r), r["ratio"]) for r in subset if r[_score_field(k)] is not None]
-            out[k] = spearman([a for a, _ in pairs], [b for _, b in pairs])
+            pairs = [(sign * r[field], r["ratio"]) for r in subset if r[field] is not None]
+            out[name] = spearman([a for a, _ in pairs], [b for _, b in pairs])
         return out
 
     groups = {"all transfers": rows}

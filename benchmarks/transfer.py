@@ -500,8 +500,11 @@ def stage_transfer(
     if monitor.exists():
         rows = list(csv.reader(monitor.read_text().splitlines()[2:]))
         curve = [[round(float(r[0]), 1), int(r[1])] for r in rows]
-    learner = {k: config.for_task(target).to_dict()[k] for k in LEARNER_FIELDS}
-    out = {**record, "training_episodes": curve, "learner_settings": learner}
+    out = {
+        **record,
+        "training_episodes": curve,
+        "learner_settings": learner_settings(config, target),
+    }
     if reward_path is not None:
         episodes = min(5, config.eval_episodes)
         policy = run_dir / "policy.safetensors"
@@ -971,6 +974,12 @@ def check_trainings(stages: list[Stage]) -> None:
             )
 
 
+def learner_settings(config, target: str) -> dict:
+    """``config``'s ``LEARNER_FIELDS`` in ``target``'s domain, as its stage file holds them."""
+    values = config.for_task(target).to_dict()
+    return json.loads(json.dumps({k: values[k] for k in LEARNER_FIELDS}))
+
+
 def oracle_settings(settings: dict) -> dict:
     """The learner settings as far as the oracle, which learns from the true reward, sees
     them: ``learner_termination`` "offset" and "penalty" shift only a learned reward, so for
@@ -988,8 +997,7 @@ def changes_oracle(preset: str, overrides: dict, target: str) -> bool:
     budget or evaluation), so that the preset's own oracle stages do not serve them."""
 
     def settings(over: dict) -> dict:
-        config = _config(preset, over).for_task(target).to_dict()
-        return oracle_settings(json.loads(json.dumps({k: config[k] for k in LEARNER_FIELDS})))
+        return oracle_settings(learner_settings(_config(preset, over), target))
 
     return settings(overrides) != settings({})
 
@@ -999,8 +1007,7 @@ def check_oracles(stages: list[Stage], config) -> None:
     for stage in stages:
         if stage.name.startswith("transfer-oracle") and stage.done():
             target = stage.args[2]  # stage_transfer(work, run, target, ...)
-            wanted = {k: config.for_task(target).to_dict()[k] for k in LEARNER_FIELDS}
-            wanted = oracle_settings(json.loads(json.dumps(wanted)))
+            wanted = oracle_settings(learner_settings(config, target))
             saved = oracle_settings(stage.load()["result"].get("learner_settings") or {})
             if saved != wanted:
                 raise SystemExit(
@@ -1557,6 +1564,7 @@ def main(argv: list[str] | None = None, executor=None) -> dict:
     if args.shared_only or args.methods_only:
         return {}
     summary = summarize(suite, config, args.seeds, methods, stages)
+    same = [m for m in methods if m in SAME_AS_TRAIRL]  # rows read from TraIRL's stages
     name = table_name(args.suite, args.tag, requested, args.preset)
     data = {
         "suite": args.suite,
@@ -1571,7 +1579,7 @@ def main(argv: list[str] | None = None, executor=None) -> dict:
         "methods": methods,
         **summary,
         "rows_not_finished": list(left_out),
-        "rows_same_as_trairl": [m for m in methods if m in SAME_AS_TRAIRL],
+        "rows_same_as_trairl": same,
         "stage_wall_clock_s": {s.name: s.load()["wall_clock_s"] for s in stages},
         "machine": meta,
     }
@@ -1588,7 +1596,6 @@ def main(argv: list[str] | None = None, executor=None) -> dict:
     out = args.results_dir
     write_json_atomic(out / f"{name}.json", data)
     text = markdown(args.suite, suite, args, config, overrides, summary, stages, meta)
-    same = [m for m in methods if m in SAME_AS_TRAIRL]
     if same:
         text += (
             f"\nSame recipe as TraIRL under `{args.preset}`, so the same stages and figures: "
