@@ -11,6 +11,12 @@ ratio, over all transfers and per suite.
 The check itself reads no target return; the returns here are only the validation's
 yardstick. Each task's exploration rollouts are made once and shared by every reward.
 
+A reward transferred by two learners of different seeds (the runner's candidates of a
+``--set transfer_candidates=2`` recipe) measures the yardstick itself: how well two
+learners on one reward rank each other bounds how well any score of the reward alone can
+rank single transfers, and their mean ratio is a less noisy yardstick for the check. Those
+pairs are read from the stages, without rollouts (``--rescore`` includes them too).
+
 The check is seeded, so a transfer already in ``check.json`` keeps its figures when its
 reward file has the same SHA-256 and the code the check runs (``CHECK_CODE``) is unchanged in
 git between the commit that measured the row and now; only new or changed transfers are
@@ -56,6 +62,9 @@ CHECK_FIGURES = (
     "expert_sample",
 )
 STAGE = re.compile(r"transfer-(?P<method>.+)-(?P<target>[a-z]+-[a-z0-9]+)-seed(?P<seed>\d+)\.json")
+RETEST = re.compile(
+    r"transfer-(?P<method>.+)-(?P<target>[a-z]+-[a-z0-9]+)-seed(?P<seed>\d+)-try1\.json"
+)
 
 
 def _suite_of(folder: Path, preset: str) -> tuple[str, str | None]:
@@ -107,6 +116,120 @@ def finished_transfers(results: Path, preset: str, suites=None) -> list[dict]:
                 }
             )
     return out
+
+
+def _oracle_mean(results: Path, suite_name: str, preset: str, target: str) -> float | None:
+    """The mean return of the target's oracle seeds (candidate 0 of each), or None."""
+    slug = _runner().short(target).lower()
+    oracle_dir = results / f"{suite_name}-{preset}" / "stages"
+    oracles = [
+        json.loads(p.read_text())["result"]["evaluation"]["mean"]
+        for p in sorted(oracle_dir.glob(f"transfer-oracle-{slug}-seed*.json"))
+        if not p.stem.endswith(tuple(f"-try{k}" for k in range(1, 10)))
+    ]
+    return float(np.mean(oracles)) if oracles else None
+
+
+def retest_pairs(results: Path, preset: str, suites=None) -> list[dict]:
+    """Every reward transferred by two learners of different seeds (the runner's
+    candidates 0 and 1 of a ``transfer_candidates=2`` recipe, stages ``...-seedN`` and
+    ``...-seedN-try1``), the oracle's own reward among them: the yardstick's noise.
+
+    Each pair has both learners' ratio to the target's oracle mean and the SHA-256 of the
+    reward file both trained on (None for the oracle's true reward)."""
+    runner = _runner()
+    out = []
+    for folder in sorted(results.glob(f"*-{preset}*/stages")):
+        suite_name, tag = _suite_of(folder.parent, preset)
+        if suite_name not in runner.SUITES or (suites and suite_name not in suites):
+            continue
+        suite = runner.SUITES[suite_name]
+        train_name = suite.train_suite or suite_name
+        for path in sorted(folder.glob("transfer-*-try1.json")):
+            m = RETEST.fullmatch(path.name)
+            first = path.with_name(path.name.replace("-try1.json", ".json"))
+            if m is None or not first.exists():
+                continue
+            records = [json.loads(p.read_text())["result"] for p in (first, path)]
+            target = records[0]["target"]
+            oracle = _oracle_mean(results, suite_name, preset, target)
+            if oracle is None:
+                continue
+            reward_sha = None
+            if m["method"] != "oracle":
+                # A recipe that changes only the transfer (as transfer_candidates does)
+                # reads its reward from the untagged training stages.
+                name = f"train-{m['method']}-seed{m['seed']}.reward.safetensors"
+                candidates = [
+                    results / f"{train_name}-{preset}-{tag}" / "stages" / name,
+                    results / f"{train_name}-{preset}" / "stages" / name,
+                ]
+                reward = next((c for c in candidates if c.exists()), None)
+                if reward is None:
+                    continue
+                reward_sha = sha256(reward)
+            out.append(
+                {
+                    "suite": suite_name,
+                    "role": suite.role,
+                    "tag": tag,
+                    "method": m["method"],
+                    "seed": int(m["seed"]),
+                    "target": target,
+                    "reward_sha256": reward_sha,
+                    "learner_seeds": [r["seed"] for r in records],
+                    "ratios": [r["evaluation"]["mean"] / oracle for r in records],
+                }
+            )
+    return out
+
+
+def summarize_retest(pairs: list[dict], rows: list[dict]) -> dict:
+    """How far two learners on one reward agree, and the check's rho against their mean.
+
+    The rank agreement of the two learners' ratios bounds how well any score of the reward
+    alone can rank single transfers; against the mean of both learners the yardstick is
+    less noisy."""
+    learned = [p for p in pairs if p["method"] != "oracle"]
+    oracle = [p for p in pairs if p["method"] == "oracle"]
+
+    def agreement(subset):
+        if not subset:
+            return None
+        a = np.array([p["ratios"] for p in subset])
+        return {
+            "pairs": len(subset),
+            "spearman_between_learners": spearman(a[:, 0], a[:, 1]),
+            "mean_abs_difference": float(np.mean(np.abs(a[:, 0] - a[:, 1]))),
+            "std_across_rewards": float(np.std(a.mean(axis=1))) if len(a) > 1 else None,
+        }
+
+    checked = {(r["reward_sha256"], r["target"]): r for r in rows if "verdict" in r}
+    matched = [
+        (p, checked[(p["reward_sha256"], p["target"])])
+        for p in learned
+        if (p["reward_sha256"], p["target"]) in checked
+    ]
+    against_mean = {}
+    for name, field, sign in (
+        ("w1_ratio (exact)", "w1_ratio", -1.0),
+        ("reward_gap_ratio", "reward_gap_ratio", 1.0),
+    ):
+        use = [(p, r) for p, r in matched if r[field] is not None]
+        against_mean[name] = {
+            "mean of both learners": spearman(
+                [sign * r[field] for _, r in use], [float(np.mean(p["ratios"])) for p, _ in use]
+            ),
+            "learner 0 alone": spearman(
+                [sign * r[field] for _, r in use], [p["ratios"][0] for p, _ in use]
+            ),
+        }
+    return {
+        "learned_rewards": agreement(learned),
+        "oracle": agreement(oracle),
+        "check_against_both_learners": against_mean,
+        "pairs": pairs,
+    }
 
 
 def _fmt(x) -> str:
@@ -291,6 +414,7 @@ def write(
         "command": command,
         "transfers": rows,
         **summarize(rows),
+        "retest": summarize_retest(retest_pairs(args.results_dir, args.preset, args.suites), rows),
         "wall_clock_s": wall_clock,
         "unchecked": unchecked,
         "machine": meta,
@@ -367,6 +491,11 @@ def markdown(data: dict, meta: dict) -> str:
         f"Verdicts (threshold {data['transfers'][0]['threshold']}): likely {v['likely']['n']} "
         f"(mean ratio {fmt(v['likely']['mean_ratio'])}), unlikely {v['unlikely']['n']} "
         f"(mean ratio {fmt(v['unlikely']['mean_ratio'])}).",
+    ]
+    lines += retest_markdown(data["retest"], rho)
+    lines += [
+        "",
+        "## Every checked transfer",
         "",
         "| suite | tag | method | seed | target | ratio | w1_ratio exact | w1_ratio critic | "
         "reward_gap_ratio | verdict | checked at |",
@@ -389,6 +518,59 @@ def markdown(data: dict, meta: dict) -> str:
         "",
     ]
     return "\n".join(lines)
+
+
+def retest_markdown(retest: dict, rho) -> list[str]:
+    """The section on two learners per reward (empty when no reward has two)."""
+    if not retest["pairs"]:
+        return []
+    lines = [
+        "",
+        "## The yardstick's own noise: two learners on one reward",
+        "",
+        "Rewards transferred by two learners of different seeds (the runner's candidates 0 "
+        "and 1 of a `--set transfer_candidates=2` recipe, tag `best2`; candidate 0 is the "
+        "suite's own transfer stage). A check computed from the reward alone cannot rank "
+        "single transfers better than two learners on the same reward rank each other.",
+        "",
+        "| reward | pairs | rho between the two learners' ratios | mean abs. difference "
+        "of the ratios | std of the reward's mean ratio across rewards |",
+        "|---|---:|---|---:|---:|",
+    ]
+    for name, key in (("learned rewards", "learned_rewards"), ("the oracle's", "oracle")):
+        a = retest[key]
+        if a is None:
+            continue
+        spread = "n/a" if a["std_across_rewards"] is None else f"{a['std_across_rewards']:.2f}"
+        lines.append(
+            f"| {name} | {a['pairs']} | {rho(a['spearman_between_learners'])} | "
+            f"{a['mean_abs_difference']:.2f} | {spread} |"
+        )
+    lines += [
+        "",
+        "The check's scores on the same learned rewards, against the mean ratio of both "
+        "learners and against learner 0's alone:",
+        "",
+        "| score | mean of both learners | learner 0 alone |",
+        "|---|---|---|",
+    ]
+    for name, s in retest["check_against_both_learners"].items():
+        lines.append(
+            f"| {name} | {rho(s['mean of both learners'])} | {rho(s['learner 0 alone'])} |"
+        )
+    lines += [
+        "",
+        "| suite | method | seed | target | learner seeds | ratios |",
+        "|---|---|---:|---|---|---|",
+    ]
+    for p in retest["pairs"]:
+        lines.append(
+            f"| {p['suite']} | {p['method']} | {p['seed']} | "
+            f"{p['target'].removeprefix('TraIRL').removesuffix('-v0')} | "
+            f"{', '.join(str(s) for s in p['learner_seeds'])} | "
+            f"{', '.join(f'{r:.2f}' for r in p['ratios'])} |"
+        )
+    return lines
 
 
 if __name__ == "__main__":

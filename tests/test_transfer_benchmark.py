@@ -641,3 +641,72 @@ def test_check_validation_leaves_a_transfer_without_a_reward_gap_out_of_that_rho
     rho = cv.summarize(rows)["spearman"]["all transfers"]
     assert rho["w1_ratio (exact)"]["n"] == 4
     assert rho["reward_gap_ratio"] == {"rho": 1.0, "p": pytest.approx(0.0), "n": 3}
+
+
+def test_check_validation_pairs_two_learners_on_one_reward_and_scores_against_their_mean(
+    tmp_path,
+):
+    cv = load_check_validation()
+    results = tmp_path / "results"
+    target = "TraIRLHalfCheetah-NoDisability-v0"
+
+    def stage(folder, name, mean, seed):
+        path = results / folder / "stages" / f"{name}.json"
+        path.parent.mkdir(parents=True, exist_ok=True)
+        record = {"target": target, "seed": seed, "evaluation": {"mean": mean}}
+        path.write_text(json.dumps({"stage": name, "result": record}))
+
+    for seed, oracle in enumerate((900.0, 1100.0)):  # oracle mean 1000
+        stage(
+            "halfcheetah-cpu", f"transfer-oracle-halfcheetah-nodisability-seed{seed}", oracle, seed
+        )
+    stage("halfcheetah-cpu", "transfer-oracle-halfcheetah-nodisability-seed0-try1", 1200.0, 1000)
+    rows = []
+    for seed, (first, second, gap) in enumerate(
+        ((100.0, 300.0, 0.1), (500.0, 700.0, 0.5), (900.0, 800.0, 0.9))
+    ):
+        reward = (
+            results / "halfcheetah-cpu" / "stages" / f"train-trairl-seed{seed}.reward.safetensors"
+        )
+        reward.write_bytes(f"reward {seed}".encode())
+        name = f"transfer-trairl-halfcheetah-nodisability-seed{seed}"
+        stage("halfcheetah-cpu-best2", name, first, seed)
+        stage("halfcheetah-cpu-best2", name + "-try1", second, seed + 1000)
+        rows.append(
+            {
+                "reward_sha256": cv.sha256(reward),
+                "target": target,
+                "verdict": "likely",
+                "w1_ratio": 1.0,
+                "reward_gap_ratio": gap,
+            }
+        )
+    stage("halfcheetah-cpu-best2", "transfer-rime-halfcheetah-nodisability-seed0-try1", 1.0, 0)
+
+    pairs = cv.retest_pairs(results, "cpu")
+    # The rime try without its candidate 0 is no pair; the oracle's pair is normalized by
+    # the mean of the oracle's candidate-0 seeds, as the learned rewards' are.
+    assert [(p["method"], p["seed"]) for p in pairs] == [
+        ("oracle", 0),
+        ("trairl", 0),
+        ("trairl", 1),
+        ("trairl", 2),
+    ]
+    assert pairs[0]["ratios"] == pytest.approx([0.9, 1.2])
+    assert pairs[0]["reward_sha256"] is None
+    assert pairs[1]["ratios"] == pytest.approx([0.1, 0.3])
+    assert pairs[1]["learner_seeds"] == [0, 1000]
+
+    summary = cv.summarize_retest(pairs, rows)
+    learned = summary["learned_rewards"]
+    assert learned["pairs"] == 3
+    assert learned["spearman_between_learners"]["rho"] == pytest.approx(1.0)
+    assert learned["mean_abs_difference"] == pytest.approx((0.2 + 0.2 + 0.1) / 3)
+    gap = summary["check_against_both_learners"]["reward_gap_ratio"]
+    assert gap["mean of both learners"]["rho"] == pytest.approx(1.0)
+    assert gap["mean of both learners"]["n"] == 3
+    # A constant score has no rank correlation.
+    assert (
+        summary["check_against_both_learners"]["w1_ratio (exact)"]["learner 0 alone"]["rho"] is None
+    )
+    assert summary["oracle"]["pairs"] == 1
