@@ -20,14 +20,61 @@ IDS = tuple(
 )
 
 
-def test_twelve_tasks_with_the_issue_names():
+def test_twelve_tasks_with_the_issue_names_in_two_versions():
     expected = {
-        f"TraIRL{task}-{patient}{disabled}-v0"
+        f"TraIRL{task}-{patient}{disabled}-{version}"
         for task, joint in (("Feeding", "Wrist"), ("ScratchItch", "Wrist"), ("Drinking", "Elbow"))
         for patient in ("Static", "Tremor")
         for disabled in ("", f"{joint}Disabled")
+        for version in ("v0", "v1")
     }
     assert set(IDS) == expected
+
+
+def test_v1_places_the_robot_anew_in_every_episode_and_v0_keeps_it():
+    from gym_trairl.envs.assistive import PLACEMENT_NOISE_V1
+
+    for version, spread in (("v0", False), ("v1", True)):
+        env = gym.make(f"TraIRLScratchItch-Static-{version}").unwrapped
+        bases, targets = [], []
+        for seed in range(8):
+            obs, _ = env.reset(seed=seed)
+            bases.append(env.model.body_pos[env._base].copy())
+            # Where the itch lies in the robot's frame: tool tip (rel. base) + tip-to-itch.
+            targets.append(obs[14:17] + obs[21:24])
+        bases, targets = np.array(bases), np.array(targets)
+        offsets = bases - bases.mean(axis=0) if spread else bases - bases[0]
+        if spread:
+            noise = np.array(PLACEMENT_NOISE_V1["scratch_itch"])
+            assert np.all(np.abs(bases - np.array([0.0, 0.0, 0.5])) <= noise + 1e-12)
+            assert np.all(targets.std(axis=0)[:2] > 0.03)  # beyond v0's +-3 cm target noise
+            # The pedestal moves with the base.
+            pedestal = env.model.geom_pos[env._pedestal] - env.model.body_pos[env._base]
+            np.testing.assert_allclose(pedestal, [0.0, 0.0, -0.25])
+        else:
+            np.testing.assert_array_equal(offsets, 0.0)
+            assert np.all(targets.std(axis=0) < 0.03)
+        env.close()
+    # v0 with placement_noise=0 draws exactly what it drew before the option existed: the
+    # same seed gives the same episode with or without the argument.
+    a = TraIRLAssistiveEnv("feeding", tremor=True)
+    b = TraIRLAssistiveEnv("feeding", tremor=True, placement_noise=0.0)
+    np.testing.assert_array_equal(a.reset(seed=5)[0], b.reset(seed=5)[0])
+
+
+@pytest.mark.parametrize(
+    "env_id", ["TraIRLFeeding-Static-v1", "TraIRLScratchItch-Static-v1", "TraIRLDrinking-Static-v1"]
+)
+def test_the_scripted_reach_gets_to_the_goal_wherever_v1_places_the_robot(env_id):
+    env = gym.make(env_id)
+    for seed in range(3):
+        obs, _ = env.reset(seed=seed)
+        closest = np.inf
+        for _ in range(200):
+            obs, _, _, _, info = env.step(scripted_reach_action(env.unwrapped, obs))
+            closest = min(closest, info["distance"])
+        assert closest < 0.03
+    env.close()
 
 
 @pytest.mark.parametrize("env_id", IDS)
@@ -162,6 +209,9 @@ def test_bad_arguments_are_rejected():
         TraIRLAssistiveEnv("bathing")
     with pytest.raises(ValueError, match="distinct arm joint indices 0-6, got"):
         TraIRLAssistiveEnv("feeding", disabled_joints=(7,))
+    for bad in (-0.1, (0.1, 0.1), "wide", float("nan")):
+        with pytest.raises(ValueError, match="placement_noise must be a non-negative float"):
+            TraIRLAssistiveEnv("feeding", placement_noise=bad)
 
 
 @pytest.mark.parametrize(

@@ -11,7 +11,13 @@ from itertools import combinations
 import gymnasium as gym
 
 from gym_trairl.envs.ant import ANT_NUM_LEGS, TraIRLAntEnv
-from gym_trairl.envs.assistive import ELBOW_JOINT, EPISODE_STEPS, WRIST_JOINT, TraIRLAssistiveEnv
+from gym_trairl.envs.assistive import (
+    ELBOW_JOINT,
+    EPISODE_STEPS,
+    PLACEMENT_NOISE_V1,
+    WRIST_JOINT,
+    TraIRLAssistiveEnv,
+)
 from gym_trairl.envs.half_cheetah import TraIRLHalfCheetahEnv
 
 __all__ = [
@@ -39,6 +45,8 @@ def _ant_tasks() -> dict[str, dict]:
 
 
 def _assistive_tasks() -> dict[str, dict]:
+    """The twelve assistive tasks as ``-v0`` (the robot in one place) and as ``-v1`` (the
+    robot placed anew in every episode, ``PLACEMENT_NOISE_V1``)."""
     tasks = {}
     for prefix, task, joint, joint_name in (
         ("Feeding", "feeding", WRIST_JOINT, "Wrist"),
@@ -51,7 +59,14 @@ def _assistive_tasks() -> dict[str, dict]:
             tasks[f"TraIRL{prefix}-{patient}-v0"] = {**base, "disabled_joints": ()}
             disabled = {**base, "disabled_joints": (joint,)}
             tasks[f"TraIRL{prefix}-{patient}{joint_name}Disabled-v0"] = disabled
-    return tasks
+    placed = {
+        env_id.removesuffix("-v0") + "-v1": {
+            **kw,
+            "placement_noise": PLACEMENT_NOISE_V1[kw["task"]],
+        }
+        for env_id, kw in tasks.items()
+    }
+    return {**tasks, **placed}
 
 
 _ASSISTIVE = _assistive_tasks()

@@ -95,6 +95,33 @@ _MOUTH_OFFSET = np.array([-0.1, 0.0, -0.03])  # the mouth site, just in front of
 _FOREARM = (np.array([0.95, 0.28, 0.85]), np.array([0.66, 0.28, 0.85]))  # elbow -> wrist
 _FOREARM_RADIUS = 0.035
 TARGET_NOISE = 0.03  # the head (or the itch's forearm) is offset by U(-0.03, 0.03) per axis
+#: The ``-v1`` tasks' placement of the robot relative to the person, per task: the robot's
+#: base (with its pedestal) is offset by ``U(-n, n)`` per axis (x towards the person, y
+#: sideways, z up; m) at every reset, so the mouth or the itch lies somewhere else in the
+#: robot's frame in every episode, as Assistive Gym places its robot anew per episode. A
+#: reward learned from demonstrations then has to follow the tool-to-target vector: with
+#: the base fixed (``-v0``) the tool's position and the joint angles tell where the goal is
+#: as well, and rewards learned on the feeding sources sent the scratching tool to where the
+#: spoon feeds (``benchmarks/results/analysis/assistive-reward-probe.md``). Drinking's is
+#: half as wide: with the elbow locked (``DrinkingElbowDisabled``) the scripted reach got
+#: the cup within the goal radius in 46% of 24 seeded episodes at +-0.1 m, 92% at +-0.05 m;
+#: feeding and scratch itch, with or without their wrist, in 100% at +-0.1 m.
+PLACEMENT_NOISE_V1 = {
+    "feeding": (0.1, 0.1, 0.05),
+    "scratch_itch": (0.1, 0.1, 0.05),
+    "drinking": (0.05, 0.05, 0.025),
+}
+
+
+def _placement_noise(value) -> np.ndarray | None:
+    """``value`` as (x, y, z) noise widths, or None when it is not 1 or 3 finite floats >= 0."""
+    try:
+        array = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        return None
+    if array.shape not in ((), (3,)) or not np.all(np.isfinite(array)) or np.any(array < 0):
+        return None
+    return np.broadcast_to(array, (3,)).copy()
 
 
 def franka_assets_dir() -> Path:
@@ -245,6 +272,9 @@ class TraIRLAssistiveEnv(MujocoEnv, utils.EzPickle):
     | ``TraIRLDrinking-StaticElbowDisabled-v0`` | drinking       | no     | elbow (3)      |
     | ``TraIRLDrinking-TremorElbowDisabled-v0`` | drinking       | yes    | elbow (3)      |
 
+    Each ID also exists as ``-v1``: the same task with the robot placed anew in every
+    episode (see Starting State).
+
     ## Action Space
     ``Box(-1, 1, (7,), float32)``: each arm joint's position target for the step is its
     current angle plus ``ACTION_SCALE = 0.05`` rad times the action (as in Assistive Gym;
@@ -287,7 +317,10 @@ class TraIRLAssistiveEnv(MujocoEnv, utils.EzPickle):
     drinking ``TASK_HOME_QPOS["drinking"]``, the cup upright above and in front of the mouth,
     with the elbow at an angle from which the mouth is reachable when it is locked), at
     rest. The head (feeding, drinking) or the forearm (scratch itch) is offset by
-    ``U(-0.03, 0.03)`` m per axis; tremor phases are drawn uniformly in ``[0, 2 pi)``.
+    ``U(-0.03, 0.03)`` m per axis; tremor phases are drawn uniformly in ``[0, 2 pi)``. With
+    ``placement_noise`` n (the ``-v1`` tasks: ``PLACEMENT_NOISE_V1``) the robot's base is
+    moved by ``U(-n, n)`` per axis as well, so the goal lies in a new place in the robot's
+    frame in every episode; the ``-v0`` tasks keep the base in one place.
 
     ## Episode End
     No termination; the registered tasks truncate after 200 steps (4 s).
@@ -295,7 +328,8 @@ class TraIRLAssistiveEnv(MujocoEnv, utils.EzPickle):
     ## Arguments
     ``task`` (``"feeding"``, ``"scratch_itch"``, ``"drinking"``), ``tremor`` (bool),
     ``disabled_joints`` (arm joint indices 0-6), and MujocoEnv's ``render_mode``,
-    ``width``, ``height``, ``default_camera_config``. Tremor: ``TREMOR_AMPLITUDE`` (0.03 m head, 0.02 m forearm),
+    ``width``, ``height``, ``default_camera_config``; ``placement_noise``, a float or
+    (x, y, z) in m (0 for the ``-v0`` tasks, ``PLACEMENT_NOISE_V1[task]`` for ``-v1``). Tremor: ``TREMOR_AMPLITUDE`` (0.03 m head, 0.02 m forearm),
     ``TREMOR_FREQUENCY`` 1 Hz, ``TREMOR_NOISE`` 0.003 m with ``TREMOR_NOISE_TIME`` 0.2 s (an
     Ornstein-Uhlenbeck process; see the module constants).
     """
@@ -311,6 +345,7 @@ class TraIRLAssistiveEnv(MujocoEnv, utils.EzPickle):
         width: int = 480,
         height: int = 360,
         default_camera_config: dict | None = None,
+        placement_noise: float | Sequence[float] = 0.0,
     ):
         if task not in TASK_KINDS:
             raise ValueError(f"task must be one of {TASK_KINDS}, got {task!r}")
@@ -320,9 +355,24 @@ class TraIRLAssistiveEnv(MujocoEnv, utils.EzPickle):
             raise ValueError(
                 f"disabled_joints must be distinct arm joint indices 0-6, got {disabled_joints!r}"
             )
+        noise = _placement_noise(placement_noise)
+        if noise is None:
+            raise ValueError(
+                "placement_noise must be a non-negative float or three of them (x, y, z in "
+                f"m), got {placement_noise!r}"
+            )
         utils.EzPickle.__init__(
-            self, task, tremor, joints, render_mode, width, height, default_camera_config
+            self,
+            task,
+            tremor,
+            joints,
+            render_mode,
+            width,
+            height,
+            default_camera_config,
+            tuple(noise),
         )
+        self.placement_noise = noise
         self.task, self.tremor, self.disabled_joints = task, bool(tremor), joints
         self._disabled = list(joints)  # index list for the action hot path
         self._xml = scene_xml(task)
@@ -348,6 +398,10 @@ class TraIRLAssistiveEnv(MujocoEnv, utils.EzPickle):
         self._tip = m.site("tool_tip").id
         self._tool_body = m.body("tool").id
         self._base = m.body("robot_base").id
+        self._base_home = m.body_pos[self._base].copy()
+        self._pedestal = m.geom("pedestal").id
+        self._pedestal_home = m.geom_pos[self._pedestal].copy()
+        self._placement = np.zeros(3)
         target_body = "forearm" if task == "scratch_itch" else "head"
         self._target_site = m.site("itch" if task == "scratch_itch" else "mouth").id
         self._mocap_body = m.body(target_body).id
@@ -430,6 +484,10 @@ class TraIRLAssistiveEnv(MujocoEnv, utils.EzPickle):
         self._phases = rng.uniform(0.0, 2 * np.pi, 2)
         self._noise = rng.normal(0.0, TREMOR_NOISE, 3) if self.tremor else np.zeros(3)
         self._time = 0.0
+        if np.any(self.placement_noise > 0):  # drawn last: the v0 tasks' draws are unchanged
+            self._placement = rng.uniform(-self.placement_noise, self.placement_noise)
+            self.model.body_pos[self._base] = self._base_home + self._placement
+            self.model.geom_pos[self._pedestal] = self._pedestal_home + self._placement
         self._target_ctrl = start.copy()
         self._locked = start.copy()
         ranges = self._default_range.copy()
