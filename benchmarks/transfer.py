@@ -517,12 +517,12 @@ def _pearson(reward_path: Path, target: str, policy_path: Path, seed: int, episo
     transferred policy and of the target's shipped expert (when there is one; rolled out
     for this figure only), and on both together."""
     from gym_trairl.analysis.abstraction import reward_correlation, rollout_states
-    from gym_trairl.experts import SHIPPED_EXPERT_IDS, load_expert
+    from gym_trairl.experts import load_expert, load_manifest
     from gym_trairl.rewards import RewardModel
 
     model = RewardModel.load(reward_path)
     policies = {"transferred": load_expert(policy_path)}
-    if target in SHIPPED_EXPERT_IDS:
+    if target in load_manifest():
         policies["expert"] = load_expert(target)
     rows, states, rewards = {}, [], []
     for name, policy in policies.items():
@@ -537,13 +537,14 @@ def _pearson(reward_path: Path, target: str, policy_path: Path, seed: int, episo
 
 def stage_evaluate(suite: Suite, policy: str, episodes: int) -> dict:
     from gym_trairl.evaluation import evaluate
-    from gym_trairl.experts import SHIPPED_EXPERT_IDS, load_expert
+    from gym_trairl.experts import load_expert, load_manifest
 
     out = {}
+    shipped = load_manifest()
     for env_id in (*suite.sources, *suite.targets):
         if policy == "random":
             out[env_id] = evaluate(env_id, None, episodes=episodes).to_dict()
-        elif env_id in SHIPPED_EXPERT_IDS:  # a validation target has no expert
+        elif env_id in shipped:  # a validation target has no expert
             out[env_id] = evaluate(env_id, load_expert(env_id), episodes=episodes).to_dict()
     return {"result": out}
 

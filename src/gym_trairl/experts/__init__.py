@@ -25,7 +25,8 @@ __all__ = [
     "ship_expert",
 ]
 
-#: The paper's expert returns (Tables 1a and 2), the reference of the 80% quality bar.
+#: The paper's expert returns (Tables 1a and 2, and the appendix's failure case), the
+#: reference of the 80% quality bar.
 PAPER_EXPERT_RETURNS: dict[str, float] = {
     "TraIRLHalfCheetah-RearDisabled-v0": 5052.25,
     "TraIRLHalfCheetah-FrontDisabled-v0": 5499.07,
@@ -35,9 +36,14 @@ PAPER_EXPERT_RETURNS: dict[str, float] = {
     "TraIRLAnt-Legs13Disabled-v0": 3369.05,
     "TraIRLAnt-Legs02Disabled-v0": 3590.57,
     "TraIRLAnt-NoDisability-v0": 4092.0,
+    # The failure case's source and target (appendix "Violation of the structural alignment
+    # assumption"): legs 0, 1 from the appendix's extended Ant table (its failure-case table
+    # gives 3,391.57 for the same task), legs 1, 2, 3 from both.
+    "TraIRLAnt-Legs01Disabled-v0": 3127.77,
+    "TraIRLAnt-Legs123Disabled-v0": 1655.42,
 }
 #: The tasks the paper needs experts for (sources and, for evaluation only, targets): the
-#: locomotion tasks of its Tables 1a and 2, and every assistive task.
+#: locomotion tasks of its Tables 1a and 2 and of the failure case, and every assistive task.
 SHIPPED_EXPERT_IDS: tuple[str, ...] = (
     *PAPER_EXPERT_RETURNS,
     *(
