@@ -157,6 +157,18 @@ SUITES: dict[str, Suite] = {
             "Expert": {"TraIRLScratchItch-Static-v0": -1.18},
         },
     ),
+    "assistive-v1": Suite(
+        "paper Table 3 on the -v1 tasks, whose robot is placed anew in every episode (the "
+        "goal lies elsewhere in the robot's frame each time, as in Assistive Gym): feeding a "
+        "static and a tremoring patient -> scratching an itch. Needs shipped -v1 experts",
+        ("TraIRLFeeding-Static-v1", "TraIRLFeeding-Tremor-v1"),
+        ("TraIRLScratchItch-Static-v1",),
+        paper={
+            "TraIRL": {"TraIRLScratchItch-Static-v1": -3.82},
+            "f-IRL (ground)": {"TraIRLScratchItch-Static-v1": -21.35},
+            "Expert": {"TraIRLScratchItch-Static-v1": -1.18},
+        },
+    ),
     "ant-to-halfcheetah": Suite(
         "paper Table 2's last column: the ant suite's reward -> HalfCheetah, one-shot from one "
         "HalfCheetah expert trajectory (sources column: the adapted learner; targets column: "
