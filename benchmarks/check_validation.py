@@ -85,21 +85,15 @@ def finished_transfers(results: Path, preset: str, suites=None) -> list[dict]:
             continue
         suite = runner.SUITES[suite_name]
         train_name = suite.train_suite or suite_name
-        train_dir = results / (f"{train_name}-{preset}" + (f"-{tag}" if tag else "")) / "stages"
-        oracle_dir = results / f"{suite_name}-{preset}" / "stages"
         for path in sorted(folder.glob("transfer-*.json")):
             m = STAGE.fullmatch(path.name)
             if m is None or m["method"] == "oracle":
                 continue
             record = json.loads(path.read_text())["result"]
             target = record["target"]
-            reward = train_dir / f"train-{m['method']}-seed{m['seed']}.reward.safetensors"
-            slug = runner.short(target).lower()
-            oracles = [
-                json.loads(p.read_text())["result"]["evaluation"]["mean"]
-                for p in sorted(oracle_dir.glob(f"transfer-oracle-{slug}-seed*.json"))
-            ]
-            if not reward.exists() or not oracles:
+            reward = _reward_file(results, train_name, preset, tag, m["method"], m["seed"])
+            oracle = _suite_oracle(results, suite, suite_name, preset, folder, target)
+            if reward is None or oracle is None:
                 continue
             out.append(
                 {
@@ -111,21 +105,62 @@ def finished_transfers(results: Path, preset: str, suites=None) -> list[dict]:
                     "target": target,
                     "reward_file": str(reward.relative_to(results.parent.parent)),
                     "return": record["evaluation"]["mean"],
-                    "oracle_mean": float(np.mean(oracles)),
-                    "ratio": record["evaluation"]["mean"] / float(np.mean(oracles)),
+                    "oracle_mean": oracle,
+                    "ratio": record["evaluation"]["mean"] / oracle,
+                    "stages": str(folder.relative_to(results)),
                 }
             )
-    return out
+    # A recipe that changes only the transfer (transfer_candidates) has, as its candidate 0,
+    # a transfer that another folder holds too (the same reward and learner seed, the same
+    # return to the last bit, e.g. under another tag of the same recipe): counted once.
+    unique: dict[tuple, dict] = {}
+    with_candidates = {
+        str(f.relative_to(results))
+        for f in results.glob(f"*-{preset}*/stages")
+        if any(f.glob("*-try1.json"))
+    }
+
+    def first(row):  # a one-candidate recipe's row first, then the untagged one
+        return (row["stages"] in with_candidates, row["tag"] is not None)
+
+    for row in sorted(out, key=first):
+        unique.setdefault((row["target"], row["method"], row["seed"], row["return"]), row)
+    keep = {id(r) for r in unique.values()}
+    return [{k: v for k, v in r.items() if k != "stages"} for r in out if id(r) in keep]
 
 
-def _oracle_mean(results: Path, suite_name: str, preset: str, target: str) -> float | None:
-    """The mean return of the target's oracle seeds (candidate 0 of each), or None."""
+def _reward_file(
+    results: Path, train_name: str, preset: str, tag, method: str, seed
+) -> Path | None:
+    """The reward file a transfer trained on: its recipe's own training stage, or the
+    untagged one when the recipe changes only the transfer (``NOT_TRAINING_FIELDS``)."""
+    name = f"train-{method}-seed{seed}.reward.safetensors"
+    folders = [f"{train_name}-{preset}-{tag}"] if tag else []
+    for folder in (*folders, f"{train_name}-{preset}"):
+        if (results / folder / "stages" / name).exists():
+            return results / folder / "stages" / name
+    return None
+
+
+def _suite_oracle(results: Path, suite, suite_name: str, preset: str, folder: Path, target: str):
+    """The oracle mean a suite's table uses for ``target``: the recipe's own oracle when its
+    folder has one (a recipe that changes the oracle's learner), else the suite's, or that
+    of the suite it takes the target's oracle from (``oracle_suites``)."""
+    own = _oracle_mean(folder, target)
+    if own is not None:
+        return own
+    other = suite.oracle_suites.get(target, suite_name)
+    return _oracle_mean(results / f"{other}-{preset}" / "stages", target)
+
+
+def _oracle_mean(stages: Path, target: str) -> float | None:
+    """The mean return of the target's oracle seeds in ``stages`` (candidate 0 of each, as
+    the runner's tables use), or None when there are none."""
     slug = _runner().short(target).lower()
-    oracle_dir = results / f"{suite_name}-{preset}" / "stages"
     oracles = [
         json.loads(p.read_text())["result"]["evaluation"]["mean"]
-        for p in sorted(oracle_dir.glob(f"transfer-oracle-{slug}-seed*.json"))
-        if not p.stem.endswith(tuple(f"-try{k}" for k in range(1, 10)))
+        for p in sorted(stages.glob(f"transfer-oracle-{slug}-seed*.json"))
+        if re.fullmatch(rf"transfer-oracle-{re.escape(slug)}-seed\d+\.json", p.name)
     ]
     return float(np.mean(oracles)) if oracles else None
 
@@ -152,19 +187,12 @@ def retest_pairs(results: Path, preset: str, suites=None) -> list[dict]:
                 continue
             records = [json.loads(p.read_text())["result"] for p in (first, path)]
             target = records[0]["target"]
-            oracle = _oracle_mean(results, suite_name, preset, target)
+            oracle = _suite_oracle(results, suite, suite_name, preset, folder, target)
             if oracle is None:
                 continue
             reward_sha = None
             if m["method"] != "oracle":
-                # A recipe that changes only the transfer (as transfer_candidates does)
-                # reads its reward from the untagged training stages.
-                name = f"train-{m['method']}-seed{m['seed']}.reward.safetensors"
-                candidates = [
-                    results / f"{train_name}-{preset}-{tag}" / "stages" / name,
-                    results / f"{train_name}-{preset}" / "stages" / name,
-                ]
-                reward = next((c for c in candidates if c.exists()), None)
+                reward = _reward_file(results, train_name, preset, tag, m["method"], m["seed"])
                 if reward is None:
                     continue
                 reward_sha = sha256(reward)
@@ -177,7 +205,7 @@ def retest_pairs(results: Path, preset: str, suites=None) -> list[dict]:
                     "seed": int(m["seed"]),
                     "target": target,
                     "reward_sha256": reward_sha,
-                    "learner_seeds": [r["seed"] for r in records],
+                    "learner_seeds": [r.get("seed") for r in records],
                     "ratios": [r["evaluation"]["mean"] / oracle for r in records],
                 }
             )

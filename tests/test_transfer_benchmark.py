@@ -710,3 +710,52 @@ def test_check_validation_pairs_two_learners_on_one_reward_and_scores_against_th
         summary["check_against_both_learners"]["w1_ratio (exact)"]["learner 0 alone"]["rho"] is None
     )
     assert summary["oracle"]["pairs"] == 1
+
+
+def test_check_validation_finds_each_transfer_once_with_the_oracle_its_table_uses(tmp_path):
+    cv = load_check_validation()
+    results = tmp_path / "benchmarks" / "results"
+    none = "TraIRLHalfCheetah-NoDisability-v0"
+
+    def stage(folder, name, mean):
+        path = results / folder / "stages" / f"{name}.json"
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(json.dumps({"result": {"target": none, "evaluation": {"mean": mean}}}))
+
+    def reward(folder, name):
+        path = results / folder / "stages" / f"{name}.reward.safetensors"
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_bytes(b"r")
+
+    for seed, mean in enumerate((900.0, 1100.0)):
+        stage("halfcheetah-cpu", f"transfer-oracle-halfcheetah-nodisability-seed{seed}", mean)
+    # A second oracle candidate is not part of the table's oracle mean.
+    stage("halfcheetah-cpu", "transfer-oracle-halfcheetah-nodisability-seed0-try1", 9000.0)
+    reward("halfcheetah-cpu", "train-trairl-seed0")
+    stage("halfcheetah-cpu", "transfer-trairl-halfcheetah-nodisability-seed0", 500.0)
+    # transfer_candidates=2 under a tag: candidate 0 is the same transfer (counted once),
+    # its reward is the untagged training's.
+    stage("halfcheetah-cpu-best2", "transfer-trairl-halfcheetah-nodisability-seed0", 500.0)
+    stage("halfcheetah-cpu-best2", "transfer-trairl-halfcheetah-nodisability-seed0-try1", 700.0)
+    # A transfer-only tag with a different outcome is a row of its own.
+    stage("halfcheetah-cpu-no-shaping", "transfer-trairl-halfcheetah-nodisability-seed0", 300.0)
+    # A single-source suite takes its NoDisability oracle from the halfcheetah suite.
+    reward("halfcheetah-single-none-cpu", "train-trairl-seed0")
+    stage("halfcheetah-single-none-cpu", "transfer-trairl-halfcheetah-nodisability-seed0", 800.0)
+
+    rows = cv.finished_transfers(results, "cpu")
+    got = sorted((r["suite"], r["tag"] or "", r["ratio"]) for r in rows)
+    assert got == [
+        ("halfcheetah", "", pytest.approx(0.5)),
+        ("halfcheetah", "no-shaping", pytest.approx(0.3)),
+        ("halfcheetah-single-none", "", pytest.approx(0.8)),
+    ]
+    tagged = next(r for r in rows if r["tag"] == "no-shaping")
+    assert tagged["reward_file"].endswith(
+        "halfcheetah-cpu/stages/train-trairl-seed0.reward.safetensors"
+    )
+    pairs = cv.retest_pairs(results, "cpu")
+    assert [(p["method"], p["ratios"]) for p in pairs] == [
+        ("oracle", [pytest.approx(0.9), pytest.approx(9.0)]),
+        ("trairl", [pytest.approx(0.5), pytest.approx(0.7)]),
+    ]
