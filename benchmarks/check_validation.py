@@ -18,8 +18,9 @@ rank single transfers, and their mean ratio is a less noisy yardstick for the ch
 pairs are read from the stages, without rollouts (``--rescore`` includes them too).
 
 The check is seeded, so a transfer already in ``check.json`` keeps its figures when its
-reward file has the same SHA-256 and the code the check runs (``CHECK_CODE``) is unchanged in
-git between the commit that measured the row and now; only new or changed transfers are
+reward file has the same SHA-256 and the code the check runs (``CHECK_CODE``, and the shipped
+experts it rolled out for a reward file without an expert sample) is unchanged in git
+between the commit that measured the row and now; only new or changed transfers are
 checked again (``--fresh`` checks every one). Each row names the commit that measured it.
 
     python benchmarks/check_validation.py [--suites halfcheetah ...] [--limit N] [--fresh]
@@ -51,8 +52,10 @@ CHECK_CODE = (
     "src/gym_trairl/analysis/abstraction.py",
     "src/gym_trairl/rewards",
     "src/gym_trairl/envs",
-    "src/gym_trairl/data/experts",
 )
+#: A reward file without an expert sample is checked against rollouts of its sources'
+#: shipped experts: such a row also depends on those experts' files (and on no other).
+EXPERTS_DIR = "src/gym_trairl/data/experts"
 CHECK_FIGURES = (
     "w1_ratio",
     "w1_ratio_critic",
@@ -268,28 +271,42 @@ def sha256(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
-def code_unchanged_since(commit: str, repo: Path) -> bool:
-    """Whether ``CHECK_CODE`` is the same at ``commit`` as in the working tree."""
+def code_unchanged_since(commit: str, repo: Path, paths: tuple = CHECK_CODE) -> bool:
+    """Whether ``paths`` (by default ``CHECK_CODE``) are the same at ``commit`` as in the
+    working tree."""
     if not commit or commit.endswith("+uncommitted changes"):
         return False
     done = subprocess.run(
-        ["git", "diff", "--quiet", commit, "--", *CHECK_CODE], cwd=repo, capture_output=True
+        ["git", "diff", "--quiet", commit, "--", *paths], cwd=repo, capture_output=True
     )
     return done.returncode == 0
 
 
+def expert_files(row: dict, repo: Path) -> tuple[str, ...]:
+    """The shipped expert files a row's check rolled out: its reward's sources' when the
+    reward file held no expert sample, else none."""
+    if row.get("expert_sample") == "the reward file's expert sample":
+        return ()
+    from gym_trairl.rewards import RewardModel
+
+    sources = RewardModel.load(repo / row["reward_file"]).source_env_ids
+    return tuple(f"{EXPERTS_DIR}/{env_id}.safetensors" for env_id in sources)
+
+
 def reusable_rows(previous: list[dict], repo: Path) -> dict[tuple, dict]:
     """The rows of an earlier ``check.json`` whose figures still hold, by (reward file,
-    target, reward SHA-256)."""
-    unchanged: dict[str, bool] = {}
+    target, reward SHA-256): the reward file, the check's code and the expert files it
+    rolled out are unchanged."""
+    unchanged: dict[tuple, bool] = {}
     out = {}
     for r in previous:
         commit = r.get("measured_at", "")
-        if "reward_sha256" not in r:
+        if "reward_sha256" not in r or not (repo / r["reward_file"]).exists():
             continue
-        if commit not in unchanged:
-            unchanged[commit] = code_unchanged_since(commit, repo)
-        if unchanged[commit]:
+        key = (commit, CHECK_CODE + expert_files(r, repo))
+        if key not in unchanged:
+            unchanged[key] = code_unchanged_since(commit, repo, key[1])
+        if unchanged[key]:
             out[(r["reward_file"], r["target"], r["reward_sha256"])] = r
     return out
 

@@ -526,15 +526,25 @@ def load_check_validation():
 
 
 def test_check_validation_reuses_a_row_only_while_its_reward_and_the_check_code_are_unchanged(
-    tmp_path,
+    tmp_path, cheetah_reward_file
 ):
+    import shutil
     import subprocess
+
+    from gym_trairl.rewards import RewardModel
 
     cv = load_check_validation()
     repo = tmp_path / "repo"
     code = repo / cv.CHECK_CODE[0]
     code.parent.mkdir(parents=True)
     code.write_text("v1\n")
+    (repo / "r.safetensors").write_bytes(b"reward")
+    shutil.copy(cheetah_reward_file, repo / "shipped.safetensors")
+    sources = RewardModel.load(cheetah_reward_file).source_env_ids
+    experts = repo / cv.EXPERTS_DIR
+    experts.mkdir(parents=True)
+    for env_id in sources:
+        (experts / f"{env_id}.safetensors").write_text("expert v1")
     git = ["git", "-C", str(repo), "-c", "user.name=t", "-c", "user.email=t@t"]
     subprocess.run(["git", "init", "-q", str(repo)], check=True)
     subprocess.run([*git, "add", "."], check=True)
@@ -542,13 +552,30 @@ def test_check_validation_reuses_a_row_only_while_its_reward_and_the_check_code_
     commit = subprocess.run(
         [*git, "rev-parse", "--short", "HEAD"], check=True, capture_output=True, text=True
     ).stdout.strip()
-    row = {"reward_file": "r.safetensors", "target": "T-v0", "reward_sha256": "ab"}
+    row = {
+        "reward_file": "r.safetensors",
+        "target": "T-v0",
+        "reward_sha256": "ab",
+        "expert_sample": "the reward file's expert sample",
+    }
+    # A reward file without an expert sample: checked on its sources' shipped experts.
+    rolled = {
+        **row,
+        "reward_file": "shipped.safetensors",
+        "expert_sample": "rollouts of the shipped source experts (the file holds no sample)",
+    }
     rows = [
         {**row, "measured_at": commit},
         {**row, "target": "U-v0", "measured_at": commit + "+uncommitted changes"},
         {"reward_file": "r.safetensors", "target": "V-v0", "measured_at": commit},  # no hash
+        {**rolled, "measured_at": commit},
     ]
-    assert list(cv.reusable_rows(rows, repo)) == [("r.safetensors", "T-v0", "ab")]
+    both = [("r.safetensors", "T-v0", "ab"), ("shipped.safetensors", "T-v0", "ab")]
+    assert list(cv.reusable_rows(rows, repo)) == both
+    (experts / "TraIRLAnt-Legs01Disabled-v0.safetensors").write_text("another task's expert")
+    assert list(cv.reusable_rows(rows, repo)) == both  # an expert it did not roll out
+    (experts / f"{sources[0]}.safetensors").write_text("expert v2")
+    assert list(cv.reusable_rows(rows, repo)) == both[:1]
     code.write_text("v2\n")  # the check's code changed since the row was measured
     assert cv.reusable_rows(rows, repo) == {}
 
@@ -584,7 +611,7 @@ def test_an_interrupted_check_validation_keeps_its_checks_and_the_next_run_goes_
         )
     monkeypatch.setattr(cv, "finished_transfers", lambda *a: [dict(r) for r in rows])
     monkeypatch.setattr(check, "shipped_expert_states", lambda env_id: None)
-    monkeypatch.setattr(cv, "code_unchanged_since", lambda commit, repo: True)
+    monkeypatch.setattr(cv, "code_unchanged_since", lambda commit, repo, paths=(): True)
     figures = {
         "w1_ratio_critic": 1.0,
         "reward_gap_ratio": 0.5,
