@@ -209,6 +209,7 @@ def retest_pairs(results: Path, preset: str, suites=None) -> list[dict]:
                     "target": target,
                     "reward_sha256": reward_sha,
                     "learner_seeds": [r.get("seed") for r in records],
+                    "returns": [r["evaluation"]["mean"] for r in records],
                     "ratios": [r["evaluation"]["mean"] / oracle for r in records],
                 }
             )
@@ -235,12 +236,13 @@ def summarize_retest(pairs: list[dict], rows: list[dict]) -> dict:
             "std_across_rewards": float(np.std(a.mean(axis=1))) if len(a) > 1 else None,
         }
 
-    checked = {(r["reward_sha256"], r["target"]): r for r in rows if "verdict" in r}
-    matched = [
-        (p, checked[(p["reward_sha256"], p["target"])])
-        for p in learned
-        if (p["reward_sha256"], p["target"]) in checked
-    ]
+    # A pair's learner 0 is a checked transfer: the same target, method, seed and return
+    # (to the last bit; a tagged copy of the reward file may differ in its bytes).
+    checked = {
+        (r["target"], r["method"], r["seed"], r["return"]): r for r in rows if "verdict" in r
+    }
+    keys = [(p["target"], p["method"], p["seed"], p["returns"][0]) for p in learned]
+    matched = [(p, checked[k]) for p, k in zip(learned, keys, strict=True) if k in checked]
     against_mean = {}
     for name, field, sign in (
         ("w1_ratio (exact)", "w1_ratio", -1.0),

@@ -700,9 +700,11 @@ def test_check_validation_pairs_two_learners_on_one_reward_and_scores_against_th
         stage("halfcheetah-cpu-best2", name, first, seed)
         stage("halfcheetah-cpu-best2", name + "-try1", second, seed + 1000)
         rows.append(
-            {
-                "reward_sha256": cv.sha256(reward),
+            {  # the checked transfer that is the pair's learner 0
                 "target": target,
+                "method": "trairl",
+                "seed": seed,
+                "return": first,
                 "verdict": "likely",
                 "w1_ratio": 1.0,
                 "reward_gap_ratio": gap,
