@@ -249,9 +249,9 @@ def test_the_ant_reward_probe_measures_where_a_reward_rises_from_standing(tmp_pa
     path = tmp_path / "ant.safetensors"
     make_reward_model(obs_size=27, latent=16)[0].save(path)
     data = module.main(
-        [str(path), "--task", "TraIRLAnt-Legs01Disabled-v0", "--out", str(tmp_path / "probe")]
+        [str(path), "--task", "TraIRLAnt-Leg0Disabled-v0", "--out", str(tmp_path / "probe")]
     )
-    entry = data["rewards"][str(path)]["TraIRLAnt-Legs01Disabled-v0"]
+    entry = data["rewards"][str(path)]["TraIRLAnt-Leg0Disabled-v0"]
     assert "expert" not in entry and "velocity_slope" not in entry  # no shipped expert
     g = entry["standing_gradient"]
     assert g["std_from"] == "random" and len(g["per_std"]) == 27
