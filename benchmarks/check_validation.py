@@ -78,16 +78,22 @@ def _suite_of(folder: Path, preset: str) -> tuple[str, str | None]:
     return head, (tag[1:] or None)
 
 
-def finished_transfers(results: Path, preset: str, suites=None) -> list[dict]:
-    """Every learned-reward transfer with its reward file and the target's oracle mean."""
+def _stage_folders(results: Path, preset: str, suites=None):
+    """Each stage folder of the runner's suites under ``results``, as ``(folder, suite
+    name, tag, suite, the name of the suite that trained its rewards)``."""
     runner = _runner()
-    out = []
     for folder in sorted(results.glob(f"*-{preset}*/stages")):
         suite_name, tag = _suite_of(folder.parent, preset)
         if suite_name not in runner.SUITES or (suites and suite_name not in suites):
             continue
         suite = runner.SUITES[suite_name]
-        train_name = suite.train_suite or suite_name
+        yield folder, suite_name, tag, suite, suite.train_suite or suite_name
+
+
+def finished_transfers(results: Path, preset: str, suites=None) -> list[dict]:
+    """Every learned-reward transfer with its reward file and the target's oracle mean."""
+    out = []
+    for folder, suite_name, tag, suite, train_name in _stage_folders(results, preset, suites):
         for path in sorted(folder.glob("transfer-*.json")):
             m = STAGE.fullmatch(path.name)
             if m is None or m["method"] == "oracle":
@@ -175,14 +181,8 @@ def retest_pairs(results: Path, preset: str, suites=None) -> list[dict]:
 
     Each pair has both learners' ratio to the target's oracle mean and the SHA-256 of the
     reward file both trained on (None for the oracle's true reward)."""
-    runner = _runner()
     out = []
-    for folder in sorted(results.glob(f"*-{preset}*/stages")):
-        suite_name, tag = _suite_of(folder.parent, preset)
-        if suite_name not in runner.SUITES or (suites and suite_name not in suites):
-            continue
-        suite = runner.SUITES[suite_name]
-        train_name = suite.train_suite or suite_name
+    for folder, suite_name, tag, suite, train_name in _stage_folders(results, preset, suites):
         for path in sorted(folder.glob("transfer-*-try1.json")):
             m = RETEST.fullmatch(path.name)
             first = path.with_name(path.name.replace("-try1.json", ".json"))
