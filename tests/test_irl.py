@@ -318,6 +318,46 @@ def test_background_states_reach_the_vae_critic_and_reward(tmp_path, monkeypatch
         assert (max(values) > 10.0) == (share > 0), (phase, max(values))
 
 
+def test_the_reward_file_averages_the_last_iterations_parameters(tmp_path):
+    config = get_config("smoke", iterations=4, reward_average_iterations=3)
+    trainer = TraIRLTrainer(fake_sources(), config, tmp_path / "run", seed=0)
+    seen = []
+    for k in range(1, 5):
+        trainer.train(progress=False, stop_after=k)
+        seen.append(
+            {n: t.clone() for n, t in trainer.reward.state_dict().items()}
+            | {f"enc.{n}": t.clone() for n, t in trainer.encoder.state_dict().items()}
+        )
+    assert trainer.averaged_count == 3
+    for name in seen[-1]:
+        key, sub = ("encoder", name[4:]) if name.startswith("enc.") else ("reward", name)
+        mean = torch.stack([s[name].float() for s in seen[1:]]).mean(0)
+        torch.testing.assert_close(trainer.averaged[key][sub].float(), mean)
+    states = np.random.default_rng(1).normal(size=(64, 17))
+    saved = RewardModel.load(tmp_path / "run" / "reward.safetensors")
+    assert saved.config["training"]["averaged_iterations"] == 3
+    encoder, reward = trainer._averaged_modules()
+    averaged = trainer._reward_file(encoder, reward, {}, expert_sample=False)
+    np.testing.assert_allclose(saved(states), averaged(states), rtol=1e-5, atol=1e-6)
+    last = trainer.export(expert_sample=False)  # what the learners train on: the current one
+    assert not np.allclose(saved(states), last(states))
+
+
+def test_the_average_survives_a_resume_and_is_refused_where_it_cannot_apply(tmp_path):
+    config = get_config("smoke", iterations=4, reward_average_iterations=3)
+    TraIRLTrainer(fake_sources(), config, tmp_path / "run").train(progress=False, stop_after=3)
+    resumed = TraIRLTrainer(fake_sources(), config, tmp_path / "run", resume=True)
+    assert resumed.averaged_count == 2
+    resumed.train(progress=False)
+    assert resumed.averaged_count == 3
+    with pytest.raises(ValueError, match=r"reward_average_iterations must be in \[0, iterations\]"):
+        get_config("smoke", iterations=4, reward_average_iterations=5)
+    from gym_trairl.baselines.rime import RIMETrainer
+
+    with pytest.raises(ValueError, match="exports networks of its own"):
+        RIMETrainer(fake_sources(), config, tmp_path / "rime")
+
+
 def test_an_existing_run_needs_resume(tmp_path):
     config = get_config("smoke", iterations=1)
     TraIRLTrainer(fake_sources(), config, tmp_path / "run").train(progress=False)

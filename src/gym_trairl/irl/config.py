@@ -90,6 +90,13 @@ class TraIRLConfig:
             follows it the wrong way (0 is the paper: no warm-up).
         learner_buffer_iterations: learner states from this many recent iterations feed the
             VAE and the critic (the reward uses only the latest, as Theorem 1 needs rho_L).
+        reward_average_iterations: the reward file a finished run writes holds the encoder's
+            and the reward's parameters averaged over its last this many iterations (a
+            Polyak-Ruppert tail average, as GAN generators are averaged) instead of the last
+            iteration's; the learners train on the current reward throughout. The last
+            iterations' rewards each answer one learner distribution and move with it; the
+            average answers several. 0 is the paper (the last iteration's reward); TraIRL's
+            own reward only (a baseline with its own networks refuses it).
 
     Learners (line 10 of Algorithm 1):
         learner: ``"SAC"`` (paper) or ``"PPO"``.
@@ -197,6 +204,7 @@ class TraIRLConfig:
     reward_steps: int = 10
     warmup_steps: int = 0
     learner_buffer_iterations: int = 5
+    reward_average_iterations: int = 0
     # learners
     learner: str = "SAC"
     learner_backend: str = "sb3"
@@ -256,6 +264,11 @@ class TraIRLConfig:
             raise ValueError(
                 "background_min must be in [0, background_scale), got "
                 f"{self.background_min} and {self.background_scale}"
+            )
+        if not 0 <= self.reward_average_iterations <= self.iterations:
+            raise ValueError(
+                "reward_average_iterations must be in [0, iterations], got "
+                f"{self.reward_average_iterations} with iterations={self.iterations}"
             )
         for key in (
             "iterations",

@@ -140,9 +140,19 @@ class TraIRLTrainer:
                 f"{self.run_dir} already holds a TraIRL run; pass resume=True (--resume) to "
                 "continue it, or choose another run folder"
             )
+        if config.reward_average_iterations and type(self).export is not TraIRLTrainer.export:
+            raise ValueError(
+                f"reward_average_iterations averages TraIRL's encoder and reward; "
+                f"{type(self).__name__} exports networks of its own, so it must be 0, got "
+                f"{config.reward_average_iterations}"
+            )
         torch.manual_seed(seed)
         self.rng = np.random.default_rng(seed)
         self.iteration = 0
+        # reward_average_iterations: the running mean of the encoder's and the reward's
+        # parameters over the last iterations, and how many iterations it holds.
+        self.averaged: dict[str, dict[str, torch.Tensor]] | None = None
+        self.averaged_count = 0
         self.history: list[dict] = []
         self.wall_time = self.irl_time = self.learner_time = 0.0
         self._build()
@@ -411,16 +421,53 @@ class TraIRLTrainer:
 
         ``expert_sample``: with a sample of the sources' expert states as abstract states
         and rewards (:meth:`RewardModel.with_expert_sample`), what ``trairl check`` reads;
-        the learners' per-iteration reward goes without.
+        the learners' per-iteration reward goes without. The file's reward (with the
+        sample) holds the averaged encoder and reward once ``reward_average_iterations``'
+        average has begun; the learners' is always the current one. (The source model a
+        finished run also writes keeps the last iteration's networks, which its decoders
+        and critic belong with.)
         """
         steps = [lrn.env_steps for lrn in getattr(self, "learners", [])]
-        return self._reward_file(
-            self.encoder,
-            self.reward,
-            {"env_steps_per_source": steps},
-            expert_sample,
-            support=self.support,
-        )
+        encoder, reward, training = self.encoder, self.reward, {"env_steps_per_source": steps}
+        if expert_sample and self.averaged is not None:
+            encoder, reward = self._averaged_modules()
+            training["averaged_iterations"] = self.averaged_count
+        return self._reward_file(encoder, reward, training, expert_sample, support=self.support)
+
+    def _average_parameters(self) -> None:
+        """Fold this iteration's encoder and reward into their running mean
+        (``reward_average_iterations``: the last that many iterations of the run)."""
+        modules = {"reward": self.reward}
+        if self.encoder is not None:
+            modules["encoder"] = self.encoder
+        current = {
+            k: {n: t.detach().clone() for n, t in m.state_dict().items()}
+            for k, m in modules.items()
+        }
+        if self.averaged is None:
+            self.averaged, self.averaged_count = current, 1
+            return
+        self.averaged_count += 1
+        for key, tensors in current.items():
+            for name, value in tensors.items():
+                mean = self.averaged[key][name]
+                if mean.is_floating_point():
+                    mean += (value - mean) / self.averaged_count
+                else:
+                    self.averaged[key][name] = value
+
+    def _averaged_modules(self):
+        """Copies of the encoder (None for ground-state f-IRL) and the reward holding the
+        averaged parameters."""
+        import copy
+
+        reward = copy.deepcopy(self.reward)
+        reward.load_state_dict(self.averaged["reward"])
+        encoder = None
+        if self.encoder is not None:
+            encoder = copy.deepcopy(self.encoder)
+            encoder.load_state_dict(self.averaged["encoder"])
+        return encoder, reward
 
     def _reward_file(
         self, encoder, net, training: dict, expert_sample: bool, support=None
@@ -493,6 +540,8 @@ class TraIRLTrainer:
                 learner.update()
             finished = time.monotonic()
             self.iteration += 1
+            if self.iteration > cfg.iterations - cfg.reward_average_iterations:
+                self._average_parameters()
             # Relabelling happens inside update(); it is cheap and counted with the learner.
             self.irl_time += irl_done - collected
             self.learner_time += (collected - started) + (finished - irl_done)
@@ -574,6 +623,9 @@ class TraIRLTrainer:
             state["encoder"] = self.encoder.state_dict()
             state["decoders"] = self.decoders.state_dict()
             state["vae_opt"] = self.vae_opt.state_dict()
+        if self.averaged is not None:
+            state["averaged"] = self.averaged
+            state["averaged_count"] = self.averaged_count
         return state
 
     def _load_torch_state(self, state: dict) -> None:
@@ -586,6 +638,8 @@ class TraIRLTrainer:
             self.encoder.load_state_dict(state["encoder"])
             self.decoders.load_state_dict(state["decoders"])
             self.vae_opt.load_state_dict(state["vae_opt"])
+        if "averaged" in state:
+            self.averaged, self.averaged_count = state["averaged"], state["averaged_count"]
 
     def save_checkpoint(self) -> None:
         """Write everything needed to resume into a new folder, then point ``latest`` at it."""
