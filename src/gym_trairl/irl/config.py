@@ -95,8 +95,10 @@ class TraIRLConfig:
             Polyak-Ruppert tail average, as GAN generators are averaged) instead of the last
             iteration's; the learners train on the current reward throughout. The last
             iterations' rewards each answer one learner distribution and move with it; the
-            average answers several. 0 is the paper (the last iteration's reward); TraIRL's
-            own reward only (a baseline with its own networks refuses it).
+            average answers several. 0 is the paper (the last iteration's reward) and
+            ``cpu`` (15 transferred worse on a validation target, measured in
+            ``docs/training_notes.md``); TraIRL's own reward only (a baseline with its own
+            networks refuses it).
 
     Learners (line 10 of Algorithm 1):
         learner: ``"SAC"`` (paper) or ``"PPO"``.
