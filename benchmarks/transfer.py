@@ -117,6 +117,18 @@ ANT12, ANT03, ANT13, ANT02, ANT01, ANT123 = (
     f"TraIRLAnt-Legs{legs}Disabled-v0" for legs in ("12", "03", "13", "02", "01", "123")
 )
 
+#: The appendix's extended assistive experiment, in the order of its tables' columns
+#: (sources 1-8, targets 1-4).
+ASSISTIVE_EXTENDED_SOURCES = tuple(
+    f"TraIRL{task}-{variant}-v0"
+    for task in ("Feeding", "ScratchItch")
+    for variant in ("Static", "Tremor", "StaticWristDisabled", "TremorWristDisabled")
+)
+ASSISTIVE_EXTENDED_TARGETS = tuple(
+    f"TraIRLDrinking-{variant}-v0"
+    for variant in ("Static", "Tremor", "StaticElbowDisabled", "TremorElbowDisabled")
+)
+
 SUITES: dict[str, Suite] = {
     "halfcheetah": Suite(
         "paper Table 1a: rear or front leg disabled -> no disability",
@@ -167,6 +179,31 @@ SUITES: dict[str, Suite] = {
             "TraIRL": {"TraIRLScratchItch-Static-v1": -3.82},
             "f-IRL (ground)": {"TraIRLScratchItch-Static-v1": -21.35},
             "Expert": {"TraIRLScratchItch-Static-v1": -1.18},
+        },
+    ),
+    "assistive-extended": Suite(
+        "appendix's extended assistive experiment: the eight feeding and scratch-itch tasks "
+        "(static or tremoring patient, wrist working or disabled) -> the four drinking tasks "
+        "(static or tremoring, elbow working or disabled). The sources' goals lie in two "
+        "places (the mouth, the arm), so a reward keyed on where one task's tool goes cannot "
+        "serve them all. Eight source learners: about 4x the assistive suite's training time",
+        ASSISTIVE_EXTENDED_SOURCES,
+        ASSISTIVE_EXTENDED_TARGETS,
+        paper={
+            "TraIRL": dict(
+                zip(
+                    ASSISTIVE_EXTENDED_SOURCES + ASSISTIVE_EXTENDED_TARGETS,
+                    (9.3, 11.1, 8.7, 9.0, -2.0, -2.7, -3.0, -2.8, 29.8, 27.2, 26.7, 25.0),
+                    strict=True,
+                )
+            ),
+            "Expert": dict(
+                zip(
+                    ASSISTIVE_EXTENDED_SOURCES + ASSISTIVE_EXTENDED_TARGETS,
+                    (11.2, 12.7, 9.54, 10.2, -1.1, -2.3, -3.1, -2.9, 35.7, 30.5, 28.2, 25.7),
+                    strict=True,
+                )
+            ),
         },
     ),
     "ant-to-halfcheetah": Suite(

@@ -788,3 +788,16 @@ def test_check_validation_finds_each_transfer_once_with_the_oracle_its_table_use
         ("oracle", [pytest.approx(0.9), pytest.approx(9.0)]),
         ("trairl", [pytest.approx(0.5), pytest.approx(0.7)]),
     ]
+
+
+def test_the_extended_assistive_suite_is_the_appendix_experiment_with_shipped_experts():
+    from gym_trairl.experts import load_manifest
+
+    runner = load_runner()
+    suite = runner.SUITES["assistive-extended"]
+    assert len(suite.sources) == 8 and len(suite.targets) == 4
+    assert not set(suite.sources) & set(suite.targets)
+    assert all(t.startswith("TraIRLDrinking-") for t in suite.targets)
+    assert set(suite.sources) | set(suite.targets) <= set(load_manifest())
+    assert suite.paper["TraIRL"]["TraIRLDrinking-Static-v0"] == 29.8
+    assert suite.paper["Expert"]["TraIRLScratchItch-TremorWristDisabled-v0"] == -2.9
