@@ -43,7 +43,9 @@ PAPER_EXPERT_RETURNS: dict[str, float] = {
     "TraIRLAnt-Legs123Disabled-v0": 1655.42,
 }
 #: The tasks the paper needs experts for (sources and, for evaluation only, targets): the
-#: locomotion tasks of its Tables 1a and 2 and of the failure case, and every assistive task.
+#: locomotion tasks of its Tables 1a and 2 and of the failure case, and every assistive task;
+#: then the three ``-v1`` assistive tasks of the ``assistive-v1`` transfer suite (the robot
+#: placed anew per episode).
 SHIPPED_EXPERT_IDS: tuple[str, ...] = (
     *PAPER_EXPERT_RETURNS,
     *(
@@ -60,6 +62,9 @@ SHIPPED_EXPERT_IDS: tuple[str, ...] = (
             f"Tremor{disabled}Disabled",
         )
     ),
+    "TraIRLFeeding-Static-v1",
+    "TraIRLFeeding-Tremor-v1",
+    "TraIRLScratchItch-Static-v1",
 )
 #: A shipped expert must reach this share of the paper's expert return.
 QUALITY_BAR = 0.8
