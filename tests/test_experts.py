@@ -361,3 +361,35 @@ def test_validation_seeds_are_disjoint_from_the_evaluation_seeds():
         evaluation = {EVAL_SEED_OFFSET + seed + i for i in range(EVAL_EPISODES)}
         validation = {EVAL_SEED_OFFSET + VALIDATION_SEED_SHIFT + seed + i for i in range(100)}
         assert not evaluation & validation
+
+
+def test_sbx_sac_experts_export_and_resume(tmp_path):
+    pytest.importorskip("sbx")
+    from sbx import SAC
+
+    from gym_trairl.experts.policy import export_sb3_policy
+
+    model = SAC("MlpPolicy", gym.make(CHEETAH), learning_starts=10, seed=0)
+    model.learn(40)
+    policy = export_sb3_policy(model)
+    obs = np.random.default_rng(1).normal(size=(16, 17))
+    expected, _ = model.predict(obs, deterministic=True)
+    np.testing.assert_allclose(policy(obs), expected, atol=1e-5)
+    assert policy.metadata["backend"] == "sbx"
+    # Through the expert pipeline: an override of the cpu-sac preset, checkpointed, resumed.
+    run_dir = tmp_path / "run"
+    overrides = {"backend": "sbx", "learning_starts": 64, "net_arch": (32, 32)}
+    train_expert(
+        CHEETAH, "cpu-sac", total_timesteps=128, run_dir=run_dir, checkpoint_every=64,
+        progress=False, hyperparameters=overrides,
+    )  # fmt: skip
+    assert type(SAC.load(run_dir / "checkpoint" / "model.zip")).__module__.startswith("sbx")
+    _, _, state = train_expert(
+        CHEETAH, "cpu-sac", total_timesteps=192, run_dir=run_dir, resume=True, progress=False
+    )
+    assert state.timesteps_done >= 192
+    assert ExpertPolicy.load(run_dir / "expert.safetensors").metadata["backend"] == "sbx"
+    from gym_trairl.experts.presets import get_preset, with_overrides
+
+    with pytest.raises(ValueError, match="SBX trains the SAC experts only"):
+        with_overrides(get_preset("cpu"), {"backend": "sbx"})

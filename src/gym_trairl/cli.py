@@ -236,8 +236,9 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="KEY=VALUE",
         default=None,
         help="replace some of the preset's SB3 arguments (e.g. learning_rate=1e-4) or fields "
-        "(n_envs, normalize_observations, net_arch, activation); recorded in the run, the "
-        "expert file and the manifest",
+        "(n_envs, normalize_observations, net_arch, activation; backend=sbx trains a SAC "
+        "preset with SBX, about twice as fast); recorded in the run, the expert file and the "
+        "manifest",
     )
     train.add_argument(
         "--validation-episodes",

@@ -171,8 +171,35 @@ def _activation_name(fn) -> str:
     return name
 
 
+def _sbx_sac_actor(model) -> tuple[list, str]:
+    """The deterministic actor of an SBX SAC model: its hidden layers and the mean head as
+    ``(weight, bias)`` pairs (weights ``(out, in)``, as torch stores them; flax's kernels are
+    ``(in, out)``), and the hidden activation's name. Its last Dense layer is the log std
+    head, which the deterministic policy does not use."""
+    params = model.policy.actor_state.params["params"]
+    dense = sorted((k for k in params if k.startswith("Dense_")), key=lambda k: int(k[6:]))
+    if len(dense) < 3 or len(dense) != len(params):
+        raise ValueError(
+            f"expected SBX's SquashedGaussianActor (hidden Dense layers, then mean and log std "
+            f"heads), found the layers {sorted(params)}"
+        )
+    layers = [
+        (
+            np.asarray(params[k]["kernel"], dtype=np.float64).T,
+            np.asarray(params[k]["bias"], dtype=np.float64),
+        )
+        for k in dense[:-1]
+    ]
+    fn = model.policy.activation_fn
+    name = getattr(fn, "__name__", type(fn).__name__).lower()
+    if name not in ("tanh", "relu"):
+        raise ValueError(f"cannot export activation {name!r}; expected tanh or relu")
+    return layers, name
+
+
 def export_sb3_policy(model, vec_normalize=None, metadata: dict[str, str] | None = None):
-    """Convert a trained SB3 PPO or SAC model (and its VecNormalize) to an :class:`ExpertPolicy`."""
+    """Convert a trained SB3 PPO or SAC model, or an SBX SAC model, (and its VecNormalize)
+    to an :class:`ExpertPolicy`."""
     from stable_baselines3 import PPO, SAC
 
     def to_numpy(linear):
@@ -181,7 +208,13 @@ def export_sb3_policy(model, vec_normalize=None, metadata: dict[str, str] | None
             linear.bias.detach().cpu().numpy().astype(np.float64),
         )
 
-    if isinstance(model, PPO):
+    layers, backend = None, {}
+    if type(model).__module__.startswith("sbx.") and type(model).__name__ == "SAC":
+        backend = {"backend": "sbx"}
+        layers, act = _sbx_sac_actor(model)
+        hidden = layers[:-1]
+        output = "tanh"
+    elif isinstance(model, PPO):
         hidden = _linear_layers(model.policy.mlp_extractor.policy_net)
         head = model.policy.action_net
         act = _activation_name(model.policy.activation_fn)
@@ -193,7 +226,8 @@ def export_sb3_policy(model, vec_normalize=None, metadata: dict[str, str] | None
         output = "tanh"
     else:
         raise ValueError(f"expected a PPO or SAC model, got {type(model).__name__}")
-    layers = [to_numpy(m) for m in [*hidden, head]]
+    if layers is None:
+        layers = [to_numpy(m) for m in [*hidden, head]]
     activations = [act] * len(hidden) + ["identity"]
     space = model.action_space
     mean = var = None
@@ -211,5 +245,5 @@ def export_sb3_policy(model, vec_normalize=None, metadata: dict[str, str] | None
         var,
         eps,
         clip,
-        metadata={"algorithm": type(model).__name__, **(metadata or {})},
+        metadata={"algorithm": type(model).__name__, **backend, **(metadata or {})},
     )

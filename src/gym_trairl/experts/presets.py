@@ -70,6 +70,9 @@ class ExpertPreset:
         activation: ``"tanh"`` or ``"relu"``.
         action_noise_std: std of Gaussian action noise (SAC only; ``None`` for none).
         log_std_init: initial log std of PPO's Gaussian policy (``None``: SB3's default).
+        backend: ``"sb3"`` (Stable-Baselines3, torch) or ``"sbx"`` (SBX, the same SAC in
+            JAX: on Ant 93 env steps/s against SB3's 48 here, benchmarks/results/
+            learner_speed.md). SAC only: the experts' PPO is SB3's.
     """
 
     name: str
@@ -82,6 +85,7 @@ class ExpertPreset:
     activation: str = "relu"
     action_noise_std: float | None = None
     log_std_init: float | None = None
+    backend: str = "sb3"
 
 
 EXPERT_PRESETS: dict[str, ExpertPreset] = {
@@ -182,6 +186,7 @@ _FIELD_CHECKS = {
         "a tuple of layer sizes such as (256, 256)",
     ),
     "activation": (lambda v: v in ("tanh", "relu"), "'tanh' or 'relu'"),
+    "backend": (lambda v: v in ("sb3", "sbx"), "'sb3' or 'sbx'"),
 }
 
 
@@ -192,7 +197,7 @@ def with_overrides(preset: ExpertPreset, overrides: dict | None) -> ExpertPreset
         preset: the preset to start from.
         overrides: SB3 keyword arguments of the preset's algorithm (``{"learning_rate":
             1e-4}``) or preset fields (``n_envs``, ``normalize_observations``, ``net_arch``,
-            ``activation``); ``None`` or ``{}`` returns ``preset`` itself.
+            ``activation``, ``backend``); ``None`` or ``{}`` returns ``preset`` itself.
 
     Raises:
         ValueError: for a name that is neither, or a preset field given a wrong value.
@@ -213,6 +218,11 @@ def with_overrides(preset: ExpertPreset, overrides: dict | None) -> ExpertPreset
         if not check(overrides[key]):
             raise ValueError(f"override {key}: expected {expected}, got {overrides[key]!r}")
         fields[key] = tuple(overrides[key]) if key == "net_arch" else overrides[key]
+    if fields.get("backend") == "sbx" and preset.algorithm != "SAC":
+        raise ValueError(
+            f"override backend='sbx': SBX trains the SAC experts only, and preset "
+            f"{preset.name!r} is {preset.algorithm}; use a SAC preset (cpu-sac, paper)"
+        )
     sb3 = {k: v for k, v in overrides.items() if k not in _FIELD_CHECKS}
     return dataclasses.replace(preset, hyperparameters={**preset.hyperparameters, **sb3}, **fields)
 

@@ -106,9 +106,17 @@ def _new_model(preset: ExpertPreset, venv, seed: int):
         net_arch=preset.net_arch,
         activation=preset.activation,
         hyperparameters=preset.hyperparameters,
+        backend=preset.backend,
         log_std_init=preset.log_std_init if preset.algorithm == "PPO" else None,
         action_noise_std=preset.action_noise_std if preset.algorithm == "SAC" else None,
     )
+
+
+def _algorithm_class(preset: ExpertPreset):
+    """The SB3 / SBX class that loads the preset's checkpoints."""
+    from gym_trairl.irl.learner_backends import algorithms
+
+    return algorithms(preset.backend)[preset.algorithm]
 
 
 def _atomic(save, path: Path) -> None:
@@ -230,7 +238,6 @@ def export_checkpoint(run_dir: str | os.PathLike) -> ExpertPolicy:
     Raises:
         FileNotFoundError: when ``run_dir`` holds no ``state.json`` or no checkpoint.
     """
-    from stable_baselines3 import PPO, SAC
     from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
     run_dir = Path(run_dir)
@@ -243,7 +250,7 @@ def export_checkpoint(run_dir: str | os.PathLike) -> ExpertPolicy:
         )
     state = ExpertRunState(**json.loads((run_dir / "state.json").read_text()))
     spec = with_overrides(get_preset(state.preset), state.hyperparameter_overrides)
-    model = {"PPO": PPO, "SAC": SAC}[spec.algorithm].load(str(ckpt / "model.zip"), device="cpu")
+    model = _algorithm_class(spec).load(str(ckpt / "model.zip"), device="cpu")
     norm = None
     if (ckpt / "vecnormalize.pkl").exists():
         dummy = DummyVecEnv([lambda: gym.make(state.env_id)])
@@ -303,7 +310,6 @@ def train_expert(
         ``run_dir/expert.safetensors`` and the evaluation to ``run_dir/evaluation.json``.
     """
     import torch
-    from stable_baselines3 import PPO, SAC
     from stable_baselines3.common.logger import configure
     from stable_baselines3.common.vec_env import VecNormalize
 
@@ -370,7 +376,7 @@ def train_expert(
     state.segments += 1
     segment = run_dir / "logs" / f"segment{state.segments}"
     venv = _make_vec_env(env_id, spec, seed + 1000 * state.segments, segment / "monitor")
-    algo = {"PPO": PPO, "SAC": SAC}[spec.algorithm]
+    algo = _algorithm_class(spec)
     if resume and (ckpt / "model.zip").exists():
         if isinstance(venv, VecNormalize):
             venv = VecNormalize.load(str(ckpt / "vecnormalize.pkl"), venv.venv)
