@@ -92,7 +92,17 @@ def main(argv=None) -> dict:
     lines = [
         f"# Where a reward learned on the sources sends the tool in {args.target}",
         "",
-        f"`python scripts/assistive_reward_probe.py {' '.join(str(p) for p in args.rewards)}`",
+        f"`python scripts/assistive_reward_probe.py {' '.join(str(p) for p in args.rewards)}"
+        + "".join(
+            f" --{name} {value}"
+            for name, value, default in (
+                ("source", args.source, "TraIRLFeeding-Static-v0"),
+                ("target", args.target, "TraIRLScratchItch-Static-v0"),
+                ("out", args.out, Path("benchmarks/results/analysis/assistive-reward-probe")),
+            )
+            if value != default
+        )
+        + "`",
         "",
         f"Pearson r of the learned reward over {EPISODES} episodes of the target's expert and "
         "of random actions (target states read for this analysis only): with the true "
