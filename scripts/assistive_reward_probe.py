@@ -11,7 +11,13 @@ correlates with the first; one that has learned "bring the tool to where the sou
 target was" with the second.
 
     python scripts/assistive_reward_probe.py REWARD.safetensors [...] \\
-        [--source TraIRLFeeding-Static-v0] [--target TraIRLScratchItch-Static-v0]
+        [--source TraIRLFeeding-Static-v0] [--target TraIRLScratchItch-Static-v0] \\
+        [--policy transferred=RUN/policy.safetensors]
+
+``--policy NAME=FILE`` adds the states of another policy file (a transfer run's
+``policy.safetensors``, say) beside the expert's and random actions': a transferred policy
+whose learned reward per step lies far above the expert's has found states the reward
+overrates, and the distances say where they are.
 
 Writes ``benchmarks/results/analysis/assistive-reward-probe.{json,md}`` (``--out``).
 """
@@ -36,7 +42,20 @@ def main(argv=None) -> dict:
     parser.add_argument(
         "--out", type=Path, default=Path("benchmarks/results/analysis/assistive-reward-probe")
     )
+    parser.add_argument(
+        "--policy",
+        action="append",
+        default=[],
+        metavar="NAME=FILE",
+        help="also roll out this policy file (ExpertPolicy safetensors) in the target",
+    )
     args = parser.parse_args(argv)
+    extra = {}
+    for item in args.policy:
+        name, sep, file = item.partition("=")
+        if not sep or not name or not Path(file).is_file():
+            parser.error(f"--policy: expected NAME=FILE with an existing file, got {item!r}")
+        extra[name] = Path(file)
     missing = [str(p) for p in args.rewards if not p.is_file()]
     if missing:
         parser.error(f"reward files expected, not found: {', '.join(missing)}")
@@ -47,7 +66,7 @@ def main(argv=None) -> dict:
     import gym_trairl  # noqa: F401  (registers the tasks)
     from gym_trairl.analysis.abstraction import rollout_states
     from gym_trairl.atomic_files import write_bytes_atomic, write_json_atomic
-    from gym_trairl.experts import load_expert
+    from gym_trairl.experts import ExpertPolicy, load_expert
     from gym_trairl.provenance import machine, machine_line
     from gym_trairl.rewards import RewardModel
 
@@ -58,6 +77,7 @@ def main(argv=None) -> dict:
     space = gym.make(args.target).action_space
     space.seed(5)
     policies = {"expert": load_expert(args.target), "random": lambda obs: space.sample()}
+    policies.update({name: ExpertPolicy.load(file) for name, file in extra.items()})
     rollouts = {
         name: rollout_states(args.target, policy, EPISODES, seed=5)
         for name, policy in policies.items()
@@ -76,6 +96,7 @@ def main(argv=None) -> dict:
                 "r_toward_source_target": float(pearsonr(learned, to_source)[0]),
                 "mean_learned_reward": float(learned.mean()),
                 "mean_distance_to_target": float(-to_target.mean()),
+                "mean_distance_to_source_target": float(-to_source.mean()),
             }
         rows[str(path)] = row
     meta = machine()
@@ -102,6 +123,7 @@ def main(argv=None) -> dict:
             )
             if value != default
         )
+        + "".join(f" --policy {item}" for item in args.policy)
         + "`",
         "",
         f"Pearson r of the learned reward over {EPISODES} episodes of the target's expert and "
@@ -110,15 +132,18 @@ def main(argv=None) -> dict:
         f"tool tip to where the {args.source} expert holds it at the end of its episodes.",
         "",
         "| reward | states | r (true reward) | r (toward the target) | r (toward the source's "
-        "target) | mean learned reward |",
-        "|---|---|---:|---:|---:|---:|",
+        "target) | mean learned reward | mean distance to the target (m) | to the source's "
+        "target (m) |",
+        "|---|---|---:|---:|---:|---:|---:|---:|",
     ]
     for path, row in rows.items():
         label = f"{Path(path).parent.parent.name}/{Path(path).name.split('.')[0]}"
         for name, v in row.items():
             lines.append(
                 f"| `{label}` | {name} | {v['r_true']:.2f} | {v['r_toward_target']:.2f}"
-                f" | {v['r_toward_source_target']:.2f} | {v['mean_learned_reward']:.2f} |"
+                f" | {v['r_toward_source_target']:.2f} | {v['mean_learned_reward']:.2f}"
+                f" | {v['mean_distance_to_target']:.3f}"
+                f" | {v['mean_distance_to_source_target']:.3f} |"
             )
     lines += ["", machine_line(meta), ""]
     text = "\n".join(lines)
