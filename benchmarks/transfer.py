@@ -1069,6 +1069,16 @@ def check_oracles(stages: list[Stage], config) -> None:
 # -- the table ----------------------------------------------------------------------------
 
 
+def _ratio(value: float, reference: float) -> float | None:
+    """``value / reference``, or None where the reference return is not positive (a ratio to
+    a zero or negative oracle return says nothing: -81 against -14 would read 5.9)."""
+    return value / reference if reference > 0 else None
+
+
+def _times(ratio: float | None) -> str:
+    return "n/a" if ratio is None else f"{ratio:.2f}"
+
+
 def summarize(suite: Suite, config, seeds: int, methods, stages: list[Stage]) -> dict:
     by = {s.name: s.load() for s in stages}
     experts = by["evaluate-experts"]["result"]
@@ -1123,13 +1133,18 @@ def summarize(suite: Suite, config, seeds: int, methods, stages: list[Stage]) ->
     for method in methods:
         for target in suite.targets:
             cell, ref = rows[method]["targets"][target], oracle["targets"][target]
-            ratios = [m / o for m, o in zip(cell["per_seed"], ref["per_seed"], strict=True)]
+            ratios = [_ratio(m, o) for m, o in zip(cell["per_seed"], ref["per_seed"], strict=True)]
             verdict = {
-                "mean_over_oracle": cell["mean"] / ref["mean"],
+                "mean_over_oracle": _ratio(cell["mean"], ref["mean"]),
                 "per_seed_over_oracle_seed": ratios,
-                "min_seed_over_oracle_mean": min(cell["per_seed"]) / ref["mean"],
+                "min_seed_over_oracle_mean": _ratio(min(cell["per_seed"]), ref["mean"]),
                 "max_flipped_share": max(cell["flipped_per_seed"], default=None),
             }
+            if target in randoms and ref["mean"] > randoms[target]["mean"]:
+                # 0 at random actions' return, 1 at the oracle's: defined where a plain ratio
+                # is not (an oracle return at or below zero, as on the assistive tasks).
+                low = randoms[target]["mean"]
+                verdict["normalized_to_oracle"] = (cell["mean"] - low) / (ref["mean"] - low)
             if "goal_share" in cell and "goal_share" in ref:
                 verdict["goal_share"] = cell["goal_share"]
                 verdict["oracle_goal_share"] = ref["goal_share"]
@@ -1295,13 +1310,24 @@ def markdown(name: str, suite: Suite, args, config, overrides, summary, stages, 
         )
         + ".",
     ]
-    lines += ["", "Against the oracle (same learner, budget and seed on the true reward):", ""]
+    lines += [
+        "",
+        "Against the oracle (same learner, budget and seed on the true reward; a ratio is n/a "
+        "where the oracle's return is not positive):",
+        "",
+    ]
     for key, v in summary["verdicts"].items():
         lines.append(
-            f"- {key}: mean {v['mean_over_oracle']:.2f} x the oracle's mean; per seed "
-            + ", ".join(f"{r:.2f}" for r in v["per_seed_over_oracle_seed"])
-            + f" x its oracle seed; worst seed {v['min_seed_over_oracle_mean']:.2f} x the "
+            f"- {key}: mean {_times(v['mean_over_oracle'])} x the oracle's mean; per seed "
+            + ", ".join(_times(r) for r in v["per_seed_over_oracle_seed"])
+            + f" x its oracle seed; worst seed {_times(v['min_seed_over_oracle_mean'])} x the "
             "oracle's mean"
+            + (
+                f"; {v['normalized_to_oracle']:.2f} on a scale from random actions (0) to the "
+                "oracle (1)"
+                if "normalized_to_oracle" in v
+                else ""
+            )
             + (
                 f"; most flipped {v['max_flipped_share']:.2f}"
                 if v["max_flipped_share"] is not None

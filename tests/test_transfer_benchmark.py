@@ -801,3 +801,10 @@ def test_the_extended_assistive_suite_is_the_appendix_experiment_with_shipped_ex
     assert set(suite.sources) | set(suite.targets) <= set(load_manifest())
     assert suite.paper["TraIRL"]["TraIRLDrinking-Static-v0"] == 29.8
     assert suite.paper["Expert"]["TraIRLScratchItch-TremorWristDisabled-v0"] == -2.9
+
+
+def test_ratios_to_a_non_positive_oracle_return_are_not_reported():
+    runner = load_runner()
+    assert runner._ratio(-81.0, -14.0) is None and runner._ratio(3.0, 0.0) is None
+    assert runner._ratio(2.0, 4.0) == 0.5
+    assert runner._times(None) == "n/a" and runner._times(0.456) == "0.46"
