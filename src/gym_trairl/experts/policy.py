@@ -165,7 +165,9 @@ def _linear_layers(module) -> list:
 
 
 def _activation_name(fn) -> str:
-    name = fn.__name__.lower() if isinstance(fn, type) else type(fn).__name__.lower()
+    """``"tanh"`` or ``"relu"`` of an activation given as a torch class (``nn.ReLU``), a torch
+    module (``nn.ReLU()``) or a function (flax's ``nn.relu``)."""
+    name = getattr(fn, "__name__", type(fn).__name__).lower()
     if name not in ("tanh", "relu"):
         raise ValueError(f"cannot export activation {name!r}; expected Tanh or ReLU")
     return name
@@ -190,11 +192,7 @@ def _sbx_sac_actor(model) -> tuple[list, str]:
         )
         for k in dense[:-1]
     ]
-    fn = model.policy.activation_fn
-    name = getattr(fn, "__name__", type(fn).__name__).lower()
-    if name not in ("tanh", "relu"):
-        raise ValueError(f"cannot export activation {name!r}; expected tanh or relu")
-    return layers, name
+    return layers, _activation_name(model.policy.activation_fn)
 
 
 def export_sb3_policy(model, vec_normalize=None, metadata: dict[str, str] | None = None):
