@@ -37,7 +37,6 @@ so that a table of extra rows (``--methods TraIRL ablations``) never replaces th
 from __future__ import annotations
 
 import argparse
-import ast
 import csv
 import io
 import json
@@ -57,7 +56,10 @@ from common import RESULTS_DIR, machine, machine_line, one_core  # noqa: E402
 
 from gym_trairl.atomic_files import write_bytes_atomic, write_json_atomic  # noqa: E402
 from gym_trairl.experts import PAPER_EXPERT_RETURNS  # noqa: E402
-from gym_trairl.irl.config import CANDIDATE_SELECTION_EPISODES  # noqa: E402
+from gym_trairl.irl.config import (  # noqa: E402
+    CANDIDATE_SELECTION_EPISODES,
+    parse_config_overrides,
+)
 from gym_trairl.irl.transfer import candidate_seed, choose_candidate  # noqa: E402
 
 REAR, FRONT, NONE, WEAKENED, STRENGTHENED = (
@@ -804,19 +806,11 @@ def finished_rows(stages: list[Stage], methods, suite: Suite):
 
 
 def parse_set(items: list[str] | None) -> dict:
-    out = {}
-    for item in items or []:
-        key, sep, raw = item.partition("=")
-        if not sep:
-            raise SystemExit(f"--set expects FIELD=VALUE, got {item!r}")
-        if raw.lower() in ("true", "false"):
-            out[key] = raw.lower() == "true"
-            continue
-        try:
-            out[key] = ast.literal_eval(raw)
-        except (ValueError, SyntaxError):
-            out[key] = raw
-    return out
+    """``--set`` items as config fields (``gym_trairl.irl.config.parse_config_overrides``)."""
+    try:
+        return parse_config_overrides(items, extra_fields=("trainer", *TRAINER_OPTIONS))
+    except ValueError as err:
+        raise SystemExit(f"--set: {err}") from None
 
 
 def _try(k: int) -> str:

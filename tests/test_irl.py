@@ -802,3 +802,40 @@ def test_the_termination_penalty_is_the_offset_less_a_constant_per_episode():
     discount = gamma ** np.arange(5)
     penalty_return = -discount.sum() - discount[-1] * gamma / (1 - gamma)
     assert 0.0 - penalty_return == pytest.approx(1 / (1 - gamma))
+
+
+def test_the_transfer_command_trains_an_oracle_with_set_fields(tmp_path, capsys):
+    from gym_trairl.cli import main
+
+    run = tmp_path / "o"
+    argv = ["transfer", TARGET, "--oracle", "--preset", "smoke", "--run-dir", str(run)]
+    argv += ["--set", "transfer_steps=300", "--set", "eval_episodes=1", "--no-progress"]
+    assert main(argv) == 0
+    assert "on the true reward (oracle)" in capsys.readouterr().out
+    record = json.loads((run / "result.json").read_text())
+    assert record["reward"] == "true reward (oracle)"
+    assert record["env_steps"] == 512  # whole iterations of the smoke preset's 256 steps
+    assert len(record["evaluation"]["returns"]) == 1
+    with pytest.raises(SystemExit):  # --reward and --oracle name two rewards
+        main([*argv, "--reward", "r.safetensors"])
+
+
+def test_set_fields_are_parsed_and_an_unknown_field_is_refused():
+    from gym_trairl.irl.config import parse_config_overrides
+
+    parsed = parse_config_overrides(
+        ["shared_decoder=TRUE", "kl_weight=0.01", "learner=SAC", "learner_kwargs={'tau': 0.01}"]
+    )
+    assert parsed == {
+        "shared_decoder": True,
+        "kl_weight": 0.01,
+        "learner": "SAC",
+        "learner_kwargs": {"tau": 0.01},
+    }
+    assert get_config("smoke", **parsed).learner_kwargs == {"tau": 0.01}
+    with pytest.raises(ValueError, match="'kl_weigth' is not a TraIRLConfig field"):
+        parse_config_overrides(["kl_weigth=0.01"])
+    with pytest.raises(ValueError, match="expected FIELD=VALUE"):
+        parse_config_overrides(["kl_weight"])
+    with pytest.raises(ValueError, match=r"\['kl_weigth'\] are not TraIRLConfig fields"):
+        get_config("smoke", kl_weigth=0.01)

@@ -126,8 +126,12 @@ def test_sbx_sac_learner_trains_on_relabelled_replay(tmp_path):
     np.testing.assert_allclose(
         sample.rewards.numpy()[:, 0], sample.next_observations.numpy()[:, 8], rtol=1e-5
     )
-    with pytest.raises(ValueError, match="exporting a SAC policy needs learner_backend='sb3'"):
-        learner.export_policy()
+    # Its exported numpy policy acts as the learner does (the flax actor's deterministic mean).
+    policy = learner.export_policy()
+    observations = np.random.default_rng(0).normal(size=(8, 17))
+    for o in observations:
+        np.testing.assert_allclose(policy(o), learner.act(o), atol=1e-5)
+    assert policy.metadata["backend"] == "sbx"
     learner.close()
 
 

@@ -3,7 +3,8 @@
 trairl expert train|eval|collect|ship|plot ...
 trairl train SOURCE_ID [SOURCE_ID ...] [--method trairl|f-irl|airl-me|airl-abstraction|
              sfm-abstraction|rime|i2l] --preset cpu --run-dir DIR [--resume]
-trairl transfer TARGET_ID --reward FILE --preset cpu --run-dir DIR [--resume]
+trairl transfer TARGET_ID (--reward FILE | --oracle) --preset cpu --run-dir DIR [--set F=V]
+                [--resume]
 trairl one-shot TARGET_ID --source-model FILE --preset cpu --run-dir DIR [--cycle-weight 1]
 trairl source-model RUN_DIR --out FILE
 trairl render ENV_ID (--expert | --policy FILE_OR_RUN_DIR | --random) --out FILE.gif|.mp4
@@ -113,6 +114,10 @@ def _config_from(args):
         overrides["transfer_candidates"] = args.candidates
     if getattr(args, "learner_backend", None):
         overrides["learner_backend"] = args.learner_backend
+    if getattr(args, "overrides", None):
+        from gym_trairl.irl.config import parse_config_overrides
+
+        overrides.update(parse_config_overrides(args.overrides))
     return get_config(args.preset, **overrides)
 
 
@@ -182,7 +187,7 @@ def _transfer(args) -> int:
 
     evaluation, record = transfer(
         args.target,
-        args.reward,
+        None if args.oracle else args.reward,
         _config_from(args),
         args.run_dir,
         seed=args.seed,
@@ -195,10 +200,8 @@ def _transfer(args) -> int:
             f"candidate {k} (seed {c['seed']}): return on its own reward "
             f"{c['own_reward_return']['mean']:,.1f}, true return {c['evaluation_mean']:,.1f}{kept}"
         )
-    print(
-        f"{args.target}: {record['env_steps']} steps on the learned reward; "
-        f"true return {evaluation}"
-    )
+    trained_on = "the true reward (oracle)" if args.oracle else "the learned reward"
+    print(f"{args.target}: {record['env_steps']} steps on {trained_on}; true return {evaluation}")
     return 0
 
 
@@ -298,6 +301,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     presets = list(PRESETS)
     backend_help = "the RL learners' implementation: sb3 (torch) or sbx (JAX, gym_trairl[jax])"
+    set_help = (
+        "change a field of the preset (repeatable), e.g. --set learner=SAC --set "
+        "learner_kwargs=\"{'learning_starts': 10000}\"; it holds in every domain"
+    )
     train = sub.add_parser("train", help="learn a transferable reward (Algorithm 1)")
     train.add_argument("sources", nargs="+", help="source task IDs")
     train.add_argument(
@@ -343,12 +350,21 @@ def build_parser() -> argparse.ArgumentParser:
         "--no-encoder-wgan", action="store_true", help="ablation: no L_WGAN on the encoder"
     )
     train.add_argument("--learner-backend", choices=["sb3", "sbx"], default=None, help=backend_help)
+    train.add_argument(
+        "--set", action="append", metavar="FIELD=VALUE", dest="overrides", help=set_help
+    )
     train.add_argument("--no-progress", action="store_true", help="no progress bar")
     train.set_defaults(func=_train)
 
     tr = sub.add_parser("transfer", help="train a fresh policy on a learned reward (Algorithm 2)")
     tr.add_argument("target", help="target task ID")
-    tr.add_argument("--reward", required=True, help="reward file (.safetensors)")
+    what = tr.add_mutually_exclusive_group(required=True)
+    what.add_argument("--reward", help="reward file (.safetensors)")
+    what.add_argument(
+        "--oracle",
+        action="store_true",
+        help="train on the target's true reward instead: the oracle of a transfer table",
+    )
     tr.add_argument("--preset", default="cpu", choices=presets, help="hyperparameters (cpu)")
     tr.add_argument("--run-dir", required=True, help="checkpoints and the policy go here")
     tr.add_argument("--seed", type=int, default=0, help="seed of the learner (0)")
@@ -362,6 +378,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     tr.add_argument("--resume", action="store_true", help="continue the run's checkpoint")
     tr.add_argument("--learner-backend", choices=["sb3", "sbx"], default=None, help=backend_help)
+    tr.add_argument(
+        "--set", action="append", metavar="FIELD=VALUE", dest="overrides", help=set_help
+    )
     tr.add_argument("--no-progress", action="store_true", help="no progress bar")
     tr.set_defaults(func=_transfer)
 

@@ -480,6 +480,38 @@ SMOKE = CPU.replace(
 PRESETS: dict[str, TraIRLConfig] = {"paper": PAPER, "cpu": CPU, "smoke": SMOKE}
 
 
+def parse_config_overrides(items: list[str] | None, extra_fields: tuple[str, ...] = ()) -> dict:
+    """``["shared_decoder=true", "kl_weight=0.01", "anchor=expert"]`` -> the fields of
+    :class:`TraIRLConfig` they name, with their values: ``true`` / ``false`` (any case) as
+    booleans, Python literals (numbers, tuples, dicts such as
+    ``learner_kwargs={'learning_starts': 10000}``) as themselves, anything else as a string.
+
+    Raises:
+        ValueError: for an item that is not FIELD=VALUE, or a FIELD that is not a
+            TraIRLConfig field.
+    """
+    import ast
+
+    known = ({f.name for f in fields(TraIRLConfig)} - {"name"}) | set(extra_fields)
+    out: dict = {}
+    for item in items or []:
+        key, sep, raw = item.partition("=")
+        if not sep or not key or not raw:
+            raise ValueError(f"expected FIELD=VALUE (kl_weight=0.01), got {item!r}")
+        if key not in known:
+            raise ValueError(
+                f"{key!r} is not a TraIRLConfig field; expected one of {sorted(known)}"
+            )
+        if raw.lower() in ("true", "false"):
+            out[key] = raw.lower() == "true"
+            continue
+        try:
+            out[key] = ast.literal_eval(raw)
+        except (ValueError, SyntaxError):
+            out[key] = raw
+    return out
+
+
 def get_config(preset: str, **overrides) -> TraIRLConfig:
     """A preset, with any field overridden (e.g. ``abstraction="none"``).
 
@@ -490,6 +522,9 @@ def get_config(preset: str, **overrides) -> TraIRLConfig:
     if preset not in PRESETS:
         raise ValueError(f"unknown TraIRL preset {preset!r}; expected one of {list(PRESETS)}")
     base = PRESETS[preset]
+    unknown = sorted(set(overrides) - {f.name for f in fields(TraIRLConfig)})
+    if unknown:
+        raise ValueError(f"{unknown} are not TraIRLConfig fields")
     if "domain_values" not in overrides:
         overrides["domain_values"] = {
             domain: {k: v for k, v in values.items() if k not in overrides}

@@ -597,17 +597,12 @@ class Learner:
         :class:`~gym_trairl.experts.policy.ExpertPolicy` (a numpy safetensors file that
         ``trairl render --policy`` and ``gym_trairl.evaluation.evaluate`` take).
 
-        PPO of either backend, and SAC of the ``sb3`` backend.
+        PPO and SAC of either backend (SAC's observations are not normalized).
         """
         from gym_trairl.experts.policy import ExpertPolicy, export_sb3_policy
 
         meta = {"env_id": self.env_id, **(metadata or {})}
         if self.config.learner == "SAC":
-            if self.config.learner_backend != "sb3":
-                raise ValueError(
-                    "exporting a SAC policy needs learner_backend='sb3', "
-                    f"found {self.config.learner_backend!r}"
-                )
             return export_sb3_policy(self.model, None, metadata=meta)
         actor = self._actor_critic.actor
         space = self.venv.action_space
