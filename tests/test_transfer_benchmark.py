@@ -250,11 +250,14 @@ def test_a_committed_training_of_another_recipe_is_refused(smoke_run):
 
 def test_set_parses_booleans_numbers_and_words():
     runner = load_runner()
-    assert runner.parse_set(["shared_decoder=true", "kl_weight=0.01", "anchor=expert"]) == {
+    items = ["shared_decoder=true", "kl_weight=0.01", "background_anchor=expert"]
+    assert runner.parse_set(items) == {
         "shared_decoder": True,
         "kl_weight": 0.01,
-        "anchor": "expert",
+        "background_anchor": "expert",
     }
+    with pytest.raises(SystemExit, match="did you mean 'background_anchor'"):
+        runner.parse_set(["background_ancor=expert"])
 
 
 def test_a_resumed_stage_records_its_whole_wall_time(tmp_path):

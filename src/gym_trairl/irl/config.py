@@ -499,9 +499,11 @@ def parse_config_overrides(items: list[str] | None, extra_fields: tuple[str, ...
         if not sep or not key or not raw:
             raise ValueError(f"expected FIELD=VALUE (kl_weight=0.01), got {item!r}")
         if key not in known:
-            raise ValueError(
-                f"{key!r} is not a TraIRLConfig field; expected one of {sorted(known)}"
-            )
+            import difflib
+
+            close = difflib.get_close_matches(key, sorted(known), n=1)
+            hint = f"did you mean {close[0]!r}?" if close else f"expected one of {sorted(known)}"
+            raise ValueError(f"{key!r} is not a TraIRLConfig field; {hint}")
         if raw.lower() in ("true", "false"):
             out[key] = raw.lower() == "true"
             continue
