@@ -36,6 +36,9 @@ def test_transfer_check_compares_the_policy_with_the_expert_and_random(
     assert rows["expert"]["true_return"] > 3000 > rows["random"]["true_return"]
     for row in rows.values():
         assert np.isfinite(row["learned_reward_per_step"]) and "torso_angle" in row
+        # The true reward's terms, per step, add up to the true return.
+        terms = row["reward_forward"] + row["reward_ctrl"]
+        assert terms * row["steps"] == pytest.approx(row["true_return"], rel=1e-6, abs=1e-6)
 
 
 # -- the abstraction analyses (trairl analyze) -------------------------------------------------

@@ -1,8 +1,10 @@
 """Is a transferred policy reward hacking? Compare it with the expert on the learned reward.
 
-Rolls out a transfer run's final policy (``trairl transfer``'s checkpoint), the shipped
+Rolls out a transfer run's final policy (its ``policy.safetensors``), the shipped
 expert of the target and a random policy, and prints for each the true return, the mean
-learned reward per step, and for HalfCheetah the mean forward velocity and torso angle.
+learned reward per step, the mean of each term of the true reward the env reports
+(``info["reward_ctrl"]``, ``info["reward_forward"]``, ...), the episode's length, the
+forward velocity, and for HalfCheetah the torso angle.
 A policy that scores close to the expert on the learned reward but far below it on the
 true return has found states the reward overrates (the benchmark's TraIRL seed 1 lay on
 its back, torso angle 3.3 rad, at 0.58 per step against the expert's 0.62)::
@@ -46,18 +48,11 @@ def rollout(env_id: str, policy, seed: int, steps: int = 1000) -> tuple[np.ndarr
 def check(run_dir: Path, reward: Path, seed: int = 0) -> list[dict]:
     """One row per policy (transferred, expert, random) with the comparison's figures."""
     from gym_trairl.experts import load_expert
-    from gym_trairl.irl.config import TraIRLConfig
-    from gym_trairl.irl.learners import Learner
 
     record = json.loads((run_dir / "result.json").read_text())
     target = record["target"]
     model = RewardModel.load(reward)
-    learner_config = TraIRLConfig(
-        learner=record["learner"], learner_backend=record.get("learner_backend", "sb3")
-    )
-    learner = Learner(target, learner_config, seed=0, reward_fn=None)
-    learner.load(run_dir / "checkpoint" / "learner")
-    policies = {"transferred": learner.act, "random": None}
+    policies = {"transferred": load_expert(run_dir / "policy.safetensors"), "random": None}
     with contextlib.suppress(FileNotFoundError):  # no shipped expert for this target
         policies["expert"] = load_expert(target)
     rows = []
@@ -68,12 +63,13 @@ def check(run_dir: Path, reward: Path, seed: int = 0) -> list[dict]:
             "true_return": true_return,
             "learned_reward_per_step": float(np.mean(model(states))),
         }
+        row["steps"] = len(states)
+        row.update({k: v for k, v in sorted(info.items()) if k.startswith("reward_")})
         if "x_velocity" in info:
             row["x_velocity"] = info["x_velocity"]
         if target.startswith("TraIRLHalfCheetah"):
             row["torso_angle"] = float(np.mean(states[:, 1]))
         rows.append(row)
-    learner.close()
     return rows
 
 
