@@ -240,11 +240,17 @@ def parse_overrides(items: list[str] | None) -> dict:
             raise ValueError(
                 f"expected a hyperparameter as KEY=VALUE (learning_rate=1e-4), got {item!r}"
             )
-        try:
-            out[key] = ast.literal_eval(raw)
-        except (ValueError, SyntaxError):
-            out[key] = raw
+        out[key] = literal_value(raw)
     return out
+
+
+def literal_value(raw: str):
+    """``raw`` as a Python literal (``"1e-4"`` -> 0.0001, ``"(64, 64)"`` -> a tuple), or the
+    string itself where it is not one (``"auto"``)."""
+    try:
+        return ast.literal_eval(raw)
+    except (ValueError, SyntaxError):
+        return raw
 
 
 def overrides_slug(overrides: dict | None) -> str:

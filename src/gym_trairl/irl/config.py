@@ -481,7 +481,7 @@ PRESETS: dict[str, TraIRLConfig] = {"paper": PAPER, "cpu": CPU, "smoke": SMOKE}
 
 
 def parse_config_overrides(items: list[str] | None, extra_fields: tuple[str, ...] = ()) -> dict:
-    """``["shared_decoder=true", "kl_weight=0.01", "anchor=expert"]`` -> the fields of
+    """``["shared_decoder=true", "kl_weight=0.01", "background_anchor=expert"]`` -> the fields of
     :class:`TraIRLConfig` they name, with their values: ``true`` / ``false`` (any case) as
     booleans, Python literals (numbers, tuples, dicts such as
     ``learner_kwargs={'learning_starts': 10000}``) as themselves, anything else as a string.
@@ -490,7 +490,7 @@ def parse_config_overrides(items: list[str] | None, extra_fields: tuple[str, ...
         ValueError: for an item that is not FIELD=VALUE, or a FIELD that is not a
             TraIRLConfig field.
     """
-    import ast
+    from gym_trairl.experts.presets import literal_value
 
     known = ({f.name for f in fields(TraIRLConfig)} - {"name"}) | set(extra_fields)
     out: dict = {}
@@ -504,13 +504,7 @@ def parse_config_overrides(items: list[str] | None, extra_fields: tuple[str, ...
             close = difflib.get_close_matches(key, sorted(known), n=1)
             hint = f"did you mean {close[0]!r}?" if close else f"expected one of {sorted(known)}"
             raise ValueError(f"{key!r} is not a TraIRLConfig field; {hint}")
-        if raw.lower() in ("true", "false"):
-            out[key] = raw.lower() == "true"
-            continue
-        try:
-            out[key] = ast.literal_eval(raw)
-        except (ValueError, SyntaxError):
-            out[key] = raw
+        out[key] = raw.lower() == "true" if raw.lower() in ("true", "false") else literal_value(raw)
     return out
 
 
