@@ -139,6 +139,9 @@ SUITES: dict[str, Suite] = {
         paper={
             "TraIRL": {REAR: 4404.07, FRONT: 4359.35, NONE: 5835.11},
             "f-IRL (ground)": {REAR: 3252.72, FRONT: 3523.01, NONE: 3582.10},
+            "AIRL-ME": {REAR: 4014.52, FRONT: 3905.38, NONE: 3725.63},
+            "RIME": {REAR: 4271.67, FRONT: 4129.19, NONE: 4061.22},
+            "I2L": {REAR: 4396.43, FRONT: 4518.66, NONE: 4512.71},
             "Expert": {e: PAPER_EXPERT_RETURNS[e] for e in (REAR, FRONT, NONE)},
         },
     ),
@@ -149,6 +152,9 @@ SUITES: dict[str, Suite] = {
         paper={
             "TraIRL": {ANT13: 2918.0, ANT02: 3157.0},
             "f-IRL (ground)": {ANT13: 1598.0, ANT02: 1653.0},
+            "AIRL-ME": {ANT13: 2098.11, ANT02: 2190.12},
+            "RIME": {ANT13: 2190.71, ANT02: 2188.00},
+            "I2L": {ANT13: 2585.32, ANT02: 2618.32},
             "Expert": {e: PAPER_EXPERT_RETURNS[e] for e in (ANT12, ANT03, ANT13, ANT02)},
         },
     ),
@@ -168,6 +174,9 @@ SUITES: dict[str, Suite] = {
         paper={
             "TraIRL": {"TraIRLScratchItch-Static-v0": -3.82},
             "f-IRL (ground)": {"TraIRLScratchItch-Static-v0": -21.35},
+            "AIRL-ME": {"TraIRLScratchItch-Static-v0": -17.32},
+            "RIME": {"TraIRLScratchItch-Static-v0": -11.64},
+            "I2L": {"TraIRLScratchItch-Static-v0": -10.07},
             "Expert": {"TraIRLScratchItch-Static-v0": -1.18},
         },
     ),
