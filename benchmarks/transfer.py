@@ -192,6 +192,21 @@ SUITES: dict[str, Suite] = {
             "Expert": {"TraIRLScratchItch-Static-v1": -1.18},
         },
     ),
+    "assistive-v2": Suite(
+        "paper Table 3 with -v2 sources, whose robot is placed anew per episode over +-20 cm "
+        "(the feeding goal's place in the robot's frame then spans as much as the way from "
+        "it to the itch, so where the tool is no longer tells where the goal is): feeding a "
+        "static and a tremoring patient -> the assistive suite's target, scratching an itch "
+        "(-v0; its oracle stages are the assistive suite's). Needs shipped -v2 feeding experts",
+        ("TraIRLFeeding-Static-v2", "TraIRLFeeding-Tremor-v2"),
+        ("TraIRLScratchItch-Static-v0",),
+        oracle_suites={"TraIRLScratchItch-Static-v0": "assistive"},
+        paper={
+            "TraIRL": {"TraIRLScratchItch-Static-v0": -3.82},
+            "f-IRL (ground)": {"TraIRLScratchItch-Static-v0": -21.35},
+            "Expert": {"TraIRLScratchItch-Static-v0": -1.18},
+        },
+    ),
     "assistive-extended": Suite(
         "appendix's extended assistive experiment: the eight feeding and scratch-itch tasks "
         "(static or tremoring patient, wrist working or disabled) -> the four drinking tasks "

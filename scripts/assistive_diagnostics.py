@@ -1,6 +1,7 @@
-"""Four checks of the assistive task design, with the figures quoted in the env's comments.
+"""Five checks of the assistive task design, with the figures quoted in the env's comments.
 
     python scripts/assistive_diagnostics.py [--seeds 12] [--episodes 25] [--out FILE.json]
+        [--checks reach tremor drinking start placement]
 
 1. Reachability with a locked joint: for each task with a disabled joint, and for
    drinking also from the shared start pose (``HOME_QPOS``, elbow -2.356), the smallest
@@ -19,6 +20,10 @@
 4. The drinking start: the mouth's position minus the cup rim's (observation 21-23) over
    20 seeded resets of ``TraIRLDrinking-Static-v0``, mean and range per axis (the person
    faces -x; negative z: the rim starts above the mouth).
+5. Reaching where ``-v2`` places the robot: for every ``-v2`` task, and for Feeding-Static
+   also at 1.5x its width, the share of ``--seeds`` seeded episodes in which
+   ``scripted_reach_action`` brings the tool tip within the goal radius of the target
+   (``PLACEMENT_NOISE_V2``'s comment).
 """
 
 from __future__ import annotations
@@ -150,6 +155,35 @@ def drinking_start(starts: int = 20) -> dict:
             "max_m": rel.max(0).tolist()}  # fmt: skip
 
 
+#: The goal radius of each task's distance condition (the class docstring's rewards).
+GOAL_RADIUS = {"feeding": 0.03, "scratch_itch": 0.04}
+
+
+def placed_reach(seeds: int) -> list[dict]:
+    widths = [(i, None) for i in gym_trairl.ENV_IDS if i.endswith("-v2")]
+    wider = tuple(1.5 * w for w in assistive.PLACEMENT_NOISE_V2["feeding"])
+    widths.append(("TraIRLFeeding-Static-v2", wider))
+    rows = []
+    for env_id, width in widths:
+        env = gym.make(env_id) if width is None else gym.make(env_id, placement_noise=width)
+        radius = GOAL_RADIUS[env.unwrapped.task]
+        reached = 0
+        for seed in range(seeds):
+            obs, _ = env.reset(seed=seed)
+            closest = np.inf
+            for _ in range(assistive.EPISODE_STEPS):
+                obs, _, _, _, info = env.step(scripted_reach_action(env.unwrapped, obs))
+                closest = min(closest, info["distance"])
+            reached += closest < radius
+        width = env.unwrapped.placement_noise.tolist()
+        env.close()
+        rows.append({"env_id": env_id, "width_m": width, "reached": reached, "seeds": seeds})
+    return rows
+
+
+CHECKS = ("reach", "tremor", "drinking", "start", "placement")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
@@ -157,37 +191,42 @@ def main() -> None:
     parser.add_argument("--seeds", type=int, default=12)
     parser.add_argument("--episodes", type=int, default=25, help="per scripted drinking task")
     parser.add_argument("--out", type=Path, default=None, help="also write the results as JSON")
+    parser.add_argument("--checks", nargs="+", choices=CHECKS, default=CHECKS)
     args = parser.parse_args()
-    reach, forces = reachability(args.seeds), tremor_forces(args.seeds)
-    drinking, start = scripted_drinking(args.episodes), drinking_start()
-    print("| task | start | median distance (m) | worst (m) |\n|---|---|---:|---:|")
-    for r in reach:
-        print(f"| {r['env_id']} | {r['start']} | {r['median_m']:.3f} | {r['worst_m']:.3f} |")
-    print("\n| tremor noise | steps near the itch | share above 10 N |\n|---|---:|---:|")
-    for r in forces:
-        print(f"| {r['noise']} | {r['steps_near_itch']} | {r['share_above_10N']:.1%} |")
-    print(
-        f"\n| drinking task | goal share, aimed in front ({args.episodes} episodes) | aimed at "
-        "the mouth |\n|---|---:|---:|"
-    )
-    for r in drinking:
-        print(f"| {r['env_id']} | {r['in_front']:.0%} | {r['at_mouth']:.0%} |")
-    print(f"\nDrinking start, mouth minus cup rim over {start['starts']} seeded resets (m):")
-    for key in ("mean_m", "min_m", "max_m"):
-        print(f"  {key[:-2]:>4}: " + " ".join(f"{v:+.3f}" for v in start[key]))
+    results = {}
+    if "reach" in args.checks:
+        results["reachability"] = reach = reachability(args.seeds)
+        print("| task | start | median distance (m) | worst (m) |\n|---|---|---:|---:|")
+        for r in reach:
+            print(f"| {r['env_id']} | {r['start']} | {r['median_m']:.3f} | {r['worst_m']:.3f} |")
+    if "tremor" in args.checks:
+        results["tremor_forces"] = forces = tremor_forces(args.seeds)
+        print("\n| tremor noise | steps near the itch | share above 10 N |\n|---|---:|---:|")
+        for r in forces:
+            print(f"| {r['noise']} | {r['steps_near_itch']} | {r['share_above_10N']:.1%} |")
+    if "drinking" in args.checks:
+        results["scripted_drinking"] = drinking = scripted_drinking(args.episodes)
+        print(
+            f"\n| drinking task | goal share, aimed in front ({args.episodes} episodes) | aimed "
+            "at the mouth |\n|---|---:|---:|"
+        )
+        for r in drinking:
+            print(f"| {r['env_id']} | {r['in_front']:.0%} | {r['at_mouth']:.0%} |")
+    if "start" in args.checks:
+        results["drinking_start"] = start = drinking_start()
+        print(f"\nDrinking start, mouth minus cup rim over {start['starts']} seeded resets (m):")
+        for key in ("mean_m", "min_m", "max_m"):
+            print(f"  {key[:-2]:>4}: " + " ".join(f"{v:+.3f}" for v in start[key]))
+    if "placement" in args.checks:
+        results["placed_reach"] = placed = placed_reach(args.seeds)
+        print("\n| task | placement width (m) | scripted reach within the goal radius |")
+        print("|---|---|---:|")
+        for r in placed:
+            width = ", ".join(f"{w:.2f}" for w in r["width_m"])
+            print(f"| {r['env_id']} | {width} | {r['reached']} of {r['seeds']} |")
     if args.out:
         tmp = args.out.with_suffix(args.out.suffix + ".tmp")
-        tmp.write_text(
-            json.dumps(
-                {
-                    "reachability": reach,
-                    "tremor_forces": forces,
-                    "scripted_drinking": drinking,
-                    "drinking_start": start,
-                },
-                indent=2,
-            )
-        )
+        tmp.write_text(json.dumps(results, indent=2))
         tmp.replace(args.out)
 
 

@@ -26,15 +26,20 @@ def test_twelve_tasks_with_the_issue_names_in_two_versions():
         for task, joint in (("Feeding", "Wrist"), ("ScratchItch", "Wrist"), ("Drinking", "Elbow"))
         for patient in ("Static", "Tremor")
         for disabled in ("", f"{joint}Disabled")
-        for version in ("v0", "v1")
+        for version in ("v0", "v1", "v2")
+        if version != "v2" or task != "Drinking"
     }
     assert set(IDS) == expected
 
 
-def test_v1_places_the_robot_anew_in_every_episode_and_v0_keeps_it():
-    from gym_trairl.envs.assistive import PLACEMENT_NOISE_V1
+def test_v1_and_v2_place_the_robot_anew_in_every_episode_and_v0_keeps_it():
+    from gym_trairl.envs.assistive import PLACEMENT_NOISE_V1, PLACEMENT_NOISE_V2
 
-    for version, spread in (("v0", False), ("v1", True)):
+    widths = {"v1": PLACEMENT_NOISE_V1, "v2": PLACEMENT_NOISE_V2}
+    assert np.all(
+        np.array(PLACEMENT_NOISE_V2["feeding"]) >= 2 * np.array(PLACEMENT_NOISE_V1["feeding"])
+    )
+    for version, spread in (("v0", False), ("v1", True), ("v2", True)):
         env = gym.make(f"TraIRLScratchItch-Static-{version}").unwrapped
         bases, targets = [], []
         for seed in range(8):
@@ -45,9 +50,10 @@ def test_v1_places_the_robot_anew_in_every_episode_and_v0_keeps_it():
         bases, targets = np.array(bases), np.array(targets)
         offsets = bases - bases.mean(axis=0) if spread else bases - bases[0]
         if spread:
-            noise = np.array(PLACEMENT_NOISE_V1["scratch_itch"])
+            noise = np.array(widths[version]["scratch_itch"])
             assert np.all(np.abs(bases - np.array([0.0, 0.0, 0.5])) <= noise + 1e-12)
             assert np.all(targets.std(axis=0)[:2] > 0.03)  # beyond v0's +-3 cm target noise
+            assert np.ptp(bases, axis=0)[0] > noise[0]  # the draws use the range's width
             # The pedestal moves with the base.
             pedestal = env.model.geom_pos[env._pedestal] - env.model.body_pos[env._base]
             np.testing.assert_allclose(pedestal, [0.0, 0.0, -0.25])
@@ -63,9 +69,16 @@ def test_v1_places_the_robot_anew_in_every_episode_and_v0_keeps_it():
 
 
 @pytest.mark.parametrize(
-    "env_id", ["TraIRLFeeding-Static-v1", "TraIRLScratchItch-Static-v1", "TraIRLDrinking-Static-v1"]
+    "env_id",
+    [
+        "TraIRLFeeding-Static-v1",
+        "TraIRLScratchItch-Static-v1",
+        "TraIRLDrinking-Static-v1",
+        "TraIRLFeeding-Tremor-v2",
+        "TraIRLScratchItch-Static-v2",
+    ],
 )
-def test_the_scripted_reach_gets_to_the_goal_wherever_v1_places_the_robot(env_id):
+def test_the_scripted_reach_gets_to_the_goal_wherever_v1_and_v2_place_the_robot(env_id):
     env = gym.make(env_id)
     for seed in range(3):
         obs, _ = env.reset(seed=seed)

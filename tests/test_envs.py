@@ -22,14 +22,14 @@ from tests.conftest import load_script
 ALL_IDS = tuple(i for i in gym_trairl.ENV_IDS if i.startswith(("TraIRLHalfCheetah", "TraIRLAnt")))
 
 
-def test_forty_two_ids_are_registered():
+def test_fifty_ids_are_registered():
     ids = gym_trairl.ENV_IDS
-    assert len(ids) == 42
+    assert len(ids) == 50
     assert sum(i.startswith("TraIRLHalfCheetah-") for i in ids) == 3
     assert sum(i.startswith("TraIRLAnt-") for i in ids) == 15
     assert (
         sum(i.startswith(("TraIRLFeeding-", "TraIRLScratchItch-", "TraIRLDrinking-")) for i in ids)
-        == 24  # twelve tasks, -v0 and -v1
+        == 32  # twelve tasks, -v0 and -v1; the eight feeding and scratch-itch ones -v2
     )
     for env_id in ids:
         assert gym.spec(env_id).max_episode_steps == (1000 if env_id in ALL_IDS else 200)

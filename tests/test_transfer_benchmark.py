@@ -7,6 +7,7 @@ import json
 import sys
 from pathlib import Path
 
+import gymnasium as gym
 import pytest
 
 
@@ -468,6 +469,20 @@ def test_single_source_suites_take_their_oracles_from_the_suites_that_target_eac
     assert {s.args[2] for s in stages if s.name.startswith("transfer-trairl")} == set(
         runner.SUITES["halfcheetah-single-rear"].targets
     )
+
+
+def test_assistive_v2_trains_on_widely_placed_sources_and_reads_the_assistive_oracle(tmp_path):
+    runner = load_runner()
+    work, results = tmp_path / "w", tmp_path / "r"
+    suite, _, stages = runner.plan("assistive-v2", "cpu", 1, ("TraIRL",), {}, None, work, results)
+    assert all(gym.spec(e).kwargs["placement_noise"] == (0.2, 0.2, 0.1) for e in suite.sources)
+    assert suite.targets == runner.SUITES["assistive"].targets
+    by = {s.name: s for s in stages}
+    oracle = by["transfer-oracle-scratchitch-static-seed0"]
+    assert oracle.folder == results / "assistive-cpu" / "stages"
+    own = results / "assistive-v2-cpu" / "stages"
+    assert by["train-trairl-seed0"].folder == own
+    assert by["transfer-trairl-scratchitch-static-seed0"].folder == own
 
 
 def test_table_only_keeps_the_rows_whose_every_stage_has_finished(tmp_path):

@@ -15,6 +15,7 @@ from gym_trairl.envs.assistive import (
     ELBOW_JOINT,
     EPISODE_STEPS,
     PLACEMENT_NOISE_V1,
+    PLACEMENT_NOISE_V2,
     WRIST_JOINT,
     TraIRLAssistiveEnv,
 )
@@ -46,7 +47,9 @@ def _ant_tasks() -> dict[str, dict]:
 
 def _assistive_tasks() -> dict[str, dict]:
     """The twelve assistive tasks as ``-v0`` (the robot in one place) and as ``-v1`` (the
-    robot placed anew in every episode, ``PLACEMENT_NOISE_V1``)."""
+    robot placed anew in every episode, ``PLACEMENT_NOISE_V1``); the eight feeding and
+    scratch-itch tasks also as ``-v2`` (placed anew over twice the range,
+    ``PLACEMENT_NOISE_V2``)."""
     tasks = {}
     for prefix, task, joint, joint_name in (
         ("Feeding", "feeding", WRIST_JOINT, "Wrist"),
@@ -66,7 +69,15 @@ def _assistive_tasks() -> dict[str, dict]:
         }
         for env_id, kw in tasks.items()
     }
-    return {**tasks, **placed}
+    wide = {
+        env_id.removesuffix("-v0") + "-v2": {
+            **kw,
+            "placement_noise": PLACEMENT_NOISE_V2[kw["task"]],
+        }
+        for env_id, kw in tasks.items()
+        if kw["task"] in PLACEMENT_NOISE_V2
+    }
+    return {**tasks, **placed, **wide}
 
 
 _ASSISTIVE = _assistive_tasks()

@@ -111,6 +111,19 @@ PLACEMENT_NOISE_V1 = {
     "scratch_itch": (0.1, 0.1, 0.05),
     "drinking": (0.05, 0.05, 0.025),
 }
+#: The ``-v2`` tasks' placement, feeding and scratch itch only: ``U(-n, n)`` as for ``-v1``
+#: but twice as wide, so the goal's place in the robot's frame spans a box (0.4 x 0.4 x 0.2
+#: m) on the scale of the 0.36 m between where the spoon feeds and the itch: at +-10 cm
+#: (``-v1``) a reward learned on the feeding sources still sent the scratching tool to where
+#: the spoon feeds. Reachable: the scripted reach got the tool within the goal radius in 12
+#: of 12 seeded episodes of each of the eight ``-v2`` tasks (Feeding-Static: 10 of 12 at
+#: 1.5x these widths; ``python scripts/assistive_diagnostics.py --checks placement``).
+#: Drinking has no ``-v2``: with the elbow locked it reaches the mouth only within about
+#: +-5 cm.
+PLACEMENT_NOISE_V2 = {
+    "feeding": (0.2, 0.2, 0.1),
+    "scratch_itch": (0.2, 0.2, 0.1),
+}
 
 
 def _placement_noise(value) -> np.ndarray | None:
@@ -273,7 +286,8 @@ class TraIRLAssistiveEnv(MujocoEnv, utils.EzPickle):
     | ``TraIRLDrinking-TremorElbowDisabled-v0`` | drinking       | yes    | elbow (3)      |
 
     Each ID also exists as ``-v1``: the same task with the robot placed anew in every
-    episode (see Starting State).
+    episode (see Starting State); each feeding and scratch-itch ID also as ``-v2``, placed
+    anew over twice the range.
 
     ## Action Space
     ``Box(-1, 1, (7,), float32)``: each arm joint's position target for the step is its
@@ -318,7 +332,8 @@ class TraIRLAssistiveEnv(MujocoEnv, utils.EzPickle):
     with the elbow at an angle from which the mouth is reachable when it is locked), at
     rest. The head (feeding, drinking) or the forearm (scratch itch) is offset by
     ``U(-0.03, 0.03)`` m per axis; tremor phases are drawn uniformly in ``[0, 2 pi)``. With
-    ``placement_noise`` n (the ``-v1`` tasks: ``PLACEMENT_NOISE_V1``) the robot's base is
+    ``placement_noise`` n (the ``-v1`` tasks: ``PLACEMENT_NOISE_V1``; ``-v2``:
+    ``PLACEMENT_NOISE_V2``) the robot's base is
     moved by ``U(-n, n)`` per axis as well, so the goal lies in a new place in the robot's
     frame in every episode; the ``-v0`` tasks keep the base in one place.
 
@@ -329,7 +344,8 @@ class TraIRLAssistiveEnv(MujocoEnv, utils.EzPickle):
     ``task`` (``"feeding"``, ``"scratch_itch"``, ``"drinking"``), ``tremor`` (bool),
     ``disabled_joints`` (arm joint indices 0-6), and MujocoEnv's ``render_mode``,
     ``width``, ``height``, ``default_camera_config``; ``placement_noise``, a float or
-    (x, y, z) in m (0 for the ``-v0`` tasks, ``PLACEMENT_NOISE_V1[task]`` for ``-v1``). Tremor: ``TREMOR_AMPLITUDE`` (0.03 m head, 0.02 m forearm),
+    (x, y, z) in m (0 for the ``-v0`` tasks, ``PLACEMENT_NOISE_V1[task]`` for ``-v1``,
+    ``PLACEMENT_NOISE_V2[task]`` for ``-v2``). Tremor: ``TREMOR_AMPLITUDE`` (0.03 m head, 0.02 m forearm),
     ``TREMOR_FREQUENCY`` 1 Hz, ``TREMOR_NOISE`` 0.003 m with ``TREMOR_NOISE_TIME`` 0.2 s (an
     Ornstein-Uhlenbeck process; see the module constants).
     """
