@@ -716,9 +716,27 @@ def test_the_offset_termination_shifts_the_learned_reward_by_its_lower_bound():
     np.testing.assert_allclose(lrn._scaled(states), clipped(states) + 0.05)
     assert np.all(lrn._scaled(states) >= 0)
     lrn.close()
-    unbounded = make_reward_model(output="identity")[0]
-    with pytest.raises(ValueError, match="needs a reward with a lower bound"):
-        Learner(TARGET, config, seed=0, reward_fn=unbounded)
+    # Without a lower bound (AIRL-ME's, I2L's, SFM's identity output): minus the reward's
+    # minimum on random actions' states, drawn by the learner when it meets such a reward.
+    from gym_trairl.irl.learners import alive_offset, needs_offset_states, random_action_states
+
+    identity = make_reward_model(output="identity")[0]
+    assert reward_lower_bound(identity) is None
+    unbounded = lambda s: identity(s) - 5.0  # noqa: E731  (below zero on random states)
+    assert needs_offset_states(config, unbounded) and not needs_offset_states(config, bounded)
+    assert not needs_offset_states(config, None)  # the oracle's true reward is not shifted
+    full = random_action_states(TARGET)
+    lrn = Learner(TARGET, config, seed=0, reward_fn=unbounded)
+    assert lrn.alive_offset == pytest.approx(-float(np.min(unbounded(full))))
+    assert lrn.alive_offset > 0 and np.all(lrn._scaled(full) >= -1e-9)
+    lrn.close()
+    lrn = Learner(TARGET, config, seed=0, reward_fn=bounded)
+    assert lrn._offset_states is None and lrn.alive_offset == 1.0
+    lrn.set_reward(unbounded)  # states drawn only now
+    assert len(lrn._offset_states) == len(full) and lrn.alive_offset > 0
+    lrn.close()
+    with pytest.raises(ValueError, match="an unbounded reward needs the states of random"):
+        alive_offset(unbounded, config, None)
 
 
 def test_the_quantile_offset_lifts_all_but_that_share_of_random_states_to_zero():

@@ -12,6 +12,13 @@ learners, checkpoints and resumes the same way, and writes a state-only reward f
   state-only discriminators.
 * :class:`~gym_trairl.baselines.i2l.I2LTrainer`: I2L's Wasserstein critic, priority buffer
   and AIRL-style discriminator, with a state-only reward.
+
+Where a task ends episodes early (Ant's torso height), every learner of every method shifts
+its reward so that a step alive is never worth less than ending
+(``learner_termination="offset"``, the ``cpu`` preset's for Ant): TraIRL's tanh reward by its
+bound, +1; the identity-output rewards of AIRL-ME, I2L and SFM, which have no bound, by
+minus their minimum on random actions' states
+(:func:`gym_trairl.irl.learners.termination_shift`).
 """
 
 from gym_trairl.baselines.airl_abstraction import AIRLAbstractionTrainer

@@ -127,11 +127,13 @@ class TraIRLConfig:
             at the time limit, so a learned reward that is negative on most states cannot
             teach it to end episodes early (Ant's unhealthy torso height), or ``"offset"``:
             the env's terminations, and the learned reward shifted by minus its lower bound
-            (``reward_output`` tanh: +1, clip: +reward_clip) so that every step alive is
-            worth at least as much as ending the episode (the oracle's true reward is left
-            as it is), or ``"penalty"`` (PPO only): the same incentive as ``"offset"``'s
-            shift c, as one penalty ``gamma * c / (1 - gamma)`` on the step that ends an
-            episode by termination (not by the time limit) instead of +c on every step. Per
+            (``reward_output`` tanh: +1, clip: +reward_clip; a reward without one, as the
+            identity output of AIRL-ME, I2L and SFM: minus its minimum on random actions'
+            states, those of ``offset_quantile``) so that every step alive is worth at
+            least as much as ending the episode (the oracle's true reward is left as it
+            is), or ``"penalty"`` (PPO only): the same incentive as ``"offset"``'s shift c,
+            as one penalty ``gamma * c / (1 - gamma)`` on the step that ends an episode by
+            termination (not by the time limit) instead of +c on every step. Per
             episode the two returns differ by the constant ``c / (1 - gamma)`` alone, so the
             best policy is the same; the values the critic has to learn lose that constant,
             which with the clip bound (c = 10, gamma 0.98) is 500 against per-step

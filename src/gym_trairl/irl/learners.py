@@ -163,10 +163,15 @@ OFFSET_STATES_SEED = 3_000_000
 SHIFTED = ("offset", "penalty")
 
 
-def needs_offset_states(config: TraIRLConfig) -> bool:
+def needs_offset_states(config: TraIRLConfig, reward_fn=None) -> bool:
     """Whether :func:`alive_offset` or :func:`termination_penalty` reads random actions'
-    states (``offset_quantile``)."""
-    return config.learner_termination in SHIFTED and config.offset_quantile is not None
+    states: with ``offset_quantile``, or for ``reward_fn`` without a lower bound (None: the
+    true reward, which is never shifted)."""
+    if config.learner_termination not in SHIFTED:
+        return False
+    if config.offset_quantile is not None:
+        return True
+    return reward_fn is not None and reward_lower_bound(reward_fn) is None
 
 
 def random_action_states(
@@ -213,30 +218,29 @@ def termination_penalty(reward_fn, config: TraIRLConfig, states: np.ndarray | No
 
 def termination_shift(reward_fn, config: TraIRLConfig, states: np.ndarray | None = None) -> float:
     """c of ``learner_termination`` ``"offset"`` and ``"penalty"``: minus the reward's lower
-    bound (so that staying alive is never worse than ending), or with ``offset_quantile``
-    q, minus the q-quantile of the reward on ``states`` (random actions' states,
-    :func:`random_action_states`), at least 0.
+    bound (so that staying alive is never worse than ending); for a reward without one
+    (an identity output, as AIRL-ME's, I2L's and SFM's rewards have, or a support penalty),
+    minus its minimum on ``states`` (random actions' states, :func:`random_action_states`):
+    staying alive is then never worse than ending on any state random actions reach. With
+    ``offset_quantile`` q, minus the q-quantile of the reward on ``states``. At least 0.
 
     Raises:
-        ValueError: for a reward without a lower bound, or ``offset_quantile`` without
-            ``states``.
+        ValueError: without ``states`` where they are needed (``offset_quantile``, or a
+            reward without a lower bound).
     """
-    if config.offset_quantile is not None:
-        if states is None or len(states) == 0:
-            raise ValueError(
-                "offset_quantile needs the states of random actions in the learner's task "
-                "(random_action_states), found none"
-            )
-        values = np.asarray(reward_fn(states), dtype=np.float64)
-        return max(0.0, -float(np.quantile(values, config.offset_quantile)))
-    bound = reward_lower_bound(reward_fn)
-    if bound is None:
+    bound = reward_lower_bound(reward_fn) if config.offset_quantile is None else None
+    if bound is not None:
+        return -bound
+    if states is None or len(states) == 0:
+        why = "offset_quantile" if config.offset_quantile is not None else "an unbounded reward"
         raise ValueError(
-            f"learner_termination={config.learner_termination!r} needs a reward with a lower "
-            "bound (a reward file with tanh, clip or softplus output and no support "
-            f"penalty), found {reward_fn!r}"
+            f"learner_termination={config.learner_termination!r} with {why} needs the "
+            "states of random actions in the learner's task (random_action_states), found "
+            f"none (reward {reward_fn!r})"
         )
-    return -bound
+    values = np.asarray(reward_fn(states), dtype=np.float64)
+    q = config.offset_quantile
+    return max(0.0, -float(np.min(values) if q is None else np.quantile(values, q)))
 
 
 class IgnoreTermination(gym.Wrapper):
@@ -324,8 +328,12 @@ class Learner:
             venv = LeanVecNormalize(venv, norm_obs=True, norm_reward=False)
         self.venv = venv
         self.reward_fn = reward_fn
-        # offset_quantile's states: random actions' in this task, collected once.
-        self._offset_states = random_action_states(env) if needs_offset_states(config) else None
+        # The offset's states (offset_quantile, or a reward without a lower bound): random
+        # actions' in this task, collected once.
+        self._env = env
+        self._offset_states = (
+            random_action_states(env) if needs_offset_states(config, reward_fn) else None
+        )
         # Running variance of discounted returns, as VecNormalize(norm_reward=True) keeps:
         # VecNormalize cannot do it here, since the rewards are only known after relabelling.
         self.return_rms = RunningMeanStd(shape=())
@@ -377,6 +385,8 @@ class Learner:
     def set_reward(self, reward_fn: RewardFn | None) -> None:
         """Use ``reward_fn`` from now on (also for samples already in SAC's buffer)."""
         self.reward_fn = reward_fn
+        if self._offset_states is None and needs_offset_states(self.config, reward_fn):
+            self._offset_states = random_action_states(self._env)
         self.alive_offset = alive_offset(reward_fn, self.config, self._offset_states)
         self.termination_penalty = termination_penalty(reward_fn, self.config, self._offset_states)
         if self.config.learner == "SAC":

@@ -295,7 +295,7 @@ def own_reward_return(
     env = make_env(target)
     if config.learner_termination == "ignore":
         env = IgnoreTermination(env)
-    states = random_action_states(target) if needs_offset_states(config) else None
+    states = random_action_states(target) if needs_offset_states(config, reward) else None
     offset = alive_offset(reward, config, states)
     penalty = termination_penalty(reward, config, states)
     goal_bonus = config.goal_bonus if reward is not None else 0.0
