@@ -45,7 +45,8 @@ PAPER_EXPERT_RETURNS: dict[str, float] = {
 #: The tasks the paper needs experts for (sources and, for evaluation only, targets): the
 #: locomotion tasks of its Tables 1a and 2 and of the failure case, and every assistive task;
 #: then the three ``-v1`` assistive tasks of the ``assistive-v1`` transfer suite (the robot
-#: placed anew per episode).
+#: placed anew per episode) and the ``-v2`` sources of ``assistive-v2`` (placed anew over
+#: twice the range).
 SHIPPED_EXPERT_IDS: tuple[str, ...] = (
     *PAPER_EXPERT_RETURNS,
     *(
@@ -65,6 +66,7 @@ SHIPPED_EXPERT_IDS: tuple[str, ...] = (
     "TraIRLFeeding-Static-v1",
     "TraIRLFeeding-Tremor-v1",
     "TraIRLScratchItch-Static-v1",
+    "TraIRLFeeding-Static-v2",
 )
 #: A shipped expert must reach this share of the paper's expert return.
 QUALITY_BAR = 0.8
