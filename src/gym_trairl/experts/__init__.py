@@ -67,6 +67,7 @@ SHIPPED_EXPERT_IDS: tuple[str, ...] = (
     "TraIRLFeeding-Tremor-v1",
     "TraIRLScratchItch-Static-v1",
     "TraIRLFeeding-Static-v2",
+    "TraIRLFeeding-Tremor-v2",
 )
 #: A shipped expert must reach this share of the paper's expert return.
 QUALITY_BAR = 0.8
