@@ -46,6 +46,9 @@ def write_results(name: str, data: dict, markdown: str) -> tuple[Path, Path]:
     json_path, md_path = RESULTS_DIR / f"{name}.json", RESULTS_DIR / f"{name}.md"
     write_json_atomic(json_path, data)
     write_bytes_atomic(md_path, markdown.encode())
+    from results_index import write_index  # benchmarks/ is on sys.path, as for this module
+
+    write_index(RESULTS_DIR)
     return json_path, md_path
 
 

@@ -53,6 +53,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from common import RESULTS_DIR, machine, machine_line, one_core  # noqa: E402
+from results_index import write_index  # noqa: E402
 
 from gym_trairl.atomic_files import write_bytes_atomic, write_json_atomic  # noqa: E402
 from gym_trairl.experts import PAPER_EXPERT_RETURNS  # noqa: E402
@@ -1699,6 +1700,7 @@ def main(argv: list[str] | None = None, executor=None) -> dict:
         text += f"\nNot finished, left out of this table (`--table-only`): {', '.join(left_out)}.\n"
     write_bytes_atomic(out / f"{name}.md", text.encode())
     curves(suite, summary["rows"], methods, args.seeds, stages, out / f"{name}.png")
+    write_index(out)  # benchmarks/results/README.md names the new page
     print(text)
     return data
 

@@ -1,4 +1,4 @@
-"""scripts/results_index.py: the index of benchmarks/results/ names every page and is current."""
+"""benchmarks/results_index.py: the index of benchmarks/results/ names every page and is current."""
 
 from __future__ import annotations
 
@@ -6,7 +6,17 @@ import json
 
 import pytest
 
-from tests.conftest import load_script
+
+def load_script(name: str):
+    """``benchmarks/<name>.py`` as a module (benchmarks/ on sys.path, as the scripts have it)."""
+    import importlib
+    import sys
+    from pathlib import Path
+
+    benchmarks = str(Path(__file__).parents[1] / "benchmarks")
+    if benchmarks not in sys.path:
+        sys.path.insert(0, benchmarks)
+    return importlib.import_module(name)
 
 
 def _table(root, name, role="test", overrides=None):

@@ -34,6 +34,9 @@ def test_the_smoke_suite_writes_its_table_and_every_stage(smoke_run):
     results = root / "results"
     assert (results / "smoke_transfer_smoke.md").read_text().startswith("# Transfer: `smoke`")
     assert (results / "smoke_transfer_smoke.png").stat().st_size > 0
+    assert (
+        "[smoke_transfer_smoke.md](smoke_transfer_smoke.md)" in (results / "README.md").read_text()
+    )
     saved = json.loads((results / "smoke_transfer_smoke.json").read_text())
     assert set(saved["rows"]) == {
         "TraIRL",

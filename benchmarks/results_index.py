@@ -1,7 +1,10 @@
 """An index of ``benchmarks/results/``: every result page, what it is, its command, its commit.
 
-    python scripts/results_index.py            # writes benchmarks/results/README.md
-    python scripts/results_index.py --check    # exits 1 if that file is not up to date
+    python benchmarks/results_index.py            # writes benchmarks/results/README.md
+    python benchmarks/results_index.py --check    # exits 1 if that file is not up to date
+
+The benchmarks that write tables (``transfer.py``, and every script through
+``common.write_results``) rewrite the index after each table, so it stays current.
 
 Each Markdown page under ``benchmarks/results/`` (stage folders excepted) becomes one row:
 its title, the command that wrote it (the page's first line in backquotes) and the commit it
@@ -20,7 +23,7 @@ from pathlib import Path
 
 from gym_trairl.atomic_files import write_bytes_atomic
 
-RESULTS = Path(__file__).resolve().parent.parent / "benchmarks" / "results"
+RESULTS = Path(__file__).resolve().parent / "results"
 
 GROUPS = (
     ("tables", "Transfer tables of the paper's suites (the preset as it is)"),
@@ -76,7 +79,7 @@ def render(pages: list[dict]) -> str:
     out = [
         "# Benchmark results",
         "",
-        "Every page in this folder, written by `python scripts/results_index.py` from the pages",
+        "Every page in this folder, written by `python benchmarks/results_index.py` from the pages",
         "themselves: each names the command that wrote it, the machine and the commit it was",
         "measured at. Stage files (`*/stages/`), the transfer tables' inputs, are left out.",
         "",
@@ -105,6 +108,14 @@ def result_pages(root: Path = RESULTS) -> list[Path]:
     )
 
 
+def write_index(root: Path = RESULTS) -> Path:
+    """Write ``root/README.md``, the index of the pages under ``root``; returns its path."""
+    index = root / "README.md"
+    text = render([describe(p, root) for p in result_pages(root)])
+    write_bytes_atomic(index, text.encode("utf-8"))
+    return index
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--check", action="store_true", help="only check the index is current")
@@ -117,10 +128,12 @@ def main(argv: list[str] | None = None) -> int:
     if args.check:
         current = index.read_text(encoding="utf-8") if index.exists() else ""
         if current != text:
-            print(f"{index} is out of date: run python scripts/results_index.py", file=sys.stderr)
+            print(
+                f"{index} is out of date: run python benchmarks/results_index.py", file=sys.stderr
+            )
             return 1
         return 0
-    write_bytes_atomic(index, text.encode("utf-8"))
+    write_index(args.results)
     print(f"wrote {index} ({text.count(chr(10) + '| [')} pages)")
     return 0
 
