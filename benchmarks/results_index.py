@@ -108,11 +108,15 @@ def result_pages(root: Path = RESULTS) -> list[Path]:
     )
 
 
-def write_index(root: Path = RESULTS) -> Path:
-    """Write ``root/README.md``, the index of the pages under ``root``; returns its path."""
+def index_text(root: Path = RESULTS) -> str:
+    """The index of the pages under ``root``, as ``root/README.md`` should read."""
+    return render([describe(p, root) for p in result_pages(root)])
+
+
+def write_index(root: Path = RESULTS, text: str | None = None) -> Path:
+    """Write ``root/README.md`` (``text``, default :func:`index_text`); returns its path."""
     index = root / "README.md"
-    text = render([describe(p, root) for p in result_pages(root)])
-    write_bytes_atomic(index, text.encode("utf-8"))
+    write_bytes_atomic(index, (index_text(root) if text is None else text).encode("utf-8"))
     return index
 
 
@@ -123,7 +127,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if not args.results.is_dir():
         raise SystemExit(f"expected a results folder, found no folder at {args.results}")
-    text = render([describe(p, args.results) for p in result_pages(args.results)])
+    text = index_text(args.results)
     index = args.results / "README.md"
     if args.check:
         current = index.read_text(encoding="utf-8") if index.exists() else ""
@@ -133,7 +137,7 @@ def main(argv: list[str] | None = None) -> int:
             )
             return 1
         return 0
-    write_index(args.results)
+    write_index(args.results, text)
     print(f"wrote {index} ({text.count(chr(10) + '| [')} pages)")
     return 0
 

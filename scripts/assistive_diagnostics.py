@@ -156,7 +156,7 @@ def drinking_start(starts: int = 20) -> dict:
 
 
 #: The goal radius of each task's distance condition (the class docstring's rewards).
-GOAL_RADIUS = {"feeding": 0.03, "scratch_itch": 0.04}
+GOAL_RADIUS = {"feeding": assistive.MOUTH_RADIUS, "scratch_itch": assistive.ITCH_RADIUS}
 
 
 def placed_reach(seeds: int) -> list[dict]:

@@ -23,6 +23,18 @@ def load_script(name: str):
     return module
 
 
+def load_benchmark(name: str):
+    """Import ``benchmarks/<name>.py`` as a module, with ``benchmarks/`` on ``sys.path`` as
+    the scripts have it (so that they, and the runner's worker processes, import each other)."""
+    import importlib
+    import sys
+
+    benchmarks = str(Path(__file__).parents[1] / "benchmarks")
+    if benchmarks not in sys.path:
+        sys.path.insert(0, benchmarks)
+    return importlib.import_module(name)
+
+
 def make_reward_model(obs_size: int = 17, latent: int = 10, output: str = "tanh", seed: int = 0):
     """A paper-sized reward (encoder [32, 32, 32], reward [16, 16]) with random weights."""
     import torch

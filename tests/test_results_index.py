@@ -6,17 +6,7 @@ import json
 
 import pytest
 
-
-def load_script(name: str):
-    """``benchmarks/<name>.py`` as a module (benchmarks/ on sys.path, as the scripts have it)."""
-    import importlib
-    import sys
-    from pathlib import Path
-
-    benchmarks = str(Path(__file__).parents[1] / "benchmarks")
-    if benchmarks not in sys.path:
-        sys.path.insert(0, benchmarks)
-    return importlib.import_module(name)
+from tests.conftest import load_benchmark
 
 
 def _table(root, name, role="test", overrides=None):
@@ -30,7 +20,7 @@ def _table(root, name, role="test", overrides=None):
 
 
 def test_the_index_groups_pages_and_checks_that_it_is_current(tmp_path):
-    module = load_script("results_index")
+    module = load_benchmark("results_index")
     _table(tmp_path, "suite_transfer_cpu")
     _table(tmp_path, "suite-val_transfer_cpu", role="validation")
     _table(tmp_path, "suite_transfer-sp_cpu", overrides={"support_penalty": 0.5})
@@ -54,7 +44,7 @@ def test_the_index_groups_pages_and_checks_that_it_is_current(tmp_path):
 
 
 def test_a_page_without_a_title_is_refused(tmp_path):
-    module = load_script("results_index")
+    module = load_benchmark("results_index")
     (tmp_path / "x.md").write_text("no title here\n")
     with pytest.raises(ValueError, match="expected a '# ' title line"):
         module.main(["--results", str(tmp_path)])
@@ -62,4 +52,4 @@ def test_a_page_without_a_title_is_refused(tmp_path):
 
 def test_the_shipped_index_is_current():
     """benchmarks/results/README.md lists every page as it is: rerun the script after a table."""
-    assert load_script("results_index").main(["--check"]) == 0
+    assert load_benchmark("results_index").main(["--check"]) == 0

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import importlib
 import json
 import sys
 from pathlib import Path
@@ -10,13 +9,12 @@ from pathlib import Path
 import gymnasium as gym
 import pytest
 
+from tests.conftest import load_benchmark
+
 
 def load_runner():
     """benchmarks/transfer.py as a module its worker processes can import too."""
-    benchmarks = str(Path(__file__).parents[1] / "benchmarks")
-    if benchmarks not in sys.path:
-        sys.path.insert(0, benchmarks)
-    return importlib.import_module("transfer")
+    return load_benchmark("transfer")
 
 
 @pytest.fixture(scope="module")
@@ -542,8 +540,7 @@ def test_a_row_with_traIRLs_recipe_under_the_preset_reads_traIRLs_stages(tmp_pat
 
 
 def load_check_validation():
-    load_runner()  # puts benchmarks/ on sys.path
-    return importlib.import_module("check_validation")
+    return load_benchmark("check_validation")
 
 
 def test_check_validation_reuses_a_row_only_while_its_reward_and_the_check_code_are_unchanged(

@@ -329,11 +329,9 @@ class Learner:
         self.venv = venv
         self.reward_fn = reward_fn
         # The offset's states (offset_quantile, or a reward without a lower bound): random
-        # actions' in this task, collected once.
+        # actions' in this task, drawn once, by set_reward when a reward first needs them.
         self._env = env
-        self._offset_states = (
-            random_action_states(env) if needs_offset_states(config, reward_fn) else None
-        )
+        self._offset_states = None
         # Running variance of discounted returns, as VecNormalize(norm_reward=True) keeps:
         # VecNormalize cannot do it here, since the rewards are only known after relabelling.
         self.return_rms = RunningMeanStd(shape=())
