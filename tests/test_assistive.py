@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import warnings
+
 import gymnasium as gym
 import mujoco
 import numpy as np
@@ -9,6 +11,7 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import gym_trairl
+from gym_trairl.envs import ignore_variant_version_hint
 from gym_trairl.envs.assistive import OBS_SIZE, TraIRLAssistiveEnv, scripted_reach_action
 from tests.conftest import load_script
 from tests.test_envs import _offscreen_rendering_available
@@ -88,6 +91,18 @@ def test_the_scripted_reach_gets_to_the_goal_wherever_v1_and_v2_place_the_robot(
             closest = min(closest, info["distance"])
         assert closest < 0.03
     env.close()
+
+
+def test_the_variants_make_without_gymnasiums_out_of_date_hint():
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        gym.make("TraIRLFeeding-Static-v0").close()  # without the filter: the hint
+        ignore_variant_version_hint()
+        gym.make("TraIRLFeeding-Static-v0").close()
+        gym.make("CartPole-v0").close()  # another package's ID keeps it
+    hints = [str(w.message) for w in caught if "out of date" in str(w.message)]
+    assert len(hints) == 2
+    assert "TraIRLFeeding-Static-v0" in hints[0] and "CartPole-v0" in hints[1]
 
 
 @pytest.mark.parametrize("env_id", IDS)

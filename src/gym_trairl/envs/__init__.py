@@ -6,6 +6,7 @@ arguments. Importing :mod:`gym_trairl` registers them all with Gymnasium.
 
 from __future__ import annotations
 
+import warnings
 from itertools import combinations
 
 import gymnasium as gym
@@ -119,8 +120,25 @@ VALIDATION_TASKS: dict[str, tuple[str, dict]] = {
 VALIDATION_ENV_IDS: tuple[str, ...] = tuple(VALIDATION_TASKS)
 
 
+#: Gymnasium's hint on ``gym.make`` of an ID whose name is also registered with a higher
+#: version ("The environment X-v0 is out of date. You should consider upgrading to version
+#: `v2`."). The assistive ``-v0``, ``-v1`` and ``-v2`` IDs are variants of one task (where
+#: the robot stands), not releases that replace each other, so for this package's IDs the
+#: hint misleads and is filtered (any other package's IDs keep it).
+VARIANT_VERSION_HINT = r".*The environment TraIRL\S+ is out of date\."
+
+
+def ignore_variant_version_hint() -> None:
+    """Filter Gymnasium's "out of date" hint for this package's IDs (see
+    :data:`VARIANT_VERSION_HINT`); called on import, idempotent."""
+    warnings.filterwarnings("ignore", message=VARIANT_VERSION_HINT, category=DeprecationWarning)
+
+
 def register_envs() -> None:
-    """Register every task of :data:`TASKS` and :data:`VALIDATION_TASKS` (idempotent)."""
+    """Register every task of :data:`TASKS` and :data:`VALIDATION_TASKS` (idempotent), and
+    filter Gymnasium's "out of date" hint for their variants
+    (:func:`ignore_variant_version_hint`)."""
+    ignore_variant_version_hint()
     for env_id, (entry_point, kwargs) in {**TASKS, **VALIDATION_TASKS}.items():
         if env_id not in gym.registry:
             gym.register(
