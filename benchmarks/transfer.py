@@ -29,6 +29,10 @@ No stage reads a target's demonstrations, and nothing here is chosen on a target
 the reward a suite would ship is the seed whose source learners came closest to their
 experts (mean over sources of learner / expert true return), recorded in the JSON.
 
+``--train-only`` runs the trainings alone and prints the source learners' returns (and goal
+rates), each seed scaled to 0 at random actions' and 1 at the expert's: a recipe is judged
+there before any of its transfers runs.
+
 Writes ``benchmarks/results/<suite>_transfer[-<tag>][-<rows>]_<preset>.{json,md,png}``, where
 ``<rows>`` names the ``--methods`` (groups or methods) that are not among the suite's own rows,
 so that a table of extra rows (``--methods TraIRL ablations``) never replaces the suite's table.
@@ -830,6 +834,64 @@ def finished_rows(stages: list[Stage], methods, suite: Suite):
     return [s for s in stages if s.name in keep], done, left_out
 
 
+def source_report(suite: Suite, methods, seeds: int, stages: list[Stage]) -> tuple[dict, str]:
+    """For ``--train-only``: each finished training's source learners, as data and Markdown.
+
+    Per method and seed: each source's mean true return (and goal rate where the task
+    reports one) and, where the random and expert evaluations have finished, the return
+    scaled to 0 at random actions' and 1 at the expert's, with their mean over the sources
+    (the score by which a suite's reward is chosen); the training's final critic W1.
+    Nothing here reads a target.
+    """
+    by = {s.name: s.load() for s in stages if s.path.exists()}
+    refs = {k: by[k]["result"] for k in ("evaluate-random", "evaluate-experts") if k in by}
+
+    def scaled(env_id: str, value: float) -> float | None:
+        if len(refs) < 2 or env_id not in refs["evaluate-random"]:
+            return None
+        low = refs["evaluate-random"][env_id]["mean"]
+        high = refs["evaluate-experts"][env_id]["mean"]
+        return (value - low) / (high - low) if high != low else None
+
+    data: dict = {}
+    lines = [
+        "| method | seed | "
+        + " | ".join(short(e) for e in suite.sources)
+        + " | score (random 0, expert 1) | final W1 |",
+        "|---|---:|" + "---:|" * len(suite.sources) + "---:|---|",
+    ]
+    for method in methods:
+        data[method] = {}
+        for seed in range(seeds):
+            record = by.get(f"train-{stage_slug(method)}-seed{seed}")
+            if record is None:
+                continue
+            result = record["result"]
+            cells, scores, row = [], [], {"sources": {}, "final_w1": result.get("final_w1")}
+            for env_id in suite.sources:
+                ev = result["sources"][env_id]
+                entry = {"mean": ev["mean"], "goal_share": ev.get("goal_share")}
+                entry["scaled"] = scaled(env_id, ev["mean"])
+                row["sources"][env_id] = entry
+                goal = "" if ev.get("goal_share") is None else f" (goal {ev['goal_share']:.2f})"
+                cells.append(f"{ev['mean']:,.1f}{goal}")
+                scores.append(entry["scaled"])
+            score = None if None in scores else float(np.mean(scores))
+            row["score"] = score
+            data[method][seed] = row
+            w1 = row["final_w1"]
+            w1_text = (
+                ", ".join("-" if v is None else f"{v:.2f}" for v in w1)
+                if isinstance(w1, list)
+                else str(w1)
+            )
+            score_text = "" if score is None else f"{score:.2f}"
+            lines.append(
+                f"| {method} | {seed} | " + " | ".join(cells) + f" | {score_text} | {w1_text} |"
+            )
+    return data, "\n".join(lines) + "\n"
+
+
 def parse_set(items: list[str] | None) -> dict:
     """``--set`` items as config fields (``gym_trairl.irl.config.parse_config_overrides``)."""
     try:
@@ -1589,6 +1651,13 @@ def main(argv: list[str] | None = None, executor=None) -> dict:
         "table: the counterpart of --shared-only, for two invocations side by side",
     )
     parser.add_argument(
+        "--train-only",
+        action="store_true",
+        help="run only the methods' trainings (and the demonstrations they read), write no "
+        "table, and print the source learners' returns: a recipe judged on the sources "
+        "before any transfer runs",
+    )
+    parser.add_argument(
         "--table-only",
         action="store_true",
         help="run nothing: write the table from the stages already finished, with the rows "
@@ -1635,8 +1704,14 @@ def main(argv: list[str] | None = None, executor=None) -> dict:
     )
     if args.shared_only and args.methods_only:
         parser.error("--shared-only and --methods-only exclude each other")
-    if args.methods_only:
-        own = method_stage_names(stages, methods, suite.targets)
+    exclusive = [
+        f for f in ("shared_only", "methods_only", "train_only", "table_only") if getattr(args, f)
+    ]
+    if args.train_only and len(exclusive) > 1:
+        parser.error("--train-only excludes --shared-only, --methods-only and --table-only")
+    planned = stages
+    if args.methods_only or args.train_only:
+        own = method_stage_names(stages, methods, () if args.train_only else suite.targets)
         stages = [s for s in stages if s.name == "demonstrations" or s.name in own]
     if not any("demonstrations" in s.needs for s in stages):
         # Nothing here reads them (--shared-only): leave them to the invocation beside this one.
@@ -1656,6 +1731,10 @@ def main(argv: list[str] | None = None, executor=None) -> dict:
         if executor is None and args.ray_address:
             executor = RayExecutor(args.ray_address)
         run_stages(stages, args.workers, meta, executor, args.first_core)
+    if args.train_only:
+        report, text = source_report(suite, methods, args.seeds, planned)
+        print(f"Source learners ({args.suite}, preset {args.preset}):\n\n{text}")
+        return {"sources": report}
     if args.shared_only or args.methods_only:
         return {}
     summary = summarize(suite, config, args.seeds, methods, stages)

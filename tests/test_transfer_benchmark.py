@@ -826,3 +826,29 @@ def test_ratios_to_a_non_positive_oracle_return_are_not_reported():
     assert runner._ratio(-81.0, -14.0) is None and runner._ratio(3.0, 0.0) is None
     assert runner._ratio(2.0, 4.0) == 0.5
     assert runner._times(None) == "n/a" and runner._times(0.456) == "0.46"
+
+
+def test_train_only_reports_the_source_learners_as_the_table_scores_them(smoke_run, capsys):
+    runner, _, argv, data = smoke_run
+    capsys.readouterr()
+    report = runner.main([*argv, "--train-only"])["sources"]
+    out = capsys.readouterr().out
+    assert "stages to run" not in out and "| TraIRL | 0 |" in out
+    seed0 = report["TraIRL"][0]
+    for env_id, cell in data["rows"]["TraIRL"]["sources"].items():
+        assert seed0["sources"][env_id]["mean"] == pytest.approx(cell["per_seed"][0])
+    # The score is the one the table's reward selection ranks seeds by.
+    assert seed0["score"] == pytest.approx(data["selection"]["TraIRL"]["scores"][0])
+    with pytest.raises(SystemExit):
+        runner.main([*argv, "--train-only", "--table-only"])
+
+
+def test_train_only_plans_the_trainings_and_no_transfer(tmp_path):
+    runner = load_runner()
+    methods = ("TraIRL", "RIME")
+    _, _, stages = runner.plan(
+        "ant", "cpu", 2, methods, {}, None, tmp_path / "work", tmp_path / "results"
+    )
+    assert runner.method_stage_names(stages, methods, ()) == {
+        f"train-{m}-seed{s}" for m in ("trairl", "rime") for s in (0, 1)
+    }
