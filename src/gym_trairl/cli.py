@@ -206,7 +206,11 @@ def _transfer(args) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="trairl", description=__doc__)
+    parser = argparse.ArgumentParser(
+        prog="trairl",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,  # the usage lines as written
+    )
     sub = parser.add_subparsers(dest="command", required=True)
     expert = sub.add_parser("expert", help="train, evaluate and roll out expert policies")
     esub = expert.add_subparsers(dest="expert_command", required=True)
