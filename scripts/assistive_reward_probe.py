@@ -36,11 +36,22 @@ EPISODES = 3
 
 def main(argv=None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("rewards", nargs="+", type=Path)
-    parser.add_argument("--source", default="TraIRLFeeding-Static-v0")
-    parser.add_argument("--target", default="TraIRLScratchItch-Static-v0")
+    parser.add_argument("rewards", nargs="+", type=Path, help="reward files to probe")
     parser.add_argument(
-        "--out", type=Path, default=Path("benchmarks/results/analysis/assistive-reward-probe")
+        "--source",
+        default="TraIRLFeeding-Static-v0",
+        help="the source task whose expert's tool position is compared (default: %(default)s)",
+    )
+    parser.add_argument(
+        "--target",
+        default="TraIRLScratchItch-Static-v0",
+        help="the task whose states are probed (default: %(default)s)",
+    )
+    parser.add_argument(
+        "--out",
+        type=Path,
+        default=Path("benchmarks/results/analysis/assistive-reward-probe"),
+        help="path stem of the .json and .md written (default: %(default)s)",
     )
     parser.add_argument(
         "--policy",
