@@ -851,7 +851,7 @@ def source_report(suite: Suite, methods, seeds: int, stages: list[Stage]) -> tup
             return None
         low = refs["evaluate-random"][env_id]["mean"]
         high = refs["evaluate-experts"][env_id]["mean"]
-        return (value - low) / (high - low) if high != low else None
+        return expert_scaled(low, high, value) if high != low else None
 
     data: dict = {}
     lines = [
@@ -1160,16 +1160,20 @@ def _times(ratio: float | None) -> str:
     return "n/a" if ratio is None else f"{ratio:.2f}"
 
 
+def expert_scaled(random_return: float, expert_return: float, value: float) -> float:
+    """``value`` on a scale from random actions' return (0) to the expert's (1): comparable
+    across tasks whose returns are negative or near zero (the assistive ones), unlike a
+    plain ratio. The score by which a suite's reward is chosen on the sources."""
+    return (value - random_return) / (expert_return - random_return)
+
+
 def summarize(suite: Suite, config, seeds: int, methods, stages: list[Stage]) -> dict:
     by = {s.name: s.load() for s in stages}
     experts = by["evaluate-experts"]["result"]
     randoms = by["evaluate-random"]["result"]
 
     def normalized(env_id: str, value: float) -> float:
-        # 0 at random actions' return, 1 at the expert's: comparable across tasks whose
-        # returns are negative or near zero (the assistive ones), unlike a plain ratio.
-        low, high = randoms[env_id]["mean"], experts[env_id]["mean"]
-        return (value - low) / (high - low)
+        return expert_scaled(randoms[env_id]["mean"], experts[env_id]["mean"], value)
 
     rows: dict[str, dict] = {}
     per_seed_sources: dict[str, list[float]] = {}
@@ -1704,10 +1708,7 @@ def main(argv: list[str] | None = None, executor=None) -> dict:
     )
     if args.shared_only and args.methods_only:
         parser.error("--shared-only and --methods-only exclude each other")
-    exclusive = [
-        f for f in ("shared_only", "methods_only", "train_only", "table_only") if getattr(args, f)
-    ]
-    if args.train_only and len(exclusive) > 1:
+    if args.train_only and (args.shared_only or args.methods_only or args.table_only):
         parser.error("--train-only excludes --shared-only, --methods-only and --table-only")
     planned = stages
     if args.methods_only or args.train_only:
