@@ -75,3 +75,17 @@ def test_bad_tasks_and_demonstrations_are_named(tmp_path):
         gym_trairl.transfer(lambda: 3, None, tmp_path / "d", "smoke")
     with pytest.raises(TypeError, match="registered env ID or a callable"):
         gym_trairl.transfer(3, None, tmp_path / "e", "smoke")
+
+
+def test_package_declares_its_type_hints():
+    """PEP 561: the ``py.typed`` marker is in the package and in its package data, so type
+    checkers read gym_trairl's annotations from an installed wheel too."""
+    from importlib.resources import files
+
+    tomllib = pytest.importorskip("tomllib")  # Python 3.11+
+    from pathlib import Path
+
+    assert files("gym_trairl").joinpath("py.typed").is_file()
+    pyproject = Path(__file__).resolve().parents[1] / "pyproject.toml"
+    package_data = tomllib.loads(pyproject.read_text())["tool"]["setuptools"]["package-data"]
+    assert "py.typed" in package_data["gym_trairl"]
