@@ -85,6 +85,18 @@ def test_saved_file_loads_back_identically(tmp_path):
     assert loaded.config == model.config
 
 
+def test_a_model_pickles_and_copies_with_its_own_kernel(cheetah_reward_file):
+    import copy
+    import pickle
+
+    model = RewardModel.load(cheetah_reward_file)
+    obs = np.random.default_rng(1).normal(size=(4, 17))
+    for other in (pickle.loads(pickle.dumps(model)), copy.deepcopy(model)):
+        assert other.backend == model.backend and other.config == model.config
+        np.testing.assert_array_equal(other(obs), model(obs))
+        assert other(obs[0]) == model(obs[0])
+
+
 def test_metadata_describes_the_reward(cheetah_reward_file):
     from safetensors import safe_open
 

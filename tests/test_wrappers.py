@@ -54,6 +54,24 @@ def test_wrapper_accepts_a_model_or_a_path(cheetah_reward_file):
         AbstractRewardWrapper(gym.make(CHEETAH), 42)
 
 
+def test_the_spec_records_the_wrapper_so_make_recreates_it(cheetah_reward_file):
+    from gymnasium.utils.env_checker import check_env
+
+    model = RewardModel.load(cheetah_reward_file)  # a model object (it deep-copies)
+    env = AbstractRewardWrapper(short_cheetah(), model, scale=2.0)
+    (record,) = env.spec.additional_wrappers
+    assert record.name == "AbstractRewardWrapper"
+    assert record.kwargs["scale"] == 2.0
+    again = gym.make(env.spec)
+    assert isinstance(again, AbstractRewardWrapper) and again.scale == 2.0
+    env.reset(seed=4)
+    again.reset(seed=4)
+    action = np.full(6, 0.3, dtype=np.float32)
+    assert env.step(action)[1] == again.step(action)[1]
+    with pytest.warns(UserWarning):  # Gymnasium's advice to check the unwrapped env
+        check_env(env, skip_render_check=True)
+
+
 def test_an_env_that_does_not_match_the_reward_is_rejected_at_construction(cheetah_reward_file):
     with pytest.raises(ValueError, match=r"shape \(17,\).*observation space is Box.*\(27,\)"):
         AbstractRewardWrapper(gym.make("TraIRLAnt-Legs12Disabled-v0"), cheetah_reward_file)
@@ -211,15 +229,18 @@ def test_single_env_wrapper_under_sb3_vec_envs(cheetah_reward_file, vec_cls):
     from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
+    model = RewardModel.load(cheetah_reward_file)
+    # Subprocesses get the model object itself (pickled with the env factory), DummyVecEnv
+    # the path.
+    reward = str(cheetah_reward_file) if vec_cls == "dummy" else model
     venv = make_vec_env(
         CHEETAH,
         n_envs=2,
         seed=0,
         wrapper_class=AbstractRewardWrapper,
-        wrapper_kwargs={"reward": str(cheetah_reward_file)},
+        wrapper_kwargs={"reward": reward},
         vec_env_cls=DummyVecEnv if vec_cls == "dummy" else SubprocVecEnv,
     )
-    model = RewardModel.load(cheetah_reward_file)
     obs = venv.reset()
     obs, rewards, dones, infos = venv.step(np.zeros((2, 6), dtype=np.float32))
     np.testing.assert_allclose(rewards, model(obs), atol=1e-5)

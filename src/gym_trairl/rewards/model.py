@@ -40,7 +40,9 @@ class RewardModel:
     learned by f-IRL (``--abstraction none``).
 
     A model keeps work arrays between calls, so one instance must not be called from two
-    threads at once (vector envs in subprocesses each load their own).
+    threads at once (vector envs in subprocesses each load their own). It pickles and
+    copies as its tensors and config (``copy.deepcopy``, ``SubprocVecEnv``'s env factories):
+    the copy compiles its own kernel and work arrays.
 
     Args:
         tensors: name -> array, exactly :func:`expected_tensor_shapes` (``config``).
@@ -84,6 +86,10 @@ class RewardModel:
         self.config = json.loads(json.dumps(config))
         self.tensors = {k: np.array(v, dtype=np.float64) for k, v in tensors.items()}
         self._compile()
+
+    def __reduce__(self):
+        # The compiled kernel and the work arrays are not picklable; rebuild them.
+        return (type(self), (self.tensors, self.config, self._where))
 
     # -- properties ------------------------------------------------------------------------
     @property

@@ -52,7 +52,7 @@ def goal_flags(goal: GoalFn | None, observations: np.ndarray, info_flags) -> np.
     return np.asarray(info_flags, dtype=bool).reshape(-1)
 
 
-class AbstractRewardWrapper(gym.Wrapper):
+class AbstractRewardWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
     """Replace an env's reward by a learned TraIRL reward ``R_theta(mu_phi(s'))``.
 
     ``step`` scores the observation it returns (the state reached). The env's own reward
@@ -74,6 +74,10 @@ class AbstractRewardWrapper(gym.Wrapper):
             file or an observation space that does not match it; at step time, for a
             non-finite observation.
 
+    Like Gymnasium's own wrappers, it records its arguments in ``env.spec``
+    (``spec.additional_wrappers``), so ``gym.make(env.spec)`` makes the wrapped env again and
+    ``gymnasium.utils.env_checker.check_env`` accepts it.
+
     Example::
 
         env = gym.make("TraIRLHalfCheetah-NoDisability-v0")
@@ -92,7 +96,15 @@ class AbstractRewardWrapper(gym.Wrapper):
         model, self.scale = prepare_reward(
             reward, env.observation_space, "environment", scale, goal_bonus, goal
         )
-        super().__init__(env)
+        gym.utils.RecordConstructorArgs.__init__(
+            self,
+            reward=reward,
+            scale=scale,
+            add_env_reward=add_env_reward,
+            goal_bonus=goal_bonus,
+            goal=goal,
+        )
+        gym.Wrapper.__init__(self, env)
         self.reward_model = model
         self.add_env_reward = bool(add_env_reward)
         self.goal_bonus, self.goal = float(goal_bonus), goal
