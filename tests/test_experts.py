@@ -8,7 +8,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-import gym_trairl  # noqa: F401
+import gym_trairl
 from gym_trairl.cli import main as cli
 from gym_trairl.experts import ExpertPolicy, load_expert, ship_expert
 from gym_trairl.experts.demonstrations import (
@@ -194,6 +194,14 @@ def test_cli_reports_bad_input_in_one_line(capsys):
     assert cli(["expert", "eval", "TraIRLAnt-Leg0Disabled-v0", "--episodes", "1"]) == 2
     err = capsys.readouterr().err
     assert err.startswith("trairl: error: no shipped expert") and "Traceback" not in err
+
+
+def test_cli_prints_its_version(capsys):
+
+    with pytest.raises(SystemExit) as stop:
+        cli(["--version"])
+    assert stop.value.code == 0
+    assert capsys.readouterr().out.strip() == f"trairl {gym_trairl.__version__}"
 
 
 def test_a_relative_datasets_path_works(tiny_run, tmp_path, monkeypatch):

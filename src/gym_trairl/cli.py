@@ -206,11 +206,14 @@ def _transfer(args) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from gym_trairl import __version__
+
     parser = argparse.ArgumentParser(
         prog="trairl",
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,  # the usage lines as written
     )
+    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
     expert = sub.add_parser("expert", help="train, evaluate and roll out expert policies")
     esub = expert.add_subparsers(dest="expert_command", required=True)
