@@ -654,6 +654,10 @@ class Stage:
         return json.loads(self.path.read_text())
 
     def save(self, output: dict, elapsed: float, meta: dict) -> None:
+        """Write the stage's files and record; the record's machine fields are those the
+        stage ran at (``output["ran_at"]``) where known, else ``meta`` (the invocation's:
+        a Ray node outside the repository knows no commit)."""
+        ran_at = {k: v for k, v in output.get("ran_at", {}).items() if v}
         for fname, data in output.get("files", {}).items():
             write_bytes_atomic(self.folder / f"{self.name}.{fname}", data)
         # A stage resumed from a checkpoint ran partly in an earlier process: its own
@@ -665,14 +669,19 @@ class Stage:
             "wall_clock_s": round(elapsed, 1),
             "files": sorted(f"{self.name}.{f}" for f in output.get("files", {})),
             **meta,
+            **ran_at,
         }
         write_json_atomic(self.path, record)
 
 
 def _timed(fn, *args):
+    """Run a stage in the worker, timed, its output naming where and at which commit it
+    ran (``"ran_at"``: :func:`machine` when the stage started, in the worker's own process,
+    so a stage started hours into a run names the code it ran, not the run's first commit)."""
+    ran_at = machine()
     started = time.monotonic()
     output = fn(*args)
-    return output, time.monotonic() - started
+    return {**output, "ran_at": ran_at}, time.monotonic() - started
 
 
 def _on_core(slot: int, core: int, fn, *args):

@@ -271,6 +271,28 @@ def test_a_resumed_stage_records_its_whole_wall_time(tmp_path):
     assert stage.load()["wall_clock_s"] == 12.0
 
 
+def test_a_stage_records_the_commit_and_date_it_ran_at(tmp_path, monkeypatch):
+    from concurrent.futures import ThreadPoolExecutor
+
+    runner = load_runner()
+    invocation = {"git_commit": "aaaaaaa", "date_utc": "2026-01-01 00:00", "python": "3.x"}
+    # In the worker: the commit checked out when the stage started; a Ray node outside the
+    # repository knows none, and the invocation's stands.
+    at_stage = {"git_commit": "bbbbbbb", "date_utc": "2026-01-01 05:00", "python": ""}
+    monkeypatch.setattr(runner, "machine", lambda: at_stage)
+    stages = [runner.Stage("train-x-seed0", tmp_path, lambda: {"result": {}}, ())]
+    with ThreadPoolExecutor(1) as pool:
+        runner.run_stages(stages, workers=1, meta=invocation, executor=pool)
+    record = stages[0].load()
+    assert (record["git_commit"], record["date_utc"]) == ("bbbbbbb", "2026-01-01 05:00")
+    assert record["python"] == "3.x" and "ran_at" not in record
+    at_stage["git_commit"] = ""
+    stages[0].path.unlink()
+    with ThreadPoolExecutor(1) as pool:
+        runner.run_stages(stages, workers=1, meta=invocation, executor=pool)
+    assert stages[0].load()["git_commit"] == "aaaaaaa"
+
+
 def test_the_assistive_suite_plans_its_target_with_the_assistive_values(tmp_path):
     runner = load_runner()
     suite, config, stages = runner.plan(
