@@ -675,9 +675,9 @@ class Stage:
 
 
 def _timed(fn, *args):
-    """Run a stage in the worker, timed, its output naming where and at which commit it
-    ran (``"ran_at"``: :func:`machine` when the stage started, in the worker's own process,
-    so a stage started hours into a run names the code it ran, not the run's first commit)."""
+    """Run a stage in the worker, timed; its output's ``"ran_at"`` is :func:`machine` as the
+    worker's own process found it when the stage started: the commit of the code the stage
+    ran, which may be later than the invocation's."""
     ran_at = machine()
     started = time.monotonic()
     output = fn(*args)
