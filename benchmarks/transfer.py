@@ -268,6 +268,20 @@ SUITES: dict[str, Suite] = {
         demonstrations=1,
         source_model_suite="ant-failure",
     ),
+    "halfcheetah-val-front-one-shot": Suite(
+        "a check of the one-shot pipeline on a reward that transfers without it: "
+        "halfcheetah-val-front's reward (rear leg disabled and no disability) adapted through "
+        "a new encoder learned from one front-leg-disabled trajectory. Same observations, so "
+        "what it measures is the adaptation alone, apart from how good the Ant reward is "
+        "(halfcheetah-val-front's target; nothing is chosen on it)",
+        (FRONT,),
+        (FRONT,),
+        methods=("One-shot (TraIRL)", "One-shot (no cycle)"),
+        role="validation",
+        demonstrations=1,
+        source_model_suite="halfcheetah-val-front",
+        oracle_suites={FRONT: "halfcheetah-val-front"},
+    ),
     "halfcheetah-val-weakened": Suite(
         "validation split: the test split's sources and rewards -> a cheetah with every "
         "actuator at 75% (not a test target; all six actuators, as in the test target)",

@@ -414,6 +414,30 @@ def test_the_failure_case_and_its_one_shot_suite_plan_their_stages(tmp_path):
     )
 
 
+def test_the_one_shot_check_adapts_a_validation_reward_and_reads_its_oracle(tmp_path):
+    runner = load_runner()
+    work, results = tmp_path / "w", tmp_path / "r"
+    suite = runner.SUITES["halfcheetah-val-front-one-shot"]
+    assert suite.role == "validation"
+    source = runner.SUITES[suite.source_model_suite]
+    # The one trajectory and the target are the source suite's validation target, never one
+    # of its sources (the one-shot trainer refuses those).
+    assert source.role == "validation"
+    assert suite.sources == suite.targets == source.targets
+    assert not set(suite.targets) & set(source.sources)
+    _, _, stages = runner.plan(
+        "halfcheetah-val-front-one-shot", "cpu", 1, suite.methods, {}, None, work, results
+    )
+    by = {s.name: s for s in stages}
+    model = by["train-one-shot-nocycle-seed0"].args[4]["source_model"]
+    assert model.endswith(
+        "halfcheetah-val-front-cpu/stages/train-trairl-seed0.source_model.safetensors"
+    )
+    assert by["train-one-shot-nocycle-seed0"].args[4]["cycle_weight"] == 0.0
+    oracle = by["transfer-oracle-halfcheetah-frontdisabled-seed0"]
+    assert oracle.folder == results / "halfcheetah-val-front-cpu" / "stages"
+
+
 def test_a_transfer_only_recipe_reuses_the_untagged_trainings(tmp_path):
     runner = load_runner()
     work, results = tmp_path / "work", tmp_path / "results"
