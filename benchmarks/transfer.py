@@ -251,6 +251,18 @@ SUITES: dict[str, Suite] = {
         goal_features={8: 6.0},
         paper={"One-shot (TraIRL)": {NONE: 5379.0}},
     ),
+    "ant-to-halfcheetah-val": Suite(
+        "validation split of ant-to-halfcheetah: the ant suite's reward -> HalfCheetah with "
+        "its front leg disabled (not the cross-domain table's target), one-shot from one of "
+        "its expert trajectories; for choosing the adaptation's settings",
+        (FRONT,),
+        (FRONT,),
+        methods=("One-shot (TraIRL)", "One-shot (250 iterations)"),
+        role="validation",
+        demonstrations=1,
+        source_model_suite="ant",
+        oracle_suites={FRONT: "halfcheetah-val-front"},
+    ),
     "ant-failure": Suite(
         "appendix 'Violation of the structural alignment assumption': legs 0, 1 or legs 0, 3 "
         "disabled -> legs 1, 2, 3 disabled (only leg 0 works; no source shows its use). "
@@ -376,6 +388,8 @@ METHODS: dict[str, dict] = {
     "One-shot (TraIRL)": {"trainer": "one-shot"},
     "One-shot (no cycle)": {"trainer": "one-shot", "cycle_weight": 0.0},
     "Zero-shot (TraIRL)": {"trainer": "zero-shot"},
+    # A longer adaptation: the encoder's W1 was still rising at 75 iterations, HalfCheetah's.
+    "One-shot (250 iterations)": {"trainer": "one-shot", "iterations": 250},
     # The appendix's ablations ("Ablation study") and sweeps ("Hyperparameter sensitivity"):
     # TraIRL with one term removed or one coefficient changed (the preset's value is the
     # TraIRL row itself: lambda_D 0.1, lambda_GP 10). Under ``cpu`` "no encoder WGAN" is the

@@ -438,6 +438,26 @@ def test_the_one_shot_check_adapts_a_validation_reward_and_reads_its_oracle(tmp_
     assert oracle.folder == results / "halfcheetah-val-front-cpu" / "stages"
 
 
+def test_the_cross_domain_validation_split_adapts_the_ant_reward_to_another_cheetah(tmp_path):
+    runner = load_runner()
+    suite = runner.SUITES["ant-to-halfcheetah-val"]
+    test = runner.SUITES["ant-to-halfcheetah"]
+    assert suite.role == "validation" and suite.source_model_suite == test.source_model_suite
+    assert not set(suite.targets) & set(test.targets)
+    _, _, stages = runner.plan(
+        "ant-to-halfcheetah-val", "cpu", 1, suite.methods, {}, None, tmp_path / "w", tmp_path / "r"
+    )
+    by = {s.name: s for s in stages}
+    longer = by["train-one-shot-250iterations-seed0"].args[4]
+    assert longer["iterations"] == 250 and longer["trainer"] == "one-shot"
+    assert longer["source_model"].endswith(
+        "ant-cpu/stages/train-trairl-seed0.source_model.safetensors"
+    )
+    assert "iterations" not in by["train-one-shot-trairl-seed0"].args[4]
+    oracle = by["transfer-oracle-halfcheetah-frontdisabled-seed0"]
+    assert oracle.folder == tmp_path / "r" / "halfcheetah-val-front-cpu" / "stages"
+
+
 def test_a_transfer_only_recipe_reuses_the_untagged_trainings(tmp_path):
     runner = load_runner()
     work, results = tmp_path / "work", tmp_path / "results"
