@@ -985,7 +985,6 @@ def plan(suite_name: str, preset: str, seeds: int, methods, overrides: dict, tag
         )
     ]
     domain = config.for_task(suite.sources[0])  # the suite's domain values (domain_values)
-    train_budget = f"{domain.iterations} iterations x {domain.learner_steps_per_iteration:,} steps"
     transfer_budget = f"{domain.transfer_steps:,} steps"
     SAME_AS_TRAIRL.clear()
     SAME_AS_TRAIRL.update(m for m in methods if same_recipe_as_trairl(m, preset, overrides))
@@ -994,6 +993,9 @@ def plan(suite_name: str, preset: str, seeds: int, methods, overrides: dict, tag
         m_over = {**METHODS[method], **overrides}
         if m_over.get("trainer") in ("one-shot", "zero-shot") and suite.source_model_suite is None:
             raise SystemExit(f"{method!r} needs a cross-domain suite (source_model_suite)")
+        fields = {k: v for k, v in m_over.items() if k not in ("trainer", *TRAINER_OPTIONS)}
+        own = _config(preset, fields).for_task(suite.sources[0])  # a row may change the budget
+        train_budget = f"{own.iterations} iterations x {own.learner_steps_per_iteration:,} steps"
         for seed in range(seeds):
             if suite.source_model_suite is not None:
                 source_dir = results / (

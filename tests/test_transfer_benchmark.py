@@ -454,6 +454,9 @@ def test_the_cross_domain_validation_split_adapts_the_ant_reward_to_another_chee
         "ant-cpu/stages/train-trairl-seed0.source_model.safetensors"
     )
     assert "iterations" not in by["train-one-shot-trairl-seed0"].args[4]
+    # Each row's stage announces its own budget.
+    assert by["train-one-shot-250iterations-seed0"].budget.startswith("250 iterations x 2,048")
+    assert by["train-one-shot-trairl-seed0"].budget.startswith("75 iterations x 2,048")
     oracle = by["transfer-oracle-halfcheetah-frontdisabled-seed0"]
     assert oracle.folder == tmp_path / "r" / "halfcheetah-val-front-cpu" / "stages"
 
