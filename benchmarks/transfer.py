@@ -994,8 +994,8 @@ def plan(suite_name: str, preset: str, seeds: int, methods, overrides: dict, tag
         if m_over.get("trainer") in ("one-shot", "zero-shot") and suite.source_model_suite is None:
             raise SystemExit(f"{method!r} needs a cross-domain suite (source_model_suite)")
         fields = {k: v for k, v in m_over.items() if k not in ("trainer", *TRAINER_OPTIONS)}
-        own = _config(preset, fields).for_task(suite.sources[0])  # a row may change the budget
-        train_budget = f"{own.iterations} iterations x {own.learner_steps_per_iteration:,} steps"
+        row = _config(preset, fields).for_task(suite.sources[0])  # a row may change the budget
+        train_budget = f"{row.iterations} iterations x {row.learner_steps_per_iteration:,} steps"
         for seed in range(seeds):
             if suite.source_model_suite is not None:
                 source_dir = results / (

@@ -459,6 +459,8 @@ def test_the_cross_domain_validation_split_adapts_the_ant_reward_to_another_chee
     assert by["train-one-shot-trairl-seed0"].budget.startswith("75 iterations x 2,048")
     oracle = by["transfer-oracle-halfcheetah-frontdisabled-seed0"]
     assert oracle.folder == tmp_path / "r" / "halfcheetah-val-front-cpu" / "stages"
+    own = tmp_path / "r" / "ant-to-halfcheetah-val-cpu" / "stages"
+    assert by["transfer-one-shot-250iterations-halfcheetah-frontdisabled-seed0"].folder == own
 
 
 def test_a_transfer_only_recipe_reuses_the_untagged_trainings(tmp_path):
