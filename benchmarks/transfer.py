@@ -389,6 +389,8 @@ METHODS: dict[str, dict] = {
     "One-shot (no cycle)": {"trainer": "one-shot", "cycle_weight": 0.0},
     "Zero-shot (TraIRL)": {"trainer": "zero-shot"},
     # A longer adaptation: the encoder's W1 was still rising at 75 iterations, HalfCheetah's.
+    # On ant-to-halfcheetah-val (3 seeds) its adapted learner ran (2,029, -91, 903 against
+    # 75 iterations' -5 on average); a fresh learner on its final reward did not (-13).
     "One-shot (250 iterations)": {"trainer": "one-shot", "iterations": 250},
     # The appendix's ablations ("Ablation study") and sweeps ("Hyperparameter sensitivity"):
     # TraIRL with one term removed or one coefficient changed (the preset's value is the
