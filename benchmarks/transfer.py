@@ -540,6 +540,11 @@ def demonstrations_present(work: str, suite: Suite) -> bool:
 TRAINER_OPTIONS = ("source_model", "cycle_weight", "relabel")
 
 
+def config_fields(row: dict) -> dict:
+    """A method row's config fields: its fields less the trainer's name and options."""
+    return {k: v for k, v in row.items() if k not in ("trainer", *TRAINER_OPTIONS)}
+
+
 def _trainer(name: str | None, env_ids, config, run_dir: Path, seed: int, resume: bool, **opts):
     """The reward learner of a method: TraIRL (and f-IRL, a TraIRL ablation) or a baseline."""
     from gym_trairl.baselines import trainer_for
@@ -595,12 +600,8 @@ def stage_transfer(
         reward_path = run_dir / "reward.safetensors"
         write_bytes_atomic(reward_path, reward)
     # Every reward goes through the same transfer: the reward learner's name is not used.
-    skip = ("trainer", *TRAINER_OPTIONS)
     # One learner per stage: the runner plans a stage per candidate (transfer_candidates).
-    config = _config(
-        preset,
-        {**{k: v for k, v in overrides.items() if k not in skip}, "transfer_candidates": 1},
-    )
+    config = _config(preset, {**config_fields(overrides), "transfer_candidates": 1})
     resume = (run_dir / "checkpoint").exists() or (run_dir / "result.json").exists()
     _, record = transfer(
         target, reward_path, config, run_dir, seed=seed, resume=resume, progress=_progress()
@@ -705,9 +706,9 @@ class Stage:
 
 
 def _timed(fn, *args):
-    """Run a stage in the worker, timed; its output's ``"ran_at"`` is :func:`machine` as the
-    worker's own process found it when the stage started: the commit of the code the stage
-    ran, which may be later than the invocation's."""
+    """Run a stage in the worker, timed; its output's ``"ran_at"`` is :func:`machine` in the
+    worker's process at the stage's start: the commit and date of the code the stage ran,
+    not those of the invocation that planned it."""
     ran_at = machine()
     started = time.monotonic()
     output = fn(*args)
@@ -995,8 +996,7 @@ def plan(suite_name: str, preset: str, seeds: int, methods, overrides: dict, tag
         m_over = {**METHODS[method], **overrides}
         if m_over.get("trainer") in ("one-shot", "zero-shot") and suite.source_model_suite is None:
             raise SystemExit(f"{method!r} needs a cross-domain suite (source_model_suite)")
-        fields = {k: v for k, v in m_over.items() if k not in ("trainer", *TRAINER_OPTIONS)}
-        row = _config(preset, fields).for_task(suite.sources[0])  # a row may change the budget
+        row = _config(preset, config_fields(m_over)).for_task(suite.sources[0])  # its budget
         train_budget = f"{row.iterations} iterations x {row.learner_steps_per_iteration:,} steps"
         for seed in range(seeds):
             if suite.source_model_suite is not None:
@@ -1119,13 +1119,12 @@ def check_trainings(stages: list[Stage]) -> None:
         if not reward.exists():
             continue
         _, _, suite, preset, m_over, _ = stage.args
-        over = {k: v for k, v in m_over.items() if k not in ("trainer", *TRAINER_OPTIONS)}
-        wanted = _config(preset, over).for_task(suite.sources[0]).to_dict()
+        wanted = _config(preset, config_fields(m_over)).for_task(suite.sources[0]).to_dict()
         saved = RewardModel.load(reward).config.get("training", {}).get("config")
         if saved is None:
             continue
         known = {k: v for k, v in saved.items() if k in wanted}
-        for k, v in known.items():  # --set FIELD=true was once kept as the string "true"
+        for k, v in known.items():  # a saved config may hold --set FIELD=true as "true"
             if isinstance(wanted[k], bool) and v in ("true", "false"):
                 known[k] = v == "true"
         saved = json.loads(json.dumps(type(_config(preset, {})).from_dict(known).to_dict()))
