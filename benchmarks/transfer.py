@@ -257,7 +257,11 @@ SUITES: dict[str, Suite] = {
         "its expert trajectories; for choosing the adaptation's settings",
         (FRONT,),
         (FRONT,),
-        methods=("One-shot (TraIRL)", "One-shot (250 iterations)"),
+        methods=(
+            "One-shot (TraIRL)",
+            "One-shot (250 iterations)",
+            "One-shot (250 iterations, lambda_WGAN 10)",
+        ),
         role="validation",
         demonstrations=1,
         source_model_suite="ant",
@@ -392,6 +396,16 @@ METHODS: dict[str, dict] = {
     # On ant-to-halfcheetah-val (3 seeds) its adapted learner ran (2,029, -91, 903 against
     # 75 iterations' -5 on average); a fresh learner on its final reward did not (-13).
     "One-shot (250 iterations)": {"trainer": "one-shot", "iterations": 250},
+    # lambda_WGAN (the paper gives no value; 1 above): in one seed of three the encoder never
+    # rated the one trajectory's abstract states above the learner's (W1 < 0 for all 250
+    # iterations, on both the validation and the test target) while L_VAE (about 9) and
+    # L_Cycle (about 1) outweighed L_WGAN (about 0.1). A larger weight, chosen on
+    # ant-to-halfcheetah-val.
+    "One-shot (250 iterations, lambda_WGAN 10)": {
+        "trainer": "one-shot",
+        "iterations": 250,
+        "adaptation_wgan_weight": 10.0,
+    },
     # The appendix's ablations ("Ablation study") and sweeps ("Hyperparameter sensitivity"):
     # TraIRL with one term removed or one coefficient changed (the preset's value is the
     # TraIRL row itself: lambda_D 0.1, lambda_GP 10). Under ``cpu`` "no encoder WGAN" is the
@@ -537,7 +551,9 @@ def demonstrations_present(work: str, suite: Suite) -> bool:
 
 
 #: Method fields that are a trainer's options, not config fields (one-shot transfer's).
-TRAINER_OPTIONS = ("source_model", "cycle_weight", "relabel")
+#: ``adaptation_wgan_weight`` is the one-shot encoder's lambda_WGAN (``OneShotTrainer``'s
+#: ``wgan_weight``; the config's own ``wgan_weight`` is the source critic's).
+TRAINER_OPTIONS = ("source_model", "cycle_weight", "adaptation_wgan_weight", "relabel")
 
 
 def config_fields(row: dict) -> dict:
@@ -563,6 +579,8 @@ def stage_train(work: str, run: str, suite: Suite, preset: str, overrides: dict,
     overrides = dict(overrides)
     trainer_name = overrides.pop("trainer", None)
     options = {k: overrides.pop(k) for k in TRAINER_OPTIONS if k in overrides}
+    if "adaptation_wgan_weight" in options:
+        options["wgan_weight"] = options.pop("adaptation_wgan_weight")
     config = _config(preset, overrides)
     resume = (run_dir / "checkpoint" / "latest.json").exists()
     trainer = _trainer(trainer_name, suite.sources, config, run_dir, seed, resume, **options)
@@ -955,7 +973,8 @@ def transfer_stage_name(method: str, target: str, seed: int, k: int = 0) -> str:
 def plan(suite_name: str, preset: str, seeds: int, methods, overrides: dict, tag, work, results):
     """The stages of one suite invocation, and the folders they write."""
     suite = SUITES[suite_name]
-    config = _config(preset, overrides)  # raises early on an unknown field or value
+    # --set may name a trainer's options too (cycle_weight=0); the config reads the rest.
+    config = _config(preset, config_fields(overrides))  # raises early on an unknown field
     if suite.train_suite is not None and SUITES[suite.train_suite].sources != suite.sources:
         raise ValueError(f"suite {suite_name!r} reuses the training of a suite with other sources")
     for target, other in suite.oracle_suites.items():
@@ -990,7 +1009,9 @@ def plan(suite_name: str, preset: str, seeds: int, methods, overrides: dict, tag
     domain = config.for_task(suite.sources[0])  # the suite's domain values (domain_values)
     transfer_budget = f"{domain.transfer_steps:,} steps"
     SAME_AS_TRAIRL.clear()
-    SAME_AS_TRAIRL.update(m for m in methods if same_recipe_as_trairl(m, preset, overrides))
+    SAME_AS_TRAIRL.update(
+        m for m in methods if same_recipe_as_trairl(m, preset, config_fields(overrides))
+    )
     # A row with TraIRL's recipe reads TraIRL's stages (planned once).
     for method in dict.fromkeys("TraIRL" if m in SAME_AS_TRAIRL else m for m in methods):
         m_over = {**METHODS[method], **overrides}
@@ -1049,7 +1070,7 @@ def plan(suite_name: str, preset: str, seeds: int, methods, overrides: dict, tag
                     )
     for target in suite.targets:
         oracle_base, oracle_work, oracle_prefix = base, work_dir, ""
-        if tag and changes_oracle(preset, overrides, target):
+        if tag and changes_oracle(preset, config_fields(overrides), target):
             # This recipe's learner is not the untagged oracle's: its own oracle, beside it.
             oracle_base, oracle_prefix = own, prefix
         elif target in suite.oracle_suites:

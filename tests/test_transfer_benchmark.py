@@ -9,6 +9,7 @@ from pathlib import Path
 import gymnasium as gym
 import pytest
 
+from gym_trairl.rewards import RewardModel
 from tests.conftest import load_benchmark
 
 
@@ -389,6 +390,50 @@ def test_a_cross_domain_suite_adapts_the_source_suites_reward_in_one_shot(smoke_
     assert "TraIRLHalfCheetah-NoDisability-v0" in zero["result"]["sources"]
     with pytest.raises(SystemExit, match="cross-domain suite"):
         runner.plan("smoke", "smoke", 1, ("One-shot (TraIRL)",), {}, None, root, root / "r")
+
+
+def test_a_one_shot_row_sets_the_adaptations_lambda_wgan(smoke_run, tmp_path, monkeypatch):
+    runner, root, _, _ = smoke_run
+    row = {"trainer": "one-shot", "adaptation_wgan_weight": 3.0}
+    monkeypatch.setitem(runner.METHODS, "One-shot (lambda_WGAN 3)", row)
+    _, _, stages = runner.plan(
+        "smoke-one-shot",
+        "smoke",
+        1,
+        ("One-shot (lambda_WGAN 3)",),
+        {},
+        None,
+        root / "work",
+        root / "results",
+    )
+    monkeypatch.setenv("MINARI_DATASETS_PATH", "")  # the stages set it; restored after
+    demos = next(s for s in stages if s.name == "demonstrations")
+    demos.fn(*demos.args)  # the one target trajectory, whichever test ran before
+    train = next(s for s in stages if s.name.startswith("train-one-shot-"))
+    assert train.args[4]["adaptation_wgan_weight"] == 3.0
+    out = train.fn(*train.args)
+    path = tmp_path / "reward.safetensors"
+    path.write_bytes(out["files"]["reward.safetensors"])
+    training = RewardModel.load(path).config["training"]
+    assert training["wgan_weight"] == 3.0 and training["cycle_weight"] == 1.0
+    # The row chosen on the validation split reaches the trainer the same way.
+    row = runner.METHODS["One-shot (250 iterations, lambda_WGAN 10)"]
+    assert row["adaptation_wgan_weight"] == 10.0 and "wgan_weight" not in runner.config_fields(row)
+    val = runner.SUITES["ant-to-halfcheetah-val"]
+    assert "One-shot (250 iterations, lambda_WGAN 10)" in val.methods
+    # --set may name a trainer option: the config reads the rest.
+    _, _, stages = runner.plan(
+        "smoke-one-shot",
+        "smoke",
+        1,
+        ("One-shot (TraIRL)",),
+        {"cycle_weight": 0.5},
+        "c05",
+        root / "work",
+        root / "results",
+    )
+    train = next(s for s in stages if s.name == "train-one-shot-trairl-seed0")
+    assert train.args[4]["cycle_weight"] == 0.5
 
 
 def test_the_failure_case_and_its_one_shot_suite_plan_their_stages(tmp_path):
