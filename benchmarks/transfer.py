@@ -466,7 +466,9 @@ def table_name(suite_name: str, tag, requested, preset: str) -> str:
 
 
 def slug(name: str) -> str:
-    return name.lower().replace(" ", "").replace("(", "-").replace(")", "")
+    """A row's name in file names: ``"One-shot (250 iterations, lambda_WGAN 10)"`` ->
+    ``"one-shot-250iterations-lambda_wgan10"``."""
+    return name.lower().replace(", ", "-").replace(" ", "").replace("(", "-").replace(")", "")
 
 
 #: Rows whose recipe is TraIRL's under this invocation's preset and ``--set`` (filled by

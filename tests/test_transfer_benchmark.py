@@ -421,6 +421,8 @@ def test_a_one_shot_row_sets_the_adaptations_lambda_wgan(smoke_run, tmp_path, mo
     assert row["adaptation_wgan_weight"] == 10.0 and "wgan_weight" not in runner.config_fields(row)
     val = runner.SUITES["ant-to-halfcheetah-val"]
     assert "One-shot (250 iterations, lambda_WGAN 10)" in val.methods
+    stem = runner.stage_slug("One-shot (250 iterations, lambda_WGAN 10)")
+    assert stem == "one-shot-250iterations-lambda_wgan10"
     # --set may name a trainer option: the config reads the rest.
     _, _, stages = runner.plan(
         "smoke-one-shot",
