@@ -1111,6 +1111,7 @@ NOT_TRAINING_FIELDS = (
     "transfer_candidates",
     "eval_episodes",
     "goal_bonus",
+    "transfer_center_reward",
     "domain_values",
 )
 #: Config fields that only the VAE reads: a method without one (f-IRL on ground states,

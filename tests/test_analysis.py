@@ -192,3 +192,28 @@ def test_trairl_analyze_tsne_embeds_both_spaces(tmp_path, cheetah_reward_file):
     assert data["rows"] == 160 == sum(data["points_per_task_and_kind"].values())
     assert 0.0 <= data["neighbour_mixing"]["ground"] <= 2.0
     assert (out / "t.png").stat().st_size > 0
+
+
+def test_the_reward_ladder_scores_rungs_from_random_actions_to_the_expert(tmp_path):
+    """scripts/reward_ladder.py on a random 17-dim reward: the true reward's progress runs
+    from 0 (random actions) to 1 (the expert), and each rung's learned reward is reported."""
+    from tests.conftest import load_script, make_reward_model
+
+    module = load_script("reward_ladder")
+    path = tmp_path / "r.safetensors"
+    make_reward_model(obs_size=17, latent=4)[0].save(path)
+    out = tmp_path / "ladder"
+    task = "TraIRLHalfCheetah-NoDisability-v0"
+    data = module.main([str(path), "--task", task, "--episodes", "1", "--out", str(out)])
+    true = data["true"]["progress"]
+    assert true[1.0] == 0.0 and true[0.0] == 1.0
+    assert data["true"]["mean"][0.0] > data["true"]["mean"][1.0] + 1  # the expert runs
+    row = data["rewards"][str(path)]
+    assert set(row["mean"]) == set(module.RUNGS) and all(v >= 0 for v in row["std"].values())
+    assert row["progress"][1.0] == 0.0
+    assert module.progress({1.0: 2.0, 0.5: 2.0, 0.0: 2.0})[0.5] is None  # no gap, no scale
+    assert module.progress({1.0: 0.0, 0.5: 1.0, 0.0: 4.0})[0.5] == 0.25
+    assert (out.with_suffix(".png")).stat().st_size > 0
+    assert "eps 0.25" in out.with_suffix(".md").read_text()
+    with pytest.raises(SystemExit):
+        module.main([str(path), "--task", "TraIRLAnt-Leg0Disabled-v0", "--out", str(out)])

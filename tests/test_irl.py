@@ -693,6 +693,39 @@ def test_the_goal_bonus_needs_a_learned_reward_and_an_env_that_reports_goals():
         assert get_config(preset).for_task(TARGET).goal_bonus == 0
 
 
+def test_a_centred_reward_loses_its_running_mean_before_the_ppo_update(tmp_path):
+    from gym_trairl.irl.learners import Learner
+
+    config = get_config("smoke", learner_normalize_reward=False, learner_rollout_steps=128)
+
+    def reward(s):  # a large constant and a small difference between states
+        return 5.0 + 0.01 * s[:, 8]
+
+    lrn = Learner(TARGET, config, seed=0, reward_fn=reward, center_reward=True)
+    states = lrn.collect_rollout()
+    lrn.update()
+    stored = lrn.model.rollout_buffer.rewards.reshape(-1)
+    raw = reward(states)
+    np.testing.assert_allclose(lrn.reward_rms.mean, raw.mean(), rtol=1e-3)
+    np.testing.assert_allclose(stored, raw - lrn.reward_rms.mean, atol=1e-4)
+    assert abs(stored.mean()) < 1e-3 and np.std(stored) > 0
+    lrn.save(tmp_path / "lrn")
+    other = Learner(TARGET, config, seed=0, reward_fn=reward, center_reward=True)
+    other.load(tmp_path / "lrn")
+    assert other.reward_rms.mean == pytest.approx(lrn.reward_rms.mean)
+    assert other.reward_rms.count == pytest.approx(lrn.reward_rms.count)
+    lrn.close()
+    other.close()
+    with pytest.raises(ValueError, match="reward_fn"):
+        Learner(TARGET, config, seed=0, reward_fn=None, center_reward=True)
+    with pytest.raises(ValueError, match="transfer_center_reward needs"):
+        get_config("smoke", transfer_center_reward=True, learner_termination="offset")
+    ant = get_config("cpu", transfer_center_reward=True)
+    assert ant.for_task(TARGET).transfer_center_reward
+    with pytest.raises(ValueError, match="transfer_center_reward needs"):
+        ant.for_task("TraIRLAnt-Legs13Disabled-v0")  # the cpu preset's Ant: "offset"
+
+
 def test_an_overridden_field_replaces_the_domains_own_value():
     ant = "TraIRLAnt-Legs13Disabled-v0"
     assert get_config("cpu").for_task(ant).learner_termination == "offset"

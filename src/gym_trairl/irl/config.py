@@ -153,6 +153,16 @@ class TraIRLConfig:
             alike; never the oracle, never the source learners. 0: no shaping. The
             assistive domain sets it (``domain_values``); the env must report
             ``goal_reached``.
+        transfer_center_reward: PPO only: Algorithm 2's learner on a learned reward
+            subtracts the running mean of that reward (over every step it has seen) before
+            ``learner_normalize_reward``; never the oracle, never the source learners. A
+            reward that is nearly constant on the states a fresh learner reaches (a mean of
+            -1.48 and a std of 0.07, the one-shot Ant reward on HalfCheetah) otherwise has
+            its differences divided by the std of returns its constant builds up (about
+            35 x the constant at gamma 0.99 in 1,000-step episodes). A constant shift keeps
+            the optimal policy only where episodes end at the time limit alone, so it is for
+            tasks without terminations (HalfCheetah), and ``learner_termination`` must not
+            be ``"offset"`` or ``"penalty"``, whose shifts it would undo.
         transfer_candidates: K, the fresh learners Algorithm 2 trains in the target, each
             with the full ``transfer_steps`` and its own seed (``seed + 1000 k``); the one
             kept is the one whose trained (deterministic) policy has the highest mean return
@@ -226,6 +236,7 @@ class TraIRLConfig:
     learner_termination: str = "env"
     offset_quantile: float | None = None
     goal_bonus: float = 0.0
+    transfer_center_reward: bool = False
     transfer_candidates: int = 1
     eval_episodes: int = 25
     domain_values: dict = field(default_factory=dict)
@@ -252,6 +263,13 @@ class TraIRLConfig:
             raise ValueError(
                 "learner_termination='penalty' needs learner='PPO' (SAC relabels its replay "
                 f"buffer from states alone, without the terminations), got {self.learner!r}"
+            )
+        if self.transfer_center_reward and (
+            self.learner != "PPO" or self.learner_termination in ("offset", "penalty")
+        ):
+            raise ValueError(
+                "transfer_center_reward needs learner='PPO' and a learner_termination of "
+                f"'env' or 'ignore', got {self.learner!r} and {self.learner_termination!r}"
             )
         if self.offset_quantile is not None and not 0.0 < self.offset_quantile < 1.0:
             raise ValueError(

@@ -270,6 +270,9 @@ class Learner:
             ``reward_fn(s') + c * 1[info["goal_reached"]]`` (needs a ``reward_fn``; the env
             must report ``goal_reached``). 0: none. Algorithm 2's transfer passes the
             config's ``goal_bonus``.
+        center_reward: PPO only: subtract the running mean of the learned reward before the
+            return normalization (the config's ``transfer_center_reward``, which
+            Algorithm 2's transfer passes; needs a ``reward_fn``).
     """
 
     def __init__(
@@ -280,6 +283,7 @@ class Learner:
         reward_fn: RewardFn | None,
         log_dir: str | os.PathLike | None = None,
         goal_bonus: float = 0.0,
+        center_reward: bool = False,
     ):
         from stable_baselines3.common.monitor import Monitor
 
@@ -291,6 +295,12 @@ class Learner:
                 "goal_bonus shapes a learned reward; the oracle (no reward_fn) has none"
             )
         self.goal_bonus = float(goal_bonus)
+        if center_reward and (reward_fn is None or config.learner != "PPO"):
+            raise ValueError(
+                "center_reward centres a learned reward for PPO: it needs a reward_fn and "
+                f"learner='PPO', found reward_fn={reward_fn!r}, learner={config.learner!r}"
+            )
+        self.center_reward = bool(center_reward)
         self.steps = config.learner_steps_per_iteration
         # PPO gathers an iteration's steps in rollouts of ``rollout_steps`` (its n_steps),
         # and updates the policy after each one.
@@ -336,6 +346,7 @@ class Learner:
         # VecNormalize cannot do it here, since the rewards are only known after relabelling.
         self.return_rms = RunningMeanStd(shape=())
         self._running_return = np.zeros(venv.num_envs)
+        self.reward_rms = RunningMeanStd(shape=())  # center_reward's running mean
         # Returns of finished training episodes on the reward this learner maximizes (see
         # recent_learner_returns), and the running sum of the episode in progress.
         self._learner_returns: deque[float] = deque(maxlen=100)
@@ -493,6 +504,9 @@ class Learner:
             buffer = model.rollout_buffer
             # The buffer holds only SB3's timeout bootstrap terms (the env emitted 0).
             rewards = rewards.reshape(buffer.rewards.shape)
+            if self.center_reward:
+                self.reward_rms.update(rewards.reshape(-1))
+                rewards = rewards - self.reward_rms.mean
             if self.config.learner_normalize_reward:
                 rewards = self._normalized(rewards, buffer.episode_starts)
             buffer.rewards += rewards.astype(np.float32)
@@ -640,6 +654,9 @@ class Learner:
             count=rms.count,
             running=self._running_return,
             learner_returns=np.asarray(self._learner_returns, dtype=float),
+            reward_mean=self.reward_rms.mean,
+            reward_var=self.reward_rms.var,
+            reward_count=self.reward_rms.count,
         )
         if hasattr(self.venv, "obs_rms"):
             self.venv.save(f"{prefix}.vecnormalize.pkl")
@@ -659,6 +676,9 @@ class Learner:
         self.return_rms.mean, self.return_rms.var = saved["mean"], saved["var"]
         self.return_rms.count = float(saved["count"])
         self._running_return = saved["running"]
+        if "reward_mean" in saved:
+            self.reward_rms.mean, self.reward_rms.var = saved["reward_mean"], saved["reward_var"]
+            self.reward_rms.count = float(saved["reward_count"])
         if "learner_returns" in saved:  # the episode in progress restarts from a reset
             self._learner_returns = deque(saved["learner_returns"].tolist(), maxlen=100)
         self._learner_episode_return = 0.0

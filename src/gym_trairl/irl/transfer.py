@@ -202,7 +202,13 @@ def _transfer_one(
     # shapes a learned reward only: the oracle trains on the true reward as it is.
     goal_bonus = config.goal_bonus if model is not None else 0.0
     learner = Learner(
-        target, learner_config, seed, model, run_dir / "learner", goal_bonus=goal_bonus
+        target,
+        learner_config,
+        seed,
+        model,
+        run_dir / "learner",
+        goal_bonus=goal_bonus,
+        center_reward=config.transfer_center_reward and model is not None,
     )
     ckpt = run_dir / "checkpoint"
     state = {"iteration": 0, "wall_time": 0.0}
@@ -249,6 +255,7 @@ def _transfer_one(
         "learner": config.learner,
         "learner_backend": config.learner_backend,
         "goal_bonus": goal_bonus,
+        "center_reward": learner.center_reward,
         "alive_offset": learner.alive_offset,
         "termination_penalty": learner.termination_penalty,
         "env_steps": learner.env_steps,
