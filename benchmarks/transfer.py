@@ -396,6 +396,12 @@ METHODS: dict[str, dict] = {
     # On ant-to-halfcheetah-val (3 seeds) its adapted learner ran (2,029, -91, 903 against
     # 75 iterations' -5 on average); a fresh learner on its final reward did not (-13).
     "One-shot (250 iterations)": {"trainer": "one-shot", "iterations": 250},
+    # The comparison the paper makes, at the same length.
+    "One-shot (250 iterations, no cycle)": {
+        "trainer": "one-shot",
+        "iterations": 250,
+        "cycle_weight": 0.0,
+    },
     # lambda_WGAN (the paper gives no value; 1 above): in one seed of three the encoder never
     # rated the one trajectory's abstract states above the learner's (W1 < 0 for all 250
     # iterations, on both the validation and the test target) while L_VAE (about 9) and
