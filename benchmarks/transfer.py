@@ -405,8 +405,9 @@ METHODS: dict[str, dict] = {
     # lambda_WGAN (the paper gives no value; 1 above): in one seed of three the encoder never
     # rated the one trajectory's abstract states above the learner's (W1 < 0 for all 250
     # iterations, on both the validation and the test target) while L_VAE (about 9) and
-    # L_Cycle (about 1) outweighed L_WGAN (about 0.1). A larger weight, chosen on
-    # ant-to-halfcheetah-val.
+    # L_Cycle (about 1) outweighed L_WGAN (about 0.1). A larger weight, a candidate on
+    # ant-to-halfcheetah-val: in seed 0 its adapted learner reached 840, against 1,832 at
+    # weight 1 (W1 7.3 against 0.68); seeds 1 and 2 are not run.
     "One-shot (250 iterations, lambda_WGAN 10)": {
         "trainer": "one-shot",
         "iterations": 250,
