@@ -1030,8 +1030,12 @@ def plan(suite_name: str, preset: str, seeds: int, methods, overrides: dict, tag
         train_budget = f"{row.iterations} iterations x {row.learner_steps_per_iteration:,} steps"
         for seed in range(seeds):
             if suite.source_model_suite is not None:
+                # The source suite's training under the same recipe: its tagged folder,
+                # or the untagged one for a recipe of the transfer alone.
+                source_tag = tag if train_prefix else None
                 source_dir = results / (
-                    f"{suite.source_model_suite}-{preset}" + (f"-{tag}" if tag else "")
+                    f"{suite.source_model_suite}-{preset}"
+                    + (f"-{source_tag}" if source_tag else "")
                 )
                 model_file = (
                     source_dir / "stages" / f"train-trairl-seed{seed}.source_model.safetensors"

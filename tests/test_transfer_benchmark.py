@@ -438,6 +438,24 @@ def test_a_one_shot_row_sets_the_adaptations_lambda_wgan(smoke_run, tmp_path, mo
     )
     train = next(s for s in stages if s.name == "train-one-shot-trairl-seed0")
     assert train.args[4]["cycle_weight"] == 0.5
+    # A recipe of the transfer alone adapts the untagged source model; a training recipe,
+    # the source suite's training under the same tag.
+    for overrides, folder in (
+        ({"transfer_center_reward": True}, "smoke-smoke"),
+        ({"kl_weight": 0.01}, "smoke-smoke-t"),
+    ):
+        _, _, stages = runner.plan(
+            "smoke-one-shot",
+            "smoke",
+            1,
+            ("One-shot (TraIRL)",),
+            overrides,
+            "t",
+            root / "work",
+            root / "results",
+        )
+        train = next(s for s in stages if s.name == "train-one-shot-trairl-seed0")
+        assert Path(train.args[4]["source_model"]).parents[1].name == folder
 
 
 def test_the_failure_case_and_its_one_shot_suite_plan_their_stages(tmp_path):
