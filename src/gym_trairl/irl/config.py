@@ -159,7 +159,7 @@ class TraIRLConfig:
             reward that is nearly constant on the states a fresh learner reaches (a mean of
             -1.48 and a std of 0.07, the one-shot Ant reward on HalfCheetah) otherwise has
             its differences divided by the std of returns its constant builds up (about
-            35 x the constant at gamma 0.99 in 1,000-step episodes). A constant shift keeps
+            20 x the constant at gamma 0.99 in 1,000-step episodes). A constant shift keeps
             the optimal policy only where episodes end at the time limit alone, so it is for
             tasks without terminations (HalfCheetah), and ``learner_termination`` must not
             be ``"offset"`` or ``"penalty"``, whose shifts it would undo.
