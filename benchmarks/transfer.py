@@ -402,6 +402,8 @@ METHODS: dict[str, dict] = {
         "iterations": 250,
         "cycle_weight": 0.0,
     },
+    # Zero-shot at the same length.
+    "Zero-shot (250 iterations)": {"trainer": "zero-shot", "iterations": 250},
     # lambda_WGAN (the paper gives no value; 1 above): in one seed of three the encoder never
     # rated the one trajectory's abstract states above the learner's (W1 < 0 for all 250
     # iterations, on both the validation and the test target) while L_VAE (about 9) and

@@ -421,6 +421,8 @@ def test_a_one_shot_row_sets_the_adaptations_lambda_wgan(smoke_run, tmp_path, mo
     assert row["adaptation_wgan_weight"] == 10.0 and "wgan_weight" not in runner.config_fields(row)
     same_length = runner.METHODS["One-shot (250 iterations, no cycle)"]
     assert same_length == {**runner.METHODS["One-shot (250 iterations)"], "cycle_weight": 0.0}
+    zero = runner.METHODS["Zero-shot (250 iterations)"]
+    assert zero == {**runner.METHODS["Zero-shot (TraIRL)"], "iterations": 250}
     val = runner.SUITES["ant-to-halfcheetah-val"]
     assert "One-shot (250 iterations, lambda_WGAN 10)" in val.methods
     stem = runner.stage_slug("One-shot (250 iterations, lambda_WGAN 10)")
