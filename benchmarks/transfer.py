@@ -407,9 +407,9 @@ METHODS: dict[str, dict] = {
     # lambda_WGAN (the paper gives no value; 1 above): in one seed of three the encoder never
     # rated the one trajectory's abstract states above the learner's (W1 < 0 for all 250
     # iterations, on both the validation and the test target) while L_VAE (about 9) and
-    # L_Cycle (about 1) outweighed L_WGAN (about 0.1). A larger weight, a candidate on
-    # ant-to-halfcheetah-val: in seed 0 its adapted learner reached 840, against 1,832 at
-    # weight 1 (W1 7.3 against 0.68); seeds 1 and 2 are not run.
+    # L_Cycle (about 1) outweighed L_WGAN (about 0.1). A larger weight, tried on
+    # ant-to-halfcheetah-val: W1 rose in every seed (7.3, 7.1, 6.8 against 0.68, 0.05, 3.04)
+    # but the adapted learners did worse (840, 187, -18 against 2,029, -91, 903); not taken.
     "One-shot (250 iterations, lambda_WGAN 10)": {
         "trainer": "one-shot",
         "iterations": 250,
