@@ -283,6 +283,7 @@ SUITES: dict[str, Suite] = {
         methods=("One-shot (TraIRL)",),
         demonstrations=1,
         source_model_suite="ant-failure",
+        oracle_suites={ANT123: "ant-failure"},
     ),
     "halfcheetah-val-front-one-shot": Suite(
         "a check of the one-shot pipeline on a reward that transfers without it: "

@@ -481,6 +481,9 @@ def test_the_failure_case_and_its_one_shot_suite_plan_their_stages(tmp_path):
     assert source_model.endswith(
         "ant-failure-cpu/stages/train-trairl-seed0.source_model.safetensors"
     )
+    # The oracle on legs 1, 2, 3 is trained once, in the failure suite's folder.
+    oracle = next(s for s in adapt if s.name == "transfer-oracle-ant-legs123disabled-seed0")
+    assert oracle.folder.parent.name == "ant-failure-cpu"
 
 
 def test_the_one_shot_check_adapts_a_validation_reward_and_reads_its_oracle(tmp_path):
