@@ -274,6 +274,14 @@ SUITES: dict[str, Suite] = {
         (ANT01, ANT03),
         (ANT123,),
         methods=("TraIRL",),
+        # The appendix's failure-case table (sources 1, 2; target).
+        paper={
+            "TraIRL": {ANT01: 2815.93, ANT03: 2936.52, ANT123: 152.17},
+            "AIRL-ME": {ANT01: 2399.66, ANT03: 2231.09, ANT123: 169.00},
+            "RIME": {ANT01: 2471.90, ANT03: 2308.14, ANT123: 130.61},
+            "I2L": {ANT01: 2853.80, ANT03: 2786.90, ANT123: 149.52},
+            "Expert": {ANT01: 3391.57, ANT03: 3303.99, ANT123: 1655.42},
+        },
     ),
     "ant-failure-one-shot": Suite(
         "the failure case after one-shot adaptation: ant-failure's source model adapted to "
