@@ -1017,6 +1017,11 @@ def plan(suite_name: str, preset: str, seeds: int, methods, overrides: dict, tag
     if not any(k not in NOT_TRAINING_FIELDS for k in overrides):
         # A recipe of the transfer alone (e.g. goal_bonus=0): the untagged trainings serve.
         train_own, train_prefix = train_base, ""
+    if suite.source_model_suite is not None:
+        # The source suite's training under the same recipe, chosen as train_own above: its
+        # tagged stages, or the untagged ones for a recipe of the transfer alone.
+        source_base, source_own, _ = folders(suite.source_model_suite)
+        source_stages = source_own if train_prefix else source_base
     stages = [
         Stage(
             "demonstrations",
@@ -1041,16 +1046,7 @@ def plan(suite_name: str, preset: str, seeds: int, methods, overrides: dict, tag
         train_budget = f"{row.iterations} iterations x {row.learner_steps_per_iteration:,} steps"
         for seed in range(seeds):
             if suite.source_model_suite is not None:
-                # The source suite's training under the same recipe: its tagged folder,
-                # or the untagged one for a recipe of the transfer alone.
-                source_tag = tag if train_prefix else None
-                source_dir = results / (
-                    f"{suite.source_model_suite}-{preset}"
-                    + (f"-{source_tag}" if source_tag else "")
-                )
-                model_file = (
-                    source_dir / "stages" / f"train-trairl-seed{seed}.source_model.safetensors"
-                )
+                model_file = source_stages / f"train-trairl-seed{seed}.source_model.safetensors"
                 m_over = {**m_over, "source_model": str(model_file)}
                 if m_over.get("trainer") == "zero-shot":
                     m_over["relabel"] = dict(suite.goal_features)
