@@ -17,6 +17,12 @@ stages/``, meant to be committed: a rerun, on this machine or a fresh clone, ski
 stage found there. Checkpoints and datasets stay under ``--work-dir`` (default
 ``runs/benchmarks``), so an interrupted stage resumes where it stopped. Only this driver
 writes stage files; the stages run in ``--workers`` processes.
+Two invocations may share a results folder (side by side on one machine's cores, or on
+machines that share the folder): a stage that starts leaves a claim file
+(``<stage>.claim``, its invocation's host and process id) beside its record, and another
+invocation leaves a claimed stage to its owner and waits for it where a stage of its own
+needs it. A claim whose process is gone on this host is stale and taken over; one of
+another host stays until that invocation ends (delete it by hand if that host is gone).
 
 ``--set FIELD=VALUE`` changes a field of the preset for every method (a recipe being tried;
 ``--tag`` names its result folder). The oracle, random and expert stages of a suite do not
@@ -46,6 +52,7 @@ import io
 import json
 import os
 import signal
+import socket
 import sys
 import time
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
@@ -722,6 +729,70 @@ class Stage:
     def load(self) -> dict:
         return json.loads(self.path.read_text())
 
+    # -- claims: one invocation runs a stage, another one beside it waits ----------------
+    @property
+    def claim_path(self) -> Path:
+        return self.folder / f"{self.name}.claim"
+
+    def claim(self) -> bool:
+        """Claim the stage for this invocation (its host and process id, written
+        atomically); False where a live invocation holds it. A claim of a process that no
+        longer runs on this host is taken over; one of another host is taken as live."""
+        self.folder.mkdir(parents=True, exist_ok=True)
+        for _ in range(2):
+            try:
+                fd = os.open(self.claim_path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
+            except FileExistsError:
+                if self.claim_owner_alive():
+                    return False
+                # Stale: move it aside first, so that of two invocations taking it over at
+                # once only one succeeds (the other's rename finds nothing).
+                aside = self.claim_path.with_name(f"{self.claim_path.name}.stale-{os.getpid()}")
+                try:
+                    os.rename(self.claim_path, aside)
+                except FileNotFoundError:
+                    return False
+                aside.unlink(missing_ok=True)
+                continue
+            with os.fdopen(fd, "w") as f:
+                json.dump({"host": socket.gethostname(), "pid": os.getpid()}, f)
+            return True
+        return False
+
+    def claim_owner(self) -> dict | None:
+        """The claim's ``{"host", "pid"}``; None where there is none (or it is being
+        written: an empty file reads as held by an unknown owner, ``{}``)."""
+        try:
+            text = self.claim_path.read_text()
+        except FileNotFoundError:
+            return None
+        try:
+            return json.loads(text)
+        except json.JSONDecodeError:
+            return {}
+
+    def claim_owner_alive(self) -> bool:
+        owner = self.claim_owner()
+        if owner is None:
+            return False
+        if not owner or owner.get("host") != socket.gethostname():
+            return True
+        if owner.get("pid") == os.getpid():
+            return False  # this very invocation, interrupted before: its claim is stale
+        try:
+            os.kill(int(owner["pid"]), 0)
+        except ProcessLookupError:
+            return False
+        except PermissionError:
+            return True
+        return True
+
+    def release(self) -> None:
+        """Remove this invocation's claim (never another's)."""
+        owner = self.claim_owner()
+        if owner and owner.get("host") == socket.gethostname() and owner.get("pid") == os.getpid():
+            self.claim_path.unlink(missing_ok=True)
+
     def save(self, output: dict, elapsed: float, meta: dict) -> None:
         """Write the stage's files and record; the record's machine fields are those the
         stage ran at (``output["ran_at"]``) where known, else ``meta`` (the invocation's:
@@ -799,6 +870,10 @@ class RayExecutor:
         """Leave the cluster running: it is not ours to stop."""
 
 
+#: Seconds between looks at the stages another invocation runs.
+CLAIM_POLL_S = 30.0
+
+
 def _raise_interrupt(signum, frame):
     raise KeyboardInterrupt
 
@@ -810,10 +885,16 @@ def _kind(name: str) -> str:
 def run_stages(
     stages: list[Stage], workers: int, meta: dict, executor=None, first_core: int = 0
 ) -> None:
-    """Run every stage not yet done, ``workers`` at a time, each after the ones it needs."""
+    """Run every stage not yet done, ``workers`` at a time, each after the ones it needs.
+
+    A stage another live invocation has claimed (:meth:`Stage.claim`) is left to it: this
+    one runs what does not need it meanwhile and returns once its record is there too (or
+    runs it itself if that invocation stops first)."""
     todo = {s.name: s for s in stages if not s.done()}
     if not todo:
         return
+    by_name = {s.name: s for s in stages}
+    elsewhere: set[str] = set()  # claimed by another invocation, not yet done
     print(f"[benchmark] {len(todo)} stages to run, {workers} at a time", flush=True)
     own = executor is None
     if own:
@@ -835,12 +916,30 @@ def run_stages(
         if stage.done():
             durations.setdefault(_kind(stage.name), []).append(stage.load()["wall_clock_s"])
     try:
-        while todo or running:
+        while todo or running or elsewhere:
+            for name in list(elsewhere):
+                if by_name[name].done():
+                    elsewhere.discard(name)
+                    print(f"[stage] {name} done by another invocation", flush=True)
+                elif not by_name[name].claim_owner_alive():
+                    elsewhere.discard(name)  # its owner stopped: this invocation may run it
+                    todo[name] = by_name[name]
             for name, stage in list(todo.items()):
                 if len(running) >= workers:
                     break
-                if all(n not in todo and n not in running.values() for n in stage.needs):
+                waiting = set(todo) | set(running.values()) | elsewhere
+                if all(n not in waiting for n in stage.needs):
                     if stage.done():  # finished meanwhile by an invocation beside this one
+                        del todo[name]
+                        continue
+                    if not stage.claim():
+                        owner = stage.claim_owner() or {}
+                        print(
+                            f"[stage] {name} is running in another invocation (host "
+                            f"{owner.get('host', '?')}, pid {owner.get('pid', '?')}): left to it",
+                            flush=True,
+                        )
+                        elsewhere.add(name)
                         del todo[name]
                         continue
                     args = tuple(a() if callable(a) else a for a in stage.args)
@@ -855,14 +954,25 @@ def run_stages(
                     seen = durations.get(_kind(name))
                     eta = f", ETA {np.mean(seen) / 60:.0f} min" if seen else ""
                     print(f"[stage] {name} started ({stage.budget}{eta})", flush=True)
-            finished, _ = wait(list(running), return_when=FIRST_COMPLETED)
+            if not running:
+                if not elsewhere:
+                    # Nothing runs and nothing is awaited elsewhere, yet no stage could
+                    # start: they need each other (a planning error, not a wait).
+                    raise RuntimeError(f"stages that need each other: {sorted(todo)}")
+                time.sleep(CLAIM_POLL_S)
+                continue
+            timeout = CLAIM_POLL_S if elsewhere else None
+            finished, _ = wait(list(running), timeout=timeout, return_when=FIRST_COMPLETED)
             for future in finished:
                 name = running.pop(future)
                 if future in slot_of:
                     free_slots.append(slot_of.pop(future))
-                output, elapsed = future.result()
-                stage = next(s for s in stages if s.name == name)
-                stage.save(output, elapsed, meta)
+                stage = by_name[name]
+                try:
+                    output, elapsed = future.result()
+                    stage.save(output, elapsed, meta)
+                finally:
+                    stage.release()
                 durations.setdefault(_kind(name), []).append(elapsed)
                 print(f"[stage] {name} done in {elapsed / 60:.1f} min", flush=True)
     except KeyboardInterrupt:
@@ -872,6 +982,8 @@ def run_stages(
         print("[benchmark] interrupted: the unfinished stages resume next time", flush=True)
         raise
     finally:
+        for name in running.values():
+            by_name[name].release()
         if own:
             executor.shutdown(cancel_futures=True)
             signal.signal(signal.SIGTERM, previous)

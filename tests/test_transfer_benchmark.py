@@ -294,6 +294,109 @@ def test_a_stage_records_the_commit_and_date_it_ran_at(tmp_path, monkeypatch):
     assert stages[0].load()["git_commit"] == "aaaaaaa"
 
 
+def _dead_pid() -> int:
+    import subprocess
+
+    process = subprocess.Popen([sys.executable, "-c", "pass"])
+    process.wait()
+    return process.pid
+
+
+def _claimed_by(stage, pid: int) -> None:
+    import socket
+
+    stage.claim_path.write_text(json.dumps({"host": socket.gethostname(), "pid": pid}))
+
+
+def test_a_stage_claim_excludes_a_live_invocation_and_takes_over_a_dead_ones(tmp_path):
+    import os
+
+    runner = load_runner()
+    stage = runner.Stage("train-x-seed0", tmp_path, lambda: {"result": {}}, ())
+    _claimed_by(stage, os.getppid())  # a live process that is not this one
+    assert stage.claim_owner_alive() and not stage.claim()
+    stage.release()  # not ours: stays
+    assert stage.claim_path.exists()
+    _claimed_by(stage, _dead_pid())
+    assert not stage.claim_owner_alive()
+    assert stage.claim() and stage.claim_owner()["pid"] == os.getpid()
+    stage.release()
+    assert not stage.claim_path.exists()
+    stage.claim_path.write_text(json.dumps({"host": "another-host", "pid": 1}))
+    assert not stage.claim()  # another machine's invocation is taken as live
+
+
+def test_two_invocations_beside_each_other_never_run_one_stage_twice(tmp_path, monkeypatch):
+    """A stage another invocation holds is left to it; the stage that needs it runs once
+    its record is there; no claim is left behind."""
+    import os
+    import threading
+    from concurrent.futures import ThreadPoolExecutor
+
+    runner = load_runner()
+    monkeypatch.setattr(runner, "CLAIM_POLL_S", 0.05)
+    ran = []
+
+    def fn(name):
+        ran.append(name)
+        return {"result": {"name": name}}
+
+    a = runner.Stage("train-a-seed0", tmp_path, fn, ("a",))
+    b = runner.Stage("transfer-b-seed0", tmp_path, fn, ("b",), needs=("train-a-seed0",))
+    c = runner.Stage("train-c-seed0", tmp_path, fn, ("c",))
+    _claimed_by(a, os.getppid())
+
+    def other_invocation_finishes_a():
+        while "c" not in ran:
+            threading.Event().wait(0.01)
+        a.save({"result": {"name": "a"}}, elapsed=1.0, meta={})
+        a.claim_path.unlink()
+
+    helper = threading.Thread(target=other_invocation_finishes_a)
+    helper.start()
+    with ThreadPoolExecutor(1) as pool:
+        runner.run_stages([a, b, c], workers=1, meta={}, executor=pool)
+    helper.join()
+    assert ran == ["c", "b"] and b.done() and a.done()
+    assert not list(tmp_path.glob("*.claim"))
+
+
+def test_a_claim_whose_invocation_stopped_is_run_here_and_a_failed_stage_releases_it(
+    tmp_path, monkeypatch
+):
+    from concurrent.futures import ThreadPoolExecutor
+
+    runner = load_runner()
+    monkeypatch.setattr(runner, "CLAIM_POLL_S", 0.05)
+    a = runner.Stage("train-a-seed0", tmp_path, lambda: {"result": {}}, ())
+    _claimed_by(a, _dead_pid())
+    with ThreadPoolExecutor(1) as pool:
+        runner.run_stages([a], workers=1, meta={}, executor=pool)
+    assert a.done() and not a.claim_path.exists()
+
+    def fails():
+        raise ValueError("stage failed")
+
+    broken = runner.Stage("train-broken-seed0", tmp_path, fails, ())
+    with ThreadPoolExecutor(1) as pool, pytest.raises(ValueError, match="stage failed"):
+        runner.run_stages([broken], workers=1, meta={}, executor=pool)
+    assert not broken.claim_path.exists()
+
+
+def test_stages_that_need_each_other_are_refused_not_awaited(tmp_path):
+    from concurrent.futures import ThreadPoolExecutor
+
+    runner = load_runner()
+    a = runner.Stage(
+        "train-a-seed0", tmp_path, lambda: {"result": {}}, (), needs=("train-b-seed0",)
+    )
+    b = runner.Stage(
+        "train-b-seed0", tmp_path, lambda: {"result": {}}, (), needs=("train-a-seed0",)
+    )
+    with ThreadPoolExecutor(1) as pool, pytest.raises(RuntimeError, match="each other"):
+        runner.run_stages([a, b], workers=1, meta={}, executor=pool)
+
+
 def test_the_assistive_suite_plans_its_target_with_the_assistive_values(tmp_path):
     runner = load_runner()
     suite, config, stages = runner.plan(
