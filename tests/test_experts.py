@@ -148,6 +148,23 @@ def test_demonstrations_are_a_deterministic_minari_dataset(tiny_run, tmp_path, m
         collect_demonstrations(CHEETAH, episodes=1, expert=expert)
 
 
+def test_two_versions_of_a_task_keep_their_demonstrations_apart(tmp_path, monkeypatch):
+    from gym_trairl.experts.demonstrations import dataset_id_for
+
+    assert dataset_id_for("TraIRLFeeding-Static-v0") == "trairl/feeding-static-expert-v0"
+    assert dataset_id_for("TraIRLFeeding-Static-v2") == "trairl/feeding-static-v2-expert-v0"
+    # A dataset recorded in one task but stored under another's ID is refused by name.
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path))
+    other = "TraIRLHalfCheetah-FrontDisabled-v0"
+    collect_demonstrations(
+        CHEETAH, episodes=1, expert=lambda o: np.zeros(6), dataset_id=dataset_id_for(other)
+    )
+    with pytest.raises(ValueError, match=f"recorded in {CHEETAH}, not in {other}"):
+        load_demonstrations(other)
+    collect_demonstrations(CHEETAH, episodes=1, expert=lambda o: np.zeros(6))
+    assert load_demonstrations(CHEETAH).total_episodes == 1
+
+
 def test_missing_demonstrations_are_a_clear_error(tmp_path, monkeypatch):
     monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path))
     with pytest.raises(FileNotFoundError, match="trairl expert collect"):

@@ -32,9 +32,22 @@ def _absolute_datasets_path() -> None:
 
 def dataset_id_for(env_id: str) -> str:
     """The default dataset ID of an env's expert demonstrations, e.g.
-    ``trairl/halfcheetah-reardisabled-expert-v0`` for ``TraIRLHalfCheetah-RearDisabled-v0``."""
-    name = env_id.removeprefix("TraIRL").rsplit("-v", 1)[0].lower()
-    return f"trairl/{name}-expert-v0"
+    ``trairl/halfcheetah-reardisabled-expert-v0`` for ``TraIRLHalfCheetah-RearDisabled-v0``.
+    A task version other than ``v0`` is part of the name
+    (``trairl/feeding-static-v2-expert-v0`` for ``TraIRLFeeding-Static-v2``), so that the
+    demonstrations of two versions of one task never share an ID."""
+    name, _, version = env_id.removeprefix("TraIRL").rpartition("-v")
+    if not name:
+        name, version = env_id.removeprefix("TraIRL"), "0"
+    suffix = "" if version == "0" else f"-v{version}"
+    return f"trairl/{name.lower()}{suffix}-expert-v0"
+
+
+def _dataset_env_id(dataset) -> str | None:
+    """The env ID a dataset was recorded in, where its metadata names one."""
+    spec = getattr(dataset, "spec", None)
+    env_spec = getattr(spec, "env_spec", None)
+    return getattr(env_spec, "id", None)
 
 
 def _resolve_expert(env_id: str, expert) -> Callable[[np.ndarray], np.ndarray]:
@@ -139,14 +152,22 @@ def load_demonstrations(env_id_or_dataset_id: str):
 
     _absolute_datasets_path()
     dataset_id = env_id_or_dataset_id
-    if dataset_id.startswith("TraIRL"):
-        dataset_id = dataset_id_for(dataset_id)
+    env_id = dataset_id if dataset_id.startswith("TraIRL") else None
+    if env_id is not None:
+        dataset_id = dataset_id_for(env_id)
     if dataset_id not in minari.list_local_datasets():
         raise FileNotFoundError(
             f"no local Minari dataset {dataset_id!r} (in $MINARI_DATASETS_PATH or "
             "~/.minari/datasets); collect it with `trairl expert collect ENV_ID`"
         )
-    return minari.load_dataset(dataset_id)
+    dataset = minari.load_dataset(dataset_id)
+    recorded = _dataset_env_id(dataset)
+    if env_id is not None and recorded is not None and recorded != env_id:
+        raise ValueError(
+            f"the local dataset {dataset_id!r} was recorded in {recorded}, not in {env_id}; "
+            f"collect {env_id}'s with `trairl expert collect {env_id} --overwrite`"
+        )
+    return dataset
 
 
 def demonstration_states(dataset) -> list[np.ndarray]:
