@@ -955,6 +955,8 @@ def run_stages(
                     eta = f", ETA {np.mean(seen) / 60:.0f} min" if seen else ""
                     print(f"[stage] {name} started ({stage.budget}{eta})", flush=True)
             if not running:
+                if not todo and not elsewhere:
+                    break  # the last stages were another invocation's, and are done
                 if not elsewhere:
                     # Nothing runs and nothing is awaited elsewhere, yet no stage could
                     # start: they need each other (a planning error, not a wait).

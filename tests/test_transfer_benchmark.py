@@ -361,6 +361,25 @@ def test_two_invocations_beside_each_other_never_run_one_stage_twice(tmp_path, m
     assert not list(tmp_path.glob("*.claim"))
 
 
+def test_an_invocation_whose_last_stage_another_one_runs_returns_once_it_is_done(
+    tmp_path, monkeypatch
+):
+    import os
+    import threading
+    from concurrent.futures import ThreadPoolExecutor
+
+    runner = load_runner()
+    monkeypatch.setattr(runner, "CLAIM_POLL_S", 0.05)
+    a = runner.Stage("transfer-oracle-a-seed1", tmp_path, lambda: {"result": {}}, ())
+    _claimed_by(a, os.getppid())
+    finish = threading.Timer(0.2, lambda: a.save({"result": {}}, elapsed=1.0, meta={}))
+    finish.start()
+    with ThreadPoolExecutor(1) as pool:
+        runner.run_stages([a], workers=1, meta={}, executor=pool)
+    finish.join()
+    assert a.done()
+
+
 def test_a_claim_whose_invocation_stopped_is_run_here_and_a_failed_stage_releases_it(
     tmp_path, monkeypatch
 ):
