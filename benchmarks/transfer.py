@@ -771,13 +771,17 @@ class Stage:
         except json.JSONDecodeError:
             return {}
 
+    @staticmethod
+    def _this_process(owner: dict) -> bool:
+        return owner.get("host") == socket.gethostname() and owner.get("pid") == os.getpid()
+
     def claim_owner_alive(self) -> bool:
         owner = self.claim_owner()
         if owner is None:
             return False
         if not owner or owner.get("host") != socket.gethostname():
             return True
-        if owner.get("pid") == os.getpid():
+        if self._this_process(owner):
             return False  # this very invocation, interrupted before: its claim is stale
         try:
             os.kill(int(owner["pid"]), 0)
@@ -790,7 +794,7 @@ class Stage:
     def release(self) -> None:
         """Remove this invocation's claim (never another's)."""
         owner = self.claim_owner()
-        if owner and owner.get("host") == socket.gethostname() and owner.get("pid") == os.getpid():
+        if owner and self._this_process(owner):
             self.claim_path.unlink(missing_ok=True)
 
     def save(self, output: dict, elapsed: float, meta: dict) -> None:
@@ -927,8 +931,8 @@ def run_stages(
             for name, stage in list(todo.items()):
                 if len(running) >= workers:
                     break
-                waiting = set(todo) | set(running.values()) | elsewhere
-                if all(n not in waiting for n in stage.needs):
+                busy = running.values()
+                if all(n not in todo and n not in busy and n not in elsewhere for n in stage.needs):
                     if stage.done():  # finished meanwhile by an invocation beside this one
                         del todo[name]
                         continue
