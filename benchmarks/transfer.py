@@ -463,6 +463,7 @@ LEARNER_FIELDS = (
     "learner_rollout_steps",
     "learner_net_arch",
     "learner_kwargs",
+    "learner_normalize_observations",
     "learner_normalize_reward",
     "transfer_steps",
     "learner_termination",
@@ -1318,6 +1319,8 @@ def oracle_settings(settings: dict) -> dict:
     out = dict(settings)
     # Files written before learners could ignore terminations used the env's.
     out.setdefault("learner_termination", "env")
+    # Files written before the field existed used each learner's default (None).
+    out.setdefault("learner_normalize_observations", None)
     if out["learner_termination"] in ("offset", "penalty"):
         out["learner_termination"] = "env"
     return out

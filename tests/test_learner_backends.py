@@ -135,6 +135,68 @@ def test_sbx_sac_learner_trains_on_relabelled_replay(tmp_path):
     learner.close()
 
 
+@pytest.mark.parametrize("backend", ["sb3", "sbx"])
+def test_a_sac_learner_with_normalized_observations_relabels_from_raw_states(tmp_path, backend):
+    config = small_config(
+        backend,
+        learner="SAC",
+        learner_normalize_observations=True,
+        learner_steps_per_iteration=64,
+        learner_net_arch=(32, 32),
+        learner_kwargs={"batch_size": 32, "learning_starts": 64, "buffer_size": 1000},
+    )
+    learner = Learner(TARGET, config, seed=0, reward_fn=lambda s: s[:, 8])
+    for _ in range(2):
+        learner.collect()
+        learner.update()
+    buffer, norm = learner.model.replay_buffer, learner.venv
+    assert isinstance(norm, LeanVecNormalize) and norm.obs_rms.count > 100
+    # The buffer keeps raw states: the last stored next states are the recorder's.
+    raw_next = learner.last_transitions[2]
+    np.testing.assert_allclose(buffer.next_observations[64:128, 0], raw_next, rtol=1e-6)
+    # Sampled as the policy trains on them: rewards of the raw next states, observations
+    # normalized with the running statistics.
+    np.random.seed(0)
+    sample = buffer.sample(16, env=norm)
+    np.random.seed(0)
+    raw = buffer.sample(16)
+    np.testing.assert_allclose(
+        sample.rewards.numpy()[:, 0], raw.next_observations.numpy()[:, 8], rtol=1e-5
+    )
+    np.testing.assert_allclose(
+        sample.next_observations.numpy(),
+        norm.normalize_obs(raw.next_observations.numpy()),
+        rtol=1e-5,
+    )
+    assert not np.allclose(sample.next_observations.numpy(), raw.next_observations.numpy())
+    # The exported policy normalizes raw observations as the learner does.
+    policy = learner.export_policy()
+    for o in np.random.default_rng(0).normal(size=(8, 17)) * 3:
+        np.testing.assert_allclose(policy(o), learner.act(o), atol=1e-5)
+    # A checkpoint restores the statistics with the model (the reset that follows a load
+    # adds its one observation to them).
+    learner.save(tmp_path / "sac")
+    count, mean = norm.obs_rms.count, norm.obs_rms.mean.copy()
+    other = Learner(TARGET, config, seed=1, reward_fn=lambda s: s[:, 8])
+    other.load(tmp_path / "sac")
+    assert count <= other.venv.obs_rms.count <= count + 1
+    np.testing.assert_allclose(other.venv.obs_rms.mean, mean, atol=0.05)
+    learner.close()
+    other.close()
+
+
+def test_learner_normalize_observations_is_checked():
+    with pytest.raises(ValueError, match="normalize_observations=False needs learner='SAC'"):
+        get_config("smoke", learner="PPO", learner_normalize_observations=False)
+    with pytest.raises(ValueError, match="must be None, True or False, got 'yes'"):
+        get_config("smoke", learner="SAC", learner_normalize_observations="yes")
+    # SAC without it sees raw observations, as the paper's does.
+    config = small_config("sb3", learner="SAC", learner_kwargs={}, learner_net_arch=(8,))
+    learner = Learner(TARGET, config, seed=0, reward_fn=None)
+    assert not hasattr(learner.venv, "obs_rms")
+    learner.close()
+
+
 def test_the_lean_vec_envs_step_like_sb3s():
     import gymnasium as gym
     from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize

@@ -117,6 +117,11 @@ class TraIRLConfig:
             last one after the reward update); ``None``: one rollout per iteration.
         learner_kwargs: SB3 keyword arguments; ``learner_net_arch`` the policy's layers.
         reward_scale: multiplies the learned reward seen by the learners.
+        learner_normalize_observations: the policy sees observations divided by their
+            running std after subtracting their running mean (``VecNormalize``); the reward,
+            the VAE and the critic always see raw states. ``None``: PPO normalizes (rl-zoo's
+            setting), SAC does not (the paper's); ``True`` with SAC is the recipe that trained
+            the ``-v2`` feeding experts (docs/assistive_experts.md). PPO refuses ``False``.
         learner_normalize_reward: PPO only: divide the (relabelled) rewards by the running
             std of discounted returns, as rl-zoo's VecNormalize does. Measured here: PPO on
             ``0.01 * x_velocity`` reached a return of 143 after 61k steps, on ``x_velocity``
@@ -231,6 +236,7 @@ class TraIRLConfig:
     learner_net_arch: tuple[int, ...] = PAPER_SAC_NET_ARCH
     learner_kwargs: dict = field(default_factory=dict)
     reward_scale: float = 1.0
+    learner_normalize_observations: bool | None = None
     learner_normalize_reward: bool = True
     transfer_steps: int = 1_000_000
     learner_termination: str = "env"
@@ -259,6 +265,17 @@ class TraIRLConfig:
                 raise ValueError(f"{key} must be one of {allowed}, got {getattr(self, key)!r}")
         if not (math.isfinite(self.goal_bonus) and self.goal_bonus >= 0):
             raise ValueError(f"goal_bonus must be a finite number >= 0, got {self.goal_bonus}")
+        if self.learner_normalize_observations not in (None, True, False):
+            raise ValueError(
+                "learner_normalize_observations must be None, True or False, got "
+                f"{self.learner_normalize_observations!r}"
+            )
+        if self.learner == "PPO" and self.learner_normalize_observations is False:
+            raise ValueError(
+                "learner_normalize_observations=False needs learner='SAC': the PPO learner "
+                "always normalizes its observations (its rollout and exported policy read "
+                "the running statistics)"
+            )
         if self.learner_termination == "penalty" and self.learner != "PPO":
             raise ValueError(
                 "learner_termination='penalty' needs learner='PPO' (SAC relabels its replay "

@@ -124,13 +124,21 @@ class RelabelingReplayBuffer(ReplayBuffer):
     reward_fn: RewardFn | None = None
 
     def _get_samples(self, batch_inds, env=None):
-        samples = super()._get_samples(batch_inds, env)
         if self.reward_fn is None:
-            return samples
+            return super()._get_samples(batch_inds, env)
+        # The reward reads raw next states: sample without the env's normalization, relabel,
+        # then normalize the observations as the policy sees them.
+        samples = super()._get_samples(batch_inds, None)
         next_states = samples.next_observations.cpu().numpy()
         rewards = np.asarray(self.reward_fn(next_states), dtype=np.float32).reshape(-1, 1)
         # What the env emitted is kept: 0, or the goal bonus of a transfer (StateRecorder).
-        return samples._replace(rewards=samples.rewards + self.to_torch(rewards))
+        samples = samples._replace(rewards=samples.rewards + self.to_torch(rewards))
+        if env is None:
+            return samples
+        return samples._replace(
+            observations=self.to_torch(env.normalize_obs(samples.observations.cpu().numpy())),
+            next_observations=self.to_torch(env.normalize_obs(next_states)),
+        )
 
     def __getstate__(self):
         state = dict(self.__dict__)
@@ -333,8 +341,10 @@ class Learner:
 
         venv = LeanDummyVecEnv([make])
         venv.seed(seed)
-        if config.learner == "PPO":
+        if config.learner == "PPO" or config.learner_normalize_observations:
             # Observations normalized for the policy; rewards are relabelled, not normalized.
+            # SAC's replay buffer keeps the raw observations (SB3 stores the originals) and
+            # normalizes them as it samples them, with the statistics of that moment.
             venv = LeanVecNormalize(venv, norm_obs=True, norm_reward=False)
         self.venv = venv
         self.reward_fn = reward_fn
@@ -619,13 +629,15 @@ class Learner:
         :class:`~gym_trairl.experts.policy.ExpertPolicy` (a numpy safetensors file that
         ``trairl render --policy`` and ``gym_trairl.evaluation.evaluate`` take).
 
-        PPO and SAC of either backend (SAC's observations are not normalized).
+        PPO and SAC of either backend, with the observation statistics of a learner that
+        normalizes its observations.
         """
         from gym_trairl.experts.policy import ExpertPolicy, export_sb3_policy
 
         meta = {"env_id": self.env_id, **(metadata or {})}
         if self.config.learner == "SAC":
-            return export_sb3_policy(self.model, None, metadata=meta)
+            norm = self.venv if hasattr(self.venv, "obs_rms") else None
+            return export_sb3_policy(self.model, norm, metadata=meta)
         actor = self._actor_critic.actor
         space = self.venv.action_space
         norm = self.venv
