@@ -471,6 +471,25 @@ LEARNER_FIELDS = (
 )
 
 
+#: The fields of :data:`LEARNER_FIELDS` that configure the RL learner itself (not the
+#: transfer's budget or evaluation): with ``--transfer-learner preset`` they hold for the
+#: source learners alone.
+SOURCE_LEARNER_FIELDS = tuple(
+    f for f in LEARNER_FIELDS if f not in ("transfer_steps", "eval_episodes")
+)
+
+
+def transfer_overrides(overrides: dict, transfer_learner: str) -> dict:
+    """The ``--set`` fields a transfer or oracle stage reads: all of them (``"recipe"``), or
+    all but :data:`SOURCE_LEARNER_FIELDS` (``"preset"``: the target learner is the preset's,
+    so the untagged oracle stages serve, while the recipe's learner trains the sources)."""
+    if transfer_learner not in ("recipe", "preset"):
+        raise ValueError(f"transfer_learner must be 'recipe' or 'preset', got {transfer_learner!r}")
+    if transfer_learner == "recipe":
+        return dict(overrides)
+    return {k: v for k, v in overrides.items() if k not in SOURCE_LEARNER_FIELDS}
+
+
 def expand_methods(names) -> list[str]:
     """Method names with each group of :data:`METHOD_GROUPS` replaced by its methods."""
     return [m for n in names for m in METHOD_GROUPS.get(n, (n,))]
@@ -1109,8 +1128,20 @@ def transfer_stage_name(method: str, target: str, seed: int, k: int = 0) -> str:
     return f"transfer-{stage_slug(method)}-{short(target).lower()}-seed{seed}" + _try(k)
 
 
-def plan(suite_name: str, preset: str, seeds: int, methods, overrides: dict, tag, work, results):
-    """The stages of one suite invocation, and the folders they write."""
+def plan(
+    suite_name: str,
+    preset: str,
+    seeds: int,
+    methods,
+    overrides: dict,
+    tag,
+    work,
+    results,
+    *,
+    transfer_learner: str = "recipe",
+):
+    """The stages of one suite invocation, and the folders they write (``transfer_learner``:
+    see :func:`transfer_overrides`)."""
     suite = SUITES[suite_name]
     # --set may name a trainer's options too (cycle_weight=0); the config reads the rest.
     config = _config(preset, config_fields(overrides))  # raises early on an unknown field
@@ -1200,16 +1231,17 @@ def plan(suite_name: str, preset: str, seeds: int, methods, overrides: dict, tag
                                 target,
                                 reward_file.read_bytes,
                                 preset,
-                                m_over,
+                                transfer_overrides(m_over, transfer_learner),
                                 candidate_seed(seed, k),
                             ),
                             needs=(train.name,),
                             budget=transfer_budget,
                         )
                     )
+    oracle_overrides = transfer_overrides(overrides, transfer_learner)
     for target in suite.targets:
         oracle_base, oracle_work, oracle_prefix = base, work_dir, ""
-        if tag and changes_oracle(preset, config_fields(overrides), target):
+        if tag and changes_oracle(preset, config_fields(oracle_overrides), target):
             # This recipe's learner is not the untagged oracle's: its own oracle, beside it.
             oracle_base, oracle_prefix = own, prefix
         elif target in suite.oracle_suites:
@@ -1227,7 +1259,7 @@ def plan(suite_name: str, preset: str, seeds: int, methods, overrides: dict, tag
                             target,
                             None,
                             preset,
-                            overrides,
+                            oracle_overrides,
                             candidate_seed(seed, k),
                         ),
                         budget=transfer_budget,
@@ -1545,6 +1577,8 @@ def markdown(name: str, suite: Suite, args, config, overrides, summary, stages, 
         command += " --methods " + " ".join(f"'{m}'" if " " in m else m for m in args.methods)
     command += "".join(f" --set {k}={v!r}" for k, v in overrides.items())
     command += f" --tag {args.tag}" if args.tag else ""
+    if getattr(args, "transfer_learner", "recipe") != "recipe":
+        command += f" --transfer-learner {args.transfer_learner}"
     lines = [
         f"# Transfer: `{name}` ({suite.description}), preset `{args.preset}`, {args.seeds} seeds",
         "",
@@ -1843,6 +1877,14 @@ def main(argv: list[str] | None = None, executor=None) -> dict:
     )
     parser.add_argument("--set", action="append", metavar="FIELD=VALUE", dest="overrides")
     parser.add_argument("--tag", default=None, help="names the result folder of a --set recipe")
+    parser.add_argument(
+        "--transfer-learner",
+        choices=("recipe", "preset"),
+        default="recipe",
+        help="the learner of the transfers and the oracle: the recipe's (--set's learner "
+        "fields hold for every learner) or the preset's (they hold for the source learners "
+        "alone, and the preset's oracle stages serve)",
+    )
     parser.add_argument("--work-dir", type=Path, default=Path("runs/benchmarks"))
     parser.add_argument("--results-dir", type=Path, default=RESULTS_DIR)
     parser.add_argument(
@@ -1908,6 +1950,10 @@ def main(argv: list[str] | None = None, executor=None) -> dict:
         args.tag,
         args.work_dir,
         args.results_dir,
+        transfer_learner=args.transfer_learner,
+    )
+    transfer_config = _config(
+        args.preset, config_fields(transfer_overrides(overrides, args.transfer_learner))
     )
     if args.shared_only and args.methods_only:
         parser.error("--shared-only and --methods-only exclude each other")
@@ -1920,7 +1966,7 @@ def main(argv: list[str] | None = None, executor=None) -> dict:
     if not any("demonstrations" in s.needs for s in stages):
         # Nothing here reads them (--shared-only): leave them to the invocation beside this one.
         stages = [s for s in stages if s.name != "demonstrations"]
-    check_oracles(stages, config)
+    check_oracles(stages, transfer_config)
     check_trainings(stages)
     meta = machine()
     left_out: tuple[str, ...] = ()
@@ -1941,7 +1987,7 @@ def main(argv: list[str] | None = None, executor=None) -> dict:
         return {"sources": report}
     if args.shared_only or args.methods_only:
         return {}
-    summary = summarize(suite, config, args.seeds, methods, stages)
+    summary = summarize(suite, transfer_config, args.seeds, methods, stages)
     same = [m for m in methods if m in SAME_AS_TRAIRL]  # rows read from TraIRL's stages
     name = table_name(args.suite, args.tag, requested, args.preset)
     data = {
@@ -1951,6 +1997,7 @@ def main(argv: list[str] | None = None, executor=None) -> dict:
         "preset": args.preset,
         "overrides": overrides,
         "config": json.loads(json.dumps(config.to_dict())),
+        "transfer_learner": args.transfer_learner,
         "seeds": list(range(args.seeds)),
         "sources": suite.sources,
         "targets": suite.targets,
@@ -1973,7 +2020,7 @@ def main(argv: list[str] | None = None, executor=None) -> dict:
         data["shipped"] = {"seed": seed, "file": f"{args.suite}.safetensors"}
     out = args.results_dir
     write_json_atomic(out / f"{name}.json", data)
-    text = markdown(args.suite, suite, args, config, overrides, summary, stages, meta)
+    text = markdown(args.suite, suite, args, transfer_config, overrides, summary, stages, meta)
     if same:
         text += (
             f"\nSame recipe as TraIRL under `{args.preset}`, so the same stages and figures: "

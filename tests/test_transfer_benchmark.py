@@ -134,6 +134,43 @@ def test_a_recipe_that_changes_the_learner_gets_oracle_stages_of_its_own(smoke_r
     assert [p.read_bytes() for p in untagged] == before  # the preset's own oracle is untouched
 
 
+def test_a_preset_transfer_learner_keeps_the_recipes_learner_to_the_sources(tmp_path):
+    runner = load_runner()
+    recipe = {
+        "learner": "SAC",
+        "learner_normalize_observations": True,
+        "learner_kwargs": {"learning_starts": 10},
+        "iterations": 3,
+        "transfer_steps": 4096,
+    }
+    work, results = tmp_path / "w", tmp_path / "r"
+    _, _, stages = runner.plan(
+        "smoke", "smoke", 1, ("TraIRL",), recipe, "sac", work, results, transfer_learner="preset"
+    )
+    by = {s.name: s for s in stages}
+    assert by["train-trairl-seed0"].args[4]["learner"] == "SAC"  # the sources: the recipe's
+    transfer = next(s for n, s in by.items() if n.startswith("transfer-trairl"))
+    oracle = next(s for n, s in by.items() if n.startswith("transfer-oracle"))
+    # The transfers and the oracle: the preset's learner, the recipe's budget.
+    for stage in (transfer, oracle):
+        assert stage.args[5] == {"iterations": 3, "transfer_steps": 4096}
+    assert transfer.folder == results / "smoke-smoke-sac" / "stages"
+    # transfer_steps still changes the oracle: it gets stages of its own; without it the
+    # preset's untagged oracle serves.
+    assert oracle.folder == results / "smoke-smoke-sac" / "stages"
+    del recipe["transfer_steps"]
+    _, _, stages = runner.plan(
+        "smoke", "smoke", 1, ("TraIRL",), recipe, "sac", work, results, transfer_learner="preset"
+    )
+    oracle = next(s for s in stages if s.name.startswith("transfer-oracle"))
+    assert oracle.folder == results / "smoke-smoke" / "stages"
+    _, _, stages = runner.plan("smoke", "smoke", 1, ("TraIRL",), recipe, "sac", work, results)
+    oracle = next(s for s in stages if s.name.startswith("transfer-oracle"))
+    assert oracle.folder == results / "smoke-smoke-sac" / "stages"  # the recipe's learner
+    with pytest.raises(ValueError, match="transfer_learner must be 'recipe' or 'preset'"):
+        runner.transfer_overrides({}, "target")
+
+
 def test_an_oracle_serves_every_termination_that_shifts_only_a_learned_reward():
     runner = load_runner()
     base = {"learner": "PPO", "transfer_steps": 10}
