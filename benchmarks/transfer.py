@@ -1349,9 +1349,9 @@ def oracle_settings(settings: dict) -> dict:
     them: ``learner_termination`` "offset" and "penalty" shift only a learned reward, so for
     the oracle they are the env's own terminations ("ignore" is not)."""
     out = dict(settings)
-    # Files written before learners could ignore terminations used the env's.
+    # A stage file without these fields was trained with the env's terminations and with
+    # each learner's default observation normalization (None).
     out.setdefault("learner_termination", "env")
-    # Files written before the field existed used each learner's default (None).
     out.setdefault("learner_normalize_observations", None)
     if out["learner_termination"] in ("offset", "penalty"):
         out["learner_termination"] = "env"
@@ -1577,7 +1577,7 @@ def markdown(name: str, suite: Suite, args, config, overrides, summary, stages, 
         command += " --methods " + " ".join(f"'{m}'" if " " in m else m for m in args.methods)
     command += "".join(f" --set {k}={v!r}" for k, v in overrides.items())
     command += f" --tag {args.tag}" if args.tag else ""
-    if getattr(args, "transfer_learner", "recipe") != "recipe":
+    if args.transfer_learner != "recipe":
         command += f" --transfer-learner {args.transfer_learner}"
     lines = [
         f"# Transfer: `{name}` ({suite.description}), preset `{args.preset}`, {args.seeds} seeds",

@@ -109,18 +109,25 @@ def test_a_saved_ppo_learner_loads_with_the_same_policy(tmp_path, backend):
     other.close()
 
 
-def test_sbx_sac_learner_trains_on_relabelled_replay(tmp_path):
+def trained_sac_learner(backend: str, **changes) -> Learner:
+    """A small SAC learner on reward ``s[:, 8]`` after two iterations of 64 steps."""
     config = small_config(
-        "sbx",
+        backend,
         learner="SAC",
         learner_steps_per_iteration=64,
         learner_net_arch=(32, 32),
         learner_kwargs={"batch_size": 32, "learning_starts": 64, "buffer_size": 1000},
+        **changes,
     )
     learner = Learner(TARGET, config, seed=0, reward_fn=lambda s: s[:, 8])
     for _ in range(2):
         learner.collect()
         learner.update()
+    return learner
+
+
+def test_sbx_sac_learner_trains_on_relabelled_replay(tmp_path):
+    learner = trained_sac_learner("sbx")
     assert learner.env_steps == 128
     sample = learner.model.replay_buffer.sample(16)
     np.testing.assert_allclose(
@@ -137,18 +144,8 @@ def test_sbx_sac_learner_trains_on_relabelled_replay(tmp_path):
 
 @pytest.mark.parametrize("backend", ["sb3", "sbx"])
 def test_a_sac_learner_with_normalized_observations_relabels_from_raw_states(tmp_path, backend):
-    config = small_config(
-        backend,
-        learner="SAC",
-        learner_normalize_observations=True,
-        learner_steps_per_iteration=64,
-        learner_net_arch=(32, 32),
-        learner_kwargs={"batch_size": 32, "learning_starts": 64, "buffer_size": 1000},
-    )
-    learner = Learner(TARGET, config, seed=0, reward_fn=lambda s: s[:, 8])
-    for _ in range(2):
-        learner.collect()
-        learner.update()
+    learner = trained_sac_learner(backend, learner_normalize_observations=True)
+    config = learner.config
     buffer, norm = learner.model.replay_buffer, learner.venv
     assert isinstance(norm, LeanVecNormalize) and norm.obs_rms.count > 100
     # The buffer keeps raw states: the last stored next states are the recorder's.
