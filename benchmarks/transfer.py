@@ -1299,6 +1299,11 @@ VAE_FIELDS = (
 VAE_TRAINERS = ("airl-abstraction", "sfm-abstraction")
 
 
+#: Reward learners whose source learners start from their authors' log std instead of the
+#: preset's (``gym_trairl.baselines.common.with_learner_log_std``).
+OWN_LOG_STD_TRAINERS = ("airl-me", "i2l")
+
+
 def check_trainings(stages: list[Stage]) -> None:
     """A committed training stage must have been trained with the recipe asked for now:
     its reward file's training config against this invocation's (fields a method does not
@@ -1327,6 +1332,8 @@ def check_trainings(stages: list[Stage]) -> None:
             ignore |= {"use_encoder_wgan"}  # no WGAN critic to train an encoder with
         if m_over.get("trainer") in ("one-shot", "zero-shot"):
             ignore |= {"latent_size"}  # the source model's
+        if m_over.get("trainer") in OWN_LOG_STD_TRAINERS:
+            ignore |= {"learner_log_std_init"}  # the method's own (its trainer sets it)
         if m_over.get("trainer") not in (None, *VAE_TRAINERS) or wanted["abstraction"] == "none":
             ignore |= set(VAE_FIELDS)  # no VAE to build or train
         diff = sorted(k for k in wanted if k not in ignore and saved.get(k) != wanted[k])

@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import os
 from collections.abc import Sequence
-from dataclasses import asdict
+from dataclasses import asdict, replace
 
 import torch
 
@@ -35,6 +35,10 @@ from gym_trairl.baselines.common import VAEAbstraction
 from gym_trairl.irl.config import TraIRLConfig
 from gym_trairl.irl.networks import RewardNet, mlp
 from gym_trairl.rewards import RewardModel
+
+#: AIRL-ME's discriminator settings on TraIRL's learners (the preset's log std): the paper's
+#: backbone ablation keeps everything of TraIRL but the reward learner.
+AIRL_ME_BACKBONE = replace(AIRL_ME, learner_log_std_init=None)
 
 
 class AIRLAbstractionTrainer(VAEAbstraction, AIRLMETrainer):
@@ -55,7 +59,7 @@ class AIRLAbstractionTrainer(VAEAbstraction, AIRLMETrainer):
         run_dir: str | os.PathLike,
         seed: int = 0,
         resume: bool = False,
-        airl: AIRLMEConfig = AIRL_ME,
+        airl: AIRLMEConfig = AIRL_ME_BACKBONE,
     ):
         # AIRL-ME is the ground-state variant.
         config = self.abstraction_config("AIRL with abstraction", config)

@@ -12,7 +12,26 @@ trained to tell the expert's transitions of source i (label 1) from its learner'
 transfers, written as a ground-state reward file (no encoder). Hyperparameters: the paper's
 table "Hyperparameter setting of AIRL-ME" (:data:`AIRL_ME`); the learners, their budget and
 the iterations are the TraIRL preset's, so rows of a transfer table differ in the reward
-learner only.
+learner only, but for the learners' initial log std.
+
+Where this differs from the environment-design authors' code (Ojig/Environment-Design-for-IRL,
+``ed_airl/irl/discriminator.py``, its multi-expert AIRL):
+
+* the learners start from log std 0 (:attr:`AIRLMEConfig.learner_log_std_init`), the
+  Gaussian policy an RLlib PPO starts with, not the ``cpu`` preset's -2. Under a policy of
+  std 0.135, an expert's action has a log-density near -150 in HalfCheetah's six
+  dimensions: the discriminator then tells the expert from the learner by ``log pi``
+  alone, saturates on the expert's transitions, and g learns only to be low where the
+  learner goes (``docs/training_notes.md``, "The baselines' direction");
+* g and each h_i are [64, 64, 64] Tanh networks (the paper's table; the authors': [32, 32]
+  ReLU with linear heads), trained with Adam 3e-4 and weight decay (the authors' class
+  default: 1e-3, no decay);
+* the learner batch is drawn from the last ``learner_buffer_iterations`` iterations (the
+  authors mix the latest rollouts with a queue of earlier ones, half and half);
+* the states are on fixed expert-state normalization (the authors' discriminator has a
+  running normalizer, switched off in its reward);
+* g reads the state s of each transition, as the authors' ``compute_reward(states)`` does;
+  the learners and the reward file apply it to the state reached.
 """
 
 from __future__ import annotations
@@ -30,6 +49,7 @@ from gym_trairl.baselines.common import (
     require_ppo,
     split_transitions,
     transition_rows,
+    with_learner_log_std,
 )
 from gym_trairl.irl.config import TraIRLConfig
 from gym_trairl.irl.learners import Learner
@@ -49,6 +69,8 @@ class AIRLMEConfig:
             half expert and half learner transitions.
         discriminator_steps: discriminator updates per iteration.
         gamma: the discount in the shaping term.
+        learner_log_std_init: the initial log std of the source learners' PPO policy
+            (``None``: the preset's; see the module docstring).
     """
 
     reward_hidden: tuple[int, ...] = (64, 64, 64)
@@ -58,6 +80,7 @@ class AIRLMEConfig:
     batch_size: int = 2048
     discriminator_steps: int = 10
     gamma: float = 0.99
+    learner_log_std_init: float | None = 0.0
 
 
 #: The paper's AIRL-ME settings.
@@ -117,7 +140,7 @@ class AIRLMETrainer(TraIRLTrainer):
     Args:
         sources: the source tasks with their experts' transitions.
         config: the learners and their budget (a TraIRL preset; its reward-learner fields
-            are not used).
+            are not used, and the learners' initial log std is ``airl``'s).
         run_dir, seed, resume: as for :class:`~gym_trairl.irl.TraIRLTrainer`.
         airl: the discriminator's settings (default: the paper's).
     """
@@ -135,6 +158,7 @@ class AIRLMETrainer(TraIRLTrainer):
         airl: AIRLMEConfig = AIRL_ME,
     ):
         require_ppo("AIRL-ME", config)
+        config = with_learner_log_std("AIRL-ME", config, airl.learner_log_std_init)
         for s in sources:
             n = len(s.states)
             shapes = [a.shape[0] for a in (s.actions, s.next_states, s.terminated)]

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import torch
 
@@ -14,6 +16,22 @@ def require_ppo(method: str, config) -> None:
         raise ValueError(
             f"{method} needs PPO learners (its discriminator reads log pi), got {config.learner}"
         )
+
+
+def with_learner_log_std(method: str, config, log_std: float | None):
+    """``config`` with the initial log std of the PPO policy that ``method``'s authors' code
+    starts from (``None``: the preset's own).
+
+    An adversarial discriminator ``sigmoid(f - log pi(a | s))`` reads the learner's density,
+    and with the ``cpu`` preset's log std of -2 (std 0.135) a learner explores too little for
+    its discriminator to learn a direction (``docs/training_notes.md``, "The baselines'
+    direction"). The transfers and the oracle keep the preset's learner.
+    """
+    if log_std is None:
+        return config
+    if not math.isfinite(log_std):
+        raise ValueError(f"{method}: learner_log_std_init should be finite, got {log_std}")
+    return config.replace(learner_log_std_init=float(log_std))
 
 
 def transition_rows(states, actions, next_states, flags) -> torch.Tensor:

@@ -32,7 +32,19 @@ learner only:
 * Adam for the critic, as the paper's table says (the authors' code: RMSprop);
 * an episode's priority is its mean critic score (the authors' order compares the sum and
   the length; with HalfCheetah's fixed 1,000-step episodes the two agree);
-* the learners are the preset's (one PPO per source), on fixed expert-state normalization.
+* the learners are the preset's (one PPO per source) but for their initial log std, which
+  is the authors' (``policy_logstd_init``: 0, and -1 on Ant as their config advises); the
+  states are on fixed expert-state normalization (the authors' discriminator keeps running
+  statistics of the learner's and the buffer's inputs);
+* no tanh squashing of the actions (the authors' policy squashes; SB3's PPO clips).
+
+Why the initial log std is the authors': f never sees an expert state. It learns to tell
+the buffer from the latest rollouts, both the learner's own, and rates the experts' states
+by extrapolation. A learner that explores too little (the ``cpu`` preset's std 0.135)
+fills the buffer with episodes no closer to the expert than the rest, and the balance of
+the two classes then lifts f wherever the learner goes: a reward for staying put, the true
+reward upside down. The measurements are in ``docs/training_notes.md``, "The baselines'
+direction"; ``tests/test_direction.py`` checks the direction of every reward learner.
 """
 
 from __future__ import annotations
@@ -49,6 +61,7 @@ from gym_trairl.baselines.common import (
     require_ppo,
     split_transitions,
     transition_rows,
+    with_learner_log_std,
 )
 from gym_trairl.irl.config import TraIRLConfig
 from gym_trairl.irl.learners import Learner
@@ -70,6 +83,9 @@ class I2LConfig:
         batch_size: expert, buffer and learner samples per step.
         buffer_capacity: episodes per source's priority buffer; ``refresh_every``:
             iterations between rescoring its entries with the current critic.
+        learner_log_std_init, ant_learner_log_std_init: the initial log std of the source
+            learners' PPO policy (the authors' ``policy_logstd_init``) outside Ant and on
+            Ant; ``None``: the preset's.
     """
 
     critic_hidden: tuple[int, ...] = (64, 64, 64)
@@ -83,6 +99,16 @@ class I2LConfig:
     batch_size: int = 256
     buffer_capacity: int = 5
     refresh_every: int = 5
+    learner_log_std_init: float | None = 0.0
+    ant_learner_log_std_init: float | None = -1.0
+
+    def log_std_for(self, env_id: str) -> float | None:
+        """The source learners' initial log std in task ``env_id``."""
+        from gym_trairl.experts.presets import DOMAIN_PREFIXES
+
+        if str(env_id).startswith(DOMAIN_PREFIXES["Ant"]):
+            return self.ant_learner_log_std_init
+        return self.learner_log_std_init
 
 
 #: The paper's I2L settings.
@@ -127,7 +153,8 @@ class I2LTrainer(TraIRLTrainer):
 
     Args:
         sources: the source tasks with their experts' states.
-        config: the learners and their budget (a TraIRL preset).
+        config: the learners and their budget (a TraIRL preset); the learners' initial log
+            std is ``i2l``'s.
         run_dir, seed, resume: as for :class:`~gym_trairl.irl.TraIRLTrainer`.
         i2l: I2L's settings (default: the paper's).
     """
@@ -145,6 +172,8 @@ class I2LTrainer(TraIRLTrainer):
         i2l: I2LConfig = I2L,
     ):
         require_ppo("I2L", config)
+        if sources:
+            config = with_learner_log_std("I2L", config, i2l.log_std_for(sources[0].env_id))
         self.i2l = i2l
         super().__init__(sources, config, run_dir, seed, resume)
 
