@@ -48,6 +48,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import functools
 import io
 import json
 import os
@@ -1409,8 +1410,63 @@ def expert_scaled(random_return: float, expert_return: float, value: float) -> f
     return (value - random_return) / (expert_return - random_return)
 
 
+#: Episodes of the shipped expert and of random actions per task on whose states every
+#: row's reward is correlated with the true reward (:func:`reward_pearson`; fewer where the
+#: preset evaluates fewer).
+PEARSON_EPISODES = 5
+
+
+@functools.cache
+def task_states(env_id: str, episodes: int = PEARSON_EPISODES):
+    """The states reached and true rewards of ``episodes`` episodes of ``env_id``'s shipped
+    expert (where it has one) and as many of random actions, with which of the two."""
+    from gym_trairl.analysis.abstraction import rollout_states
+    from gym_trairl.experts import load_expert, load_manifest
+
+    policies = {"random": None}
+    if env_id in load_manifest():
+        policies["expert"] = load_expert(env_id)
+    parts = [rollout_states(env_id, p, episodes, seed=20_000) for p in policies.values()]
+    states = np.concatenate([p[0] for p in parts])
+    rewards = np.concatenate([p[1] for p in parts])
+    return states, rewards, "+".join(sorted(policies))
+
+
+def reward_pearson(
+    suite: Suite, seeds: int, methods, stages: list[Stage], episodes: int = PEARSON_EPISODES
+) -> dict:
+    """Per method, task (sources and targets) and seed: Pearson r of the training's reward
+    file and the task's true reward on the shipped expert's and random actions' states.
+
+    The states are the same for every row, so the figure compares rows, identity-output
+    rewards included, and on a source it needs no target. ``None`` where a reward file does
+    not read the task's observations (a cross-domain row)."""
+    from gym_trairl.analysis.abstraction import reward_correlation
+    from gym_trairl.rewards import RewardModel
+
+    folders = {s.name: s.folder for s in stages}
+    tasks = list(dict.fromkeys([*suite.sources, *suite.targets]))
+    states = {t: task_states(t, episodes) for t in tasks}
+    out: dict = {}
+    for method in methods:
+        per_task: dict = {t: [] for t in tasks}
+        for seed in range(seeds):
+            name = f"train-{stage_slug(method)}-seed{seed}"
+            model = RewardModel.load(folders[name] / f"{name}.reward.safetensors")
+            for task in tasks:
+                s, r, _ = states[task]
+                try:
+                    per_task[task].append(reward_correlation(model, s, r)["r"])
+                except ValueError:
+                    per_task[task].append(None)
+        out[method] = {t: {"states": states[t][2], "per_seed": v} for t, v in per_task.items()}
+    return out
+
+
 def summarize(suite: Suite, config, seeds: int, methods, stages: list[Stage]) -> dict:
     by = {s.name: s.load() for s in stages}
+    episodes = min(PEARSON_EPISODES, config.eval_episodes)
+    pearson = reward_pearson(suite, seeds, methods, stages, episodes)
     experts = by["evaluate-experts"]["result"]
     randoms = by["evaluate-random"]["result"]
 
@@ -1436,6 +1492,7 @@ def summarize(suite: Suite, config, seeds: int, methods, stages: list[Stage]) ->
         ]
         row["source_score_per_seed"] = per_seed_sources[method]
         row["final_w1_per_seed"] = [t["final_w1"] for t in trains]
+        row["pearson_expert_random"] = pearson[method]
         irl_share[method] = float(
             sum(t["irl_time_s"] for t in trains) / max(sum(t["wall_time_s"] for t in trains), 1e-9)
         )
@@ -1480,6 +1537,7 @@ def summarize(suite: Suite, config, seeds: int, methods, stages: list[Stage]) ->
                 )
             if "pearson_per_seed" in cell:
                 verdict["pearson_per_seed"] = cell["pearson_per_seed"]
+            verdict["pearson_expert_random_per_seed"] = pearson[method][target]["per_seed"]
             verdicts[f"{method} -> {short(target)}"] = verdict
     selection = {
         method: {
@@ -1678,6 +1736,26 @@ def markdown(name: str, suite: Suite, args, config, overrides, summary, stages, 
                 + ", ".join(f"{p['r']:.2f} (p {p['p']:.1g})" for p in v["pearson_per_seed"])
                 if "pearson_per_seed" in v
                 else ""
+            )
+        )
+    lines.append("")
+    lines.append(
+        f"Pearson r of each row's learned reward and the true reward, per seed, on the states "
+        f"of {min(PEARSON_EPISODES, config.eval_episodes)} episodes of the task's shipped expert "
+        "and as many of random actions (the same states for every row; random actions' alone "
+        "where a task ships no expert):"
+    )
+    lines.append("")
+    for method in summary["rows"]:
+        per_task = summary["rows"][method].get("pearson_expert_random")
+        if not per_task:
+            continue
+        lines.append(
+            f"- {method}: "
+            + "; ".join(
+                f"{short(task)} "
+                + ", ".join("n/a" if r is None else f"{r:.2f}" for r in cell["per_seed"])
+                for task, cell in per_task.items()
             )
         )
     for label, row in rows.items():

@@ -64,6 +64,16 @@ def test_the_smoke_suite_writes_its_table_and_every_stage(smoke_run):
     pearson = transfer["pearson"]
     assert set(pearson) == {"episodes", "transferred", "expert", "both"}
     assert -1.0 <= pearson["both"]["r"] <= 1.0 and pearson["expert"]["n"] == 2 * 1000
+    # Every row's reward, on every source and target, on the same expert and random states.
+    for method in ("TraIRL", "f-IRL (ground)", "AIRL-ME", "RIME", "I2L"):
+        cells = saved["rows"][method]["pearson_expert_random"]
+        assert set(cells) == set(saved["sources"]) | {target}
+        assert all(c["states"] == "expert+random" for c in cells.values())
+        assert all(-1.0 <= r <= 1.0 for c in cells.values() for r in c["per_seed"])
+        verdict = saved["verdicts"][f"{method} -> HalfCheetah-NoDisability"]
+        assert verdict["pearson_expert_random_per_seed"] == cells[target]["per_seed"]
+    table = (results / "smoke_transfer_smoke.md").read_text()
+    assert "- AIRL-ME: HalfCheetah-RearDisabled " in table
 
 
 def test_a_rerun_skips_every_finished_stage(smoke_run, capsys):
