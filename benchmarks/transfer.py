@@ -1758,6 +1758,7 @@ def markdown(name: str, suite: Suite, args, config, overrides, summary, stages, 
                 for task, cell in per_task.items()
             )
         )
+    lines.append("")
     for label, row in rows.items():
         for target, cell in row.get("targets", {}).items():
             if "candidates_per_seed" not in cell:
