@@ -480,12 +480,18 @@ SOURCE_LEARNER_FIELDS = tuple(
 )
 
 
+#: Fields of the source learners' use of the demonstrations, which no transfer has.
+DEMONSTRATION_FIELDS = ("learner_demo_reset",)
+
+
 def transfer_overrides(overrides: dict, transfer_learner: str) -> dict:
     """The ``--set`` fields a transfer or oracle stage reads: all of them (``"recipe"``), or
     all but :data:`SOURCE_LEARNER_FIELDS` (``"preset"``: the target learner is the preset's,
     so the untagged oracle stages serve, while the recipe's learner trains the sources)."""
     if transfer_learner not in ("recipe", "preset"):
         raise ValueError(f"transfer_learner must be 'recipe' or 'preset', got {transfer_learner!r}")
+    # A target has no demonstrations: their use in the source learners never reaches it.
+    overrides = {k: v for k, v in overrides.items() if k not in DEMONSTRATION_FIELDS}
     if transfer_learner == "recipe":
         return dict(overrides)
     return {k: v for k, v in overrides.items() if k not in SOURCE_LEARNER_FIELDS}

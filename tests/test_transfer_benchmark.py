@@ -1164,3 +1164,18 @@ def test_train_only_plans_the_trainings_and_no_transfer(tmp_path):
     assert runner.method_stage_names(stages, methods, ()) == {
         f"train-{m}-seed{s}" for m in ("trairl", "rime") for s in (0, 1)
     }
+
+
+def test_the_demonstration_resets_of_a_recipe_reach_its_sources_not_its_transfers(tmp_path):
+    runner = load_runner()
+    over = {"learner_demo_reset": 0.5, "learner_log_std_init": -1.0}
+    for mode in ("recipe", "preset"):
+        assert "learner_demo_reset" not in runner.transfer_overrides(over, mode)
+    assert runner.transfer_overrides(over, "recipe") == {"learner_log_std_init": -1.0}
+    _, _, stages = runner.plan(
+        "smoke", "smoke", 1, ("TraIRL",), {"learner_demo_reset": 0.5}, "demo", tmp_path, tmp_path
+    )
+    train = next(s for s in stages if s.name == "train-trairl-seed0")
+    assert train.args[4]["learner_demo_reset"] == 0.5
+    oracle = next(s for s in stages if s.name.startswith("transfer-oracle"))
+    assert "-demo" not in str(oracle.folder)  # the preset's oracle serves

@@ -176,6 +176,11 @@ class TraIRLConfig:
             the target is read; the oracle: its true reward, so that it gets the same K and
             the same rule). 1 is the paper: one learner.
         eval_episodes: episodes of each true-return evaluation (paper, Section 5: 25).
+        learner_demo_reset: source learners only: the share of their training episodes that
+            start from a state of their expert's demonstrations instead of the task's start
+            states (Swamy et al. 2023 use 0.5; :mod:`gym_trairl.irl.demonstration_resets`).
+            Their evaluation starts from the task's own start states. A target has no
+            demonstrations, so a transfer refuses it; 0 is the paper: no resets.
 
     Domains:
         domain_values: ``{domain: {field: value}}`` (domains of
@@ -245,6 +250,7 @@ class TraIRLConfig:
     transfer_center_reward: bool = False
     transfer_candidates: int = 1
     eval_episodes: int = 25
+    learner_demo_reset: float = 0.0
     domain_values: dict = field(default_factory=dict)
 
     def __post_init__(self):
@@ -291,6 +297,10 @@ class TraIRLConfig:
         if self.offset_quantile is not None and not 0.0 < self.offset_quantile < 1.0:
             raise ValueError(
                 f"offset_quantile must be None or in (0, 1), got {self.offset_quantile!r}"
+            )
+        if not 0.0 <= self.learner_demo_reset <= 1.0:
+            raise ValueError(
+                f"learner_demo_reset must be in [0, 1], got {self.learner_demo_reset!r}"
             )
         if not 0.0 <= self.background_share < 1.0:
             raise ValueError(f"background_share must be in [0, 1), got {self.background_share}")

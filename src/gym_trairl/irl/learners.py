@@ -281,6 +281,9 @@ class Learner:
         center_reward: PPO only: subtract the running mean of the learned reward before the
             return normalization (the config's ``transfer_center_reward``, which
             Algorithm 2's transfer passes; needs a ``reward_fn``).
+        reset_states: ``(n, d)`` states of the task's expert demonstrations that
+            ``config.learner_demo_reset`` of the training episodes start from (a source
+            learner's; required when that share is positive, refused otherwise).
     """
 
     def __init__(
@@ -292,8 +295,21 @@ class Learner:
         log_dir: str | os.PathLike | None = None,
         goal_bonus: float = 0.0,
         center_reward: bool = False,
+        reset_states: np.ndarray | None = None,
     ):
         from stable_baselines3.common.monitor import Monitor
+
+        if config.learner_demo_reset > 0 and reset_states is None:
+            raise ValueError(
+                f"learner_demo_reset={config.learner_demo_reset} starts episodes from expert "
+                "demonstration states, which only a source learner has (a transfer's target "
+                "has none): set learner_demo_reset=0 for this learner"
+            )
+        if reset_states is not None and not config.learner_demo_reset > 0:
+            raise ValueError(
+                "reset_states are used only with learner_demo_reset > 0, found "
+                f"learner_demo_reset={config.learner_demo_reset}"
+            )
 
         self.env_id, self.config, self.seed = task_name(env), config, seed
         if not (np.isfinite(goal_bonus) and goal_bonus >= 0):
@@ -328,6 +344,10 @@ class Learner:
 
         def make() -> gym.Env:
             base = make_env(env)
+            if reset_states is not None:
+                from gym_trairl.irl.demonstration_resets import DemonstrationResets
+
+                base = DemonstrationResets(base, reset_states, config.learner_demo_reset, seed)
             if config.learner_termination == "ignore":
                 base = IgnoreTermination(base)
             # SAC keeps the bonus in its replay buffer (the env emits it); PPO adds it when

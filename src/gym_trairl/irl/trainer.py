@@ -226,6 +226,7 @@ class TraIRLTrainer:
                 seed=1000 * self.seed + i,
                 reward_fn=self.learner_reward(i),
                 log_dir=self.run_dir / "learners" / f"source{i}",
+                reset_states=s.expert_states if self.config.learner_demo_reset > 0 else None,
             )
             for i, s in enumerate(self.sources)
         ]

@@ -108,6 +108,11 @@ def transfer(
         (deterministic, numpy: ``gym_trairl.experts.policy.ExpertPolicy.load``).
     """
     config_k = config.for_task(task_name(target))
+    if config_k.learner_demo_reset > 0:
+        raise ValueError(
+            f"learner_demo_reset={config_k.learner_demo_reset} resets a source learner to its "
+            "expert's states; a transfer's target has no demonstrations: set it to 0"
+        )
     if config_k.transfer_candidates == 1:
         return _transfer_one(
             target, reward, config, run_dir, seed, resume, checkpoint_every, progress
