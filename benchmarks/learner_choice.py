@@ -168,7 +168,10 @@ def summarize() -> None:
             f"{len(rs)} | {', '.join(f'{m:,.0f}' for m in means)} | {np.mean(means):,.0f} | "
             f"{minutes:.1f} | {', '.join(commits)} |"
         )
-    lines += ["", "Each record names its machine: " + machine_line(records[-1]["machine"]) + "."]
+    lines += [
+        "",
+        "Each record names its machine; the last one's: " + machine_line(records[-1]["machine"]),
+    ]
     write_results("learner_choice", {"rows": summary}, "\n".join(lines) + "\n")
 
 
