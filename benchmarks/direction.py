@@ -25,7 +25,11 @@ def main() -> None:
 
     runs = [(m, m, {}) for m in METHODS] + [
         ("AIRL-ME, preset log std", "airl-me", {"airl": AIRLMEConfig(learner_log_std_init=None)}),
-        ("I2L, preset log std", "i2l", {"i2l": I2LConfig(learner_log_std_init=None)}),
+        (
+            "I2L, preset log std",
+            "i2l",
+            {"i2l": I2LConfig(learner_log_std_init=None, authors_iterations=None)},
+        ),
     ]
     rows = []
     for name, method, options in runs:

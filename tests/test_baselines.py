@@ -7,6 +7,7 @@ import pytest
 import torch
 
 from gym_trairl.baselines import (
+    I2L,
     AIRLAbstractionTrainer,
     AIRLMEConfig,
     AIRLMESource,
@@ -357,7 +358,9 @@ def short_episode_sources(steps: int = 100) -> list[SourceTask]:
     ]
 
 
-I2L_SMALL = I2LConfig(batch_size=64, critic_steps=2, discriminator_steps=2, critic_warmup=1)
+I2L_SMALL = I2LConfig(
+    batch_size=64, critic_steps=2, discriminator_steps=2, critic_warmup=1, authors_iterations=None
+)
 
 
 def test_the_priority_buffer_keeps_the_best_episodes_and_rescoring_reorders_them():
@@ -389,7 +392,9 @@ def test_i2l_cuts_rollouts_into_episodes_across_iterations(tmp_path):
 
 
 def test_i2l_critic_rates_the_expert_above_the_buffer_within_its_weight_clip(tmp_path):
-    i2l = I2LConfig(critic_steps=200, critic_warmup=0, batch_size=128, critic_lr=1e-3)
+    i2l = I2LConfig(
+        critic_steps=200, critic_warmup=0, batch_size=128, critic_lr=1e-3, authors_iterations=None
+    )
     trainer = I2LTrainer(short_episode_sources(), get_config("smoke"), tmp_path / "r", i2l=i2l)
     trainer.expert[0] = torch.full((200, 17), 1.0)
     s = np.full((100, 17), -1.0) * trainer.obs_std + trainer.obs_mean  # normalized: -1
@@ -427,3 +432,9 @@ def test_i2l_fills_its_buffers_trains_its_discriminator_and_resumes(tmp_path):
     assert np.isfinite(env.step(env.action_space.sample())[1])
     with pytest.raises(ValueError, match="I2L needs PPO learners"):
         I2LTrainer(short_episode_sources(), get_config("smoke", learner="SAC"), tmp_path / "s")
+
+
+def test_i2l_makes_as_many_critic_and_discriminator_updates_as_the_authors_runs():
+    assert I2L.steps_scale(75) == 33 and I2L.steps_scale(250) == 10  # 2,441 iterations
+    assert I2L.steps_scale(5000) == 1
+    assert I2LConfig(authors_iterations=None).steps_scale(75) == 1

@@ -47,7 +47,7 @@ def test_the_check_fails_for_a_reward_turned_upside_down(learned):
 def test_i2l_on_the_presets_log_std_learns_the_reward_upside_down(tmp_path):
     """Why I2L's learners start from its authors' log std: on the preset's (std 0.135) its
     reward rates the states the learner stays in above the expert's."""
-    preset = I2LConfig(learner_log_std_init=None)
+    preset = I2LConfig(learner_log_std_init=None, authors_iterations=None)
     d = direction(make_trainer("i2l", tmp_path / "run", i2l=preset).train(progress=False))
     assert d.gap < 0 and d.pearson < 0 and not d.right_way
 

@@ -119,7 +119,13 @@ def make_trainer(method: str, run_dir: str | os.PathLike, config=None, **options
         if method == "f-irl":
             config = config.replace(abstraction="none")
         return TraIRLTrainer(sources, config, run_dir)
-    return {"rime": RIMETrainer, "i2l": I2LTrainer}[method](sources, config, run_dir, **options)
+    if method == "i2l":
+        from gym_trairl.baselines import I2LConfig
+
+        # Ten iterations check a direction, not the authors' budget of updates.
+        options.setdefault("i2l", I2LConfig(authors_iterations=None))
+        return I2LTrainer(sources, config, run_dir, **options)
+    return RIMETrainer(sources, config, run_dir, **options)
 
 
 @dataclass(frozen=True)

@@ -36,7 +36,12 @@ learner only:
   is the authors' (``policy_logstd_init``: 0, and -1 on Ant as their config advises); the
   states are on fixed expert-state normalization (the authors' discriminator keeps running
   statistics of the learner's and the buffer's inputs);
-* no tanh squashing of the actions (the authors' policy squashes; SB3's PPO clips).
+* no tanh squashing of the actions (the authors' policy squashes; SB3's PPO clips);
+* the critic and the discriminator make as many updates in a training as in the authors'
+  5M-step runs (:attr:`I2LConfig.authors_iterations`): the table's steps per iteration,
+  times ``ceil(2,441 / iterations)``, 33 in a 75-iteration ``cpu`` HalfCheetah training.
+  With the table's steps alone, 75 iterations gave the discriminator 375 updates, and f
+  stayed within 0.06 of zero on learner and expert states alike.
 
 Why the initial log std is the authors': f never sees an expert state. It learns to tell
 the buffer from the latest rollouts, both the learner's own, and rates the experts' states
@@ -49,6 +54,7 @@ direction"; ``tests/test_direction.py`` checks the direction of every reward lea
 
 from __future__ import annotations
 
+import math
 import os
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass
@@ -86,6 +92,11 @@ class I2LConfig:
         learner_log_std_init, ant_learner_log_std_init: the initial log std of the source
             learners' PPO policy (the authors' ``policy_logstd_init``) outside Ant and on
             Ant; ``None``: the preset's.
+        authors_iterations: the iterations of the authors' runs (5M steps in rollouts of
+            2,048: 2,441). A training of fewer iterations multiplies ``critic_steps`` and
+            ``discriminator_steps`` by ``ceil(authors_iterations / iterations)``, so that its
+            critic and discriminator make as many updates as theirs; ``None``: the table's
+            steps per iteration, whatever the budget.
     """
 
     critic_hidden: tuple[int, ...] = (64, 64, 64)
@@ -101,6 +112,13 @@ class I2LConfig:
     refresh_every: int = 5
     learner_log_std_init: float | None = 0.0
     ant_learner_log_std_init: float | None = -1.0
+    authors_iterations: int | None = 5_000_000 // 2048
+
+    def steps_scale(self, iterations: int) -> int:
+        """The factor on the critic's and the discriminator's steps per iteration."""
+        if self.authors_iterations is None or iterations >= self.authors_iterations:
+            return 1
+        return math.ceil(self.authors_iterations / iterations)
 
     def log_std_for(self, env_id: str) -> float | None:
         """The source learners' initial log std in task ``env_id``."""
@@ -175,6 +193,10 @@ class I2LTrainer(TraIRLTrainer):
         if sources:
             config = with_learner_log_std("I2L", config, i2l.log_std_for(sources[0].env_id))
         self.i2l = i2l
+        #: The factor on the critic's and the discriminator's steps per iteration.
+        self.steps_scale = i2l.steps_scale(
+            config.for_task(sources[0].env_id).iterations if sources else 1
+        )
         super().__init__(sources, config, run_dir, seed, resume)
 
     # -- construction ------------------------------------------------------------------------
@@ -249,7 +271,7 @@ class I2LTrainer(TraIRLTrainer):
         i2l, n = self.i2l, self.i2l.batch_size
         critic = self.critics[i]
         buffer_states = self._tensor(self._split(self.buffers[i].rows())[2].numpy())
-        steps = i2l.critic_steps
+        steps = i2l.critic_steps * self.steps_scale
         if self.iteration + 1 <= i2l.critic_warmup:
             steps *= i2l.critic_warmup + 1 - (self.iteration + 1)
         for _ in range(steps):
@@ -276,7 +298,7 @@ class I2LTrainer(TraIRLTrainer):
         bce = torch.nn.functional.binary_cross_entropy_with_logits
         stats = {}
         buffers = [b.rows() for b in self.buffers]  # fixed during the update
-        for _ in range(self.i2l.discriminator_steps):
+        for _ in range(self.i2l.discriminator_steps * self.steps_scale):
             loss = torch.zeros(())
             for i in range(len(self.sources)):
                 buffer_logits, f_buffer = self._logits(i, self._sample(buffers[i], n))
