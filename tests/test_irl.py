@@ -890,3 +890,18 @@ def test_set_fields_are_parsed_and_an_unknown_field_is_refused():
         parse_config_overrides(["kl_weight"])
     with pytest.raises(ValueError, match=r"\['kl_weigth'\] are not TraIRLConfig fields"):
         get_config("smoke", kl_weigth=0.01)
+
+
+def test_expert_states_of_the_wrong_size_are_refused_before_the_run_folder(tmp_path):
+    good = SourceTask(REAR, np.zeros((10, 5)))
+    bad = SourceTask(FRONT, np.zeros((10, 5)))
+    expected = (
+        r"source 'TraIRLHalfCheetah-RearDisabled-v0': expert states of shape \(n, 17\) "
+        r"expected \(its observation space\), found \(10, 5\)"
+    )
+    with pytest.raises(ValueError, match=expected):
+        TraIRLTrainer([good, bad], get_config("smoke"), tmp_path / "run")
+    assert not (tmp_path / "run").exists()
+    with pytest.raises(ValueError, match=r"shape \(n, 17\) expected"):
+        gym_trairl.train([REAR], [np.zeros((10, 5))], tmp_path / "api", preset="smoke")
+    assert not (tmp_path / "api").exists()

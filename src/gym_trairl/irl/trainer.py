@@ -96,6 +96,28 @@ class SourceTask:
         return cls(env_id, np.concatenate(demonstration_states(dataset)))
 
 
+def check_expert_states(sources: Sequence[SourceTask]) -> None:
+    """Each source's expert states against its task's observation space, before any work.
+
+    Raises:
+        ValueError: naming the source, the shape its observation space implies and the
+            shape found (say, 5-dimensional states for an 11-dimensional Hopper).
+    """
+    for s in sources:
+        env = make_env(s.env)
+        try:
+            shape = env.observation_space.shape
+        finally:
+            env.close()
+        found = np.asarray(s.expert_states).shape
+        if shape is None or found[1:] != tuple(shape):
+            dims = ", ".join(map(str, shape or ()))
+            raise ValueError(
+                f"source {s.env_id!r}: expert states of shape (n, {dims}) expected (its "
+                f"observation space), found {found}"
+            )
+
+
 class TraIRLTrainer:
     """Learn a transferable reward from expert demonstrations in several source tasks.
 
@@ -129,6 +151,7 @@ class TraIRLTrainer:
         ids = [s.env_id for s in sources]
         if len(set(ids)) != len(ids):
             raise ValueError(f"source tasks must be distinct, got {ids}")
+        check_expert_states(sources)
         # The values of the sources' domain (config.domain_values) replace the preset's.
         config = config.for_task(sources[0].env_id)
         self.sources, self.config, self.seed = list(sources), config, seed
