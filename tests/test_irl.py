@@ -905,3 +905,36 @@ def test_expert_states_of_the_wrong_size_are_refused_before_the_run_folder(tmp_p
     with pytest.raises(ValueError, match=r"shape \(n, 17\) expected"):
         gym_trairl.train([REAR], [np.zeros((10, 5))], tmp_path / "api", preset="smoke")
     assert not (tmp_path / "api").exists()
+
+
+def test_an_all_history_buffer_keeps_every_iterations_learner_states(tmp_path):
+    sources = fake_sources()
+    config = get_config("smoke", iterations=3, learner_buffer_iterations=0)
+    trainer = TraIRLTrainer(sources, config, tmp_path / "run")
+    trainer.train(progress=False)
+    assert [len(b) for b in trainer.learner_states] == [3, 3]
+    resumed = TraIRLTrainer(sources, config, tmp_path / "run", resume=True)
+    assert [len(b) for b in resumed.learner_states] == [3, 3]
+    with pytest.raises(ValueError, match="must be >= 0"):
+        get_config("smoke", learner_buffer_iterations=-1)
+
+
+def test_learner_reinit_replaces_the_sources_learners_in_turn_but_not_at_the_end(tmp_path):
+    sources = fake_sources()
+    config = get_config("smoke", iterations=6, learner_reinit_every=2)
+    trainer = TraIRLTrainer(sources, config, tmp_path / "run")
+    first = list(trainer.learners)
+    trainer.train(progress=False, stop_after=2)  # after iteration 2: source 0's turn
+    assert trainer.learners[0] is not first[0] and trainer.learners[1] is first[1]
+    assert trainer.learners[0].env_steps == 0 and trainer.learners[1].env_steps > 0
+    assert trainer.learners[0].seed != first[0].seed
+    resumed = TraIRLTrainer(sources, config, tmp_path / "run", resume=True)
+    assert [lrn.env_steps for lrn in resumed.learners] == [
+        0,
+        2 * config.learner_steps_per_iteration,
+    ]
+    replaced = trainer.learners[0]
+    trainer.train(progress=False)  # iteration 4: source 1's; none after the last (6)
+    assert trainer.learners[0] is replaced and trainer.learners[1] is not first[1]
+    assert trainer.learners[0].env_steps == 4 * config.learner_steps_per_iteration
+    assert trainer.learners[1].env_steps == 2 * config.learner_steps_per_iteration

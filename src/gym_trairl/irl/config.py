@@ -89,7 +89,14 @@ class TraIRLConfig:
             W1 estimate has a random sign for the first ~10 iterations, and the reward
             follows it the wrong way (0 is the paper: no warm-up).
         learner_buffer_iterations: learner states from this many recent iterations feed the
-            VAE and the critic (the reward uses only the latest, as Theorem 1 needs rho_L).
+            VAE and the critic (the reward uses only the latest, as Theorem 1 needs rho_L);
+            0: every iteration's, the states of all past learners (EvIL's buffer, Sapora et
+            al. 2024), so that the critic keeps rating what earlier learners reached.
+        learner_reinit_every: every this many iterations one source's learner (the sources
+            in turn) is replaced by a fresh one on the current reward (EvIL's re-initialised
+            learner), so that the reward keeps paying along a fresh policy's whole path to
+            the expert; never in the last this many iterations, so every source's final
+            learner has trained that long. 0 is the paper: the learners train throughout.
         reward_average_iterations: the reward file a finished run writes holds the encoder's
             and the reward's parameters averaged over its last this many iterations (a
             Polyak-Ruppert tail average, as GAN generators are averaged) instead of the last
@@ -228,6 +235,7 @@ class TraIRLConfig:
     reward_steps: int = 10
     warmup_steps: int = 0
     learner_buffer_iterations: int = 5
+    learner_reinit_every: int = 0
     reward_average_iterations: int = 0
     # learners
     learner: str = "SAC"
@@ -297,6 +305,11 @@ class TraIRLConfig:
         if self.offset_quantile is not None and not 0.0 < self.offset_quantile < 1.0:
             raise ValueError(
                 f"offset_quantile must be None or in (0, 1), got {self.offset_quantile!r}"
+            )
+        if self.learner_buffer_iterations < 0 or self.learner_reinit_every < 0:
+            raise ValueError(
+                "learner_buffer_iterations and learner_reinit_every must be >= 0, got "
+                f"{self.learner_buffer_iterations} and {self.learner_reinit_every}"
             )
         if not 0.0 <= self.learner_demo_reset <= 1.0:
             raise ValueError(

@@ -200,7 +200,7 @@ class TraIRLTrainer:
                 "weight": cfg.support_penalty,
             }
         self.learner_states: list[deque] = [
-            deque(maxlen=cfg.learner_buffer_iterations) for _ in self.sources
+            deque(maxlen=cfg.learner_buffer_iterations or None) for _ in self.sources
         ]
 
     def _build(self) -> None:
@@ -242,17 +242,33 @@ class TraIRLTrainer:
 
     def _make_learners(self) -> list[Learner]:
         """One learner per source, on the current reward (line 10 of Algorithm 1)."""
-        return [
-            Learner(
-                s.env,
-                self.config,
-                seed=1000 * self.seed + i,
-                reward_fn=self.learner_reward(i),
-                log_dir=self.run_dir / "learners" / f"source{i}",
-                reset_states=s.expert_states if self.config.learner_demo_reset > 0 else None,
-            )
-            for i, s in enumerate(self.sources)
-        ]
+        return [self._make_learner(i) for i in range(len(self.sources))]
+
+    def _make_learner(self, i: int, generation: int = 0) -> Learner:
+        """The learner of source ``i``; ``generation`` counts its re-initialisations
+        (``learner_reinit_every``), each with a seed of its own."""
+        s = self.sources[i]
+        return Learner(
+            s.env,
+            self.config,
+            seed=1000 * self.seed + i + 100 * generation,
+            reward_fn=self.learner_reward(i),
+            log_dir=self.run_dir / "learners" / f"source{i}",
+            reset_states=s.expert_states if self.config.learner_demo_reset > 0 else None,
+        )
+
+    def _reinitialize_learner(self) -> None:
+        """``learner_reinit_every``: after every this many iterations but in the last ones,
+        the next source in turn gets a fresh learner on the current reward."""
+        cfg, every = self.config, self.config.learner_reinit_every
+        if not every or self.iteration % every or self.iteration > cfg.iterations - every:
+            return
+        generation = self.iteration // every
+        i = (generation - 1) % len(self.sources)
+        self.learners[i].close()
+        self.learners[i] = self._make_learner(
+            i, generation=(generation - 1) // len(self.sources) + 1
+        )
 
     def learner_reward(self, i: int) -> RewardModel:
         """The reward the learner of source ``i`` trains on: the exported reward (TraIRL's
@@ -566,6 +582,7 @@ class TraIRLTrainer:
             self.iteration += 1
             if self.iteration > cfg.iterations - cfg.reward_average_iterations:
                 self._average_parameters()
+            self._reinitialize_learner()
             # Relabelling happens inside update(); it is cheap and counted with the learner.
             self.irl_time += irl_done - collected
             self.learner_time += (collected - started) + (finished - irl_done)
