@@ -1022,15 +1022,17 @@ def run_stages(
             signal.signal(signal.SIGTERM, previous)
 
 
-def method_stage_names(stages: list[Stage], methods, targets) -> set[str]:
+def method_stage_names(stages: list[Stage], methods, targets, sources=()) -> set[str]:
     """The names of the stages that train or transfer one of ``methods`` to ``targets``
-    (exactly: TraIRL's are not those of a ``TraIRL (...)`` row)."""
+    or re-train it in ``sources`` (exactly: TraIRL's are not those of a ``TraIRL (...)``
+    row)."""
     prefixes = tuple(
         prefix
         for m in methods
         for prefix in (
             f"train-{stage_slug(m)}-seed",
             *(f"transfer-{stage_slug(m)}-{short(t).lower()}-seed" for t in targets),
+            *(f"retrain-{stage_slug(m)}-{short(t).lower()}-seed" for t in sources),
         )
     )
     return {s.name for s in stages if s.name.startswith(prefixes)}
@@ -1044,7 +1046,7 @@ def finished_rows(stages: list[Stage], methods, suite: Suite):
         SystemExit: when a stage no method owns (demonstrations, oracle, random, expert) has
             not finished: no row can be read against it.
     """
-    owned = {m: method_stage_names(stages, (m,), suite.targets) for m in methods}
+    owned = {m: method_stage_names(stages, (m,), suite.targets, suite.sources) for m in methods}
     everyone = set().union(*owned.values()) if owned else set()
     # A stage's result file is what the table reads (not what it left in the work dir).
     finished = {s.name for s in stages if s.path.exists()}
@@ -1146,10 +1148,17 @@ def plan(
     results,
     *,
     transfer_learner: str = "recipe",
+    retrain_check: bool = False,
 ):
     """The stages of one suite invocation, and the folders they write (``transfer_learner``:
-    see :func:`transfer_overrides`)."""
+    see :func:`transfer_overrides`; ``retrain_check``: also the source re-training check,
+    :func:`retrain_stage_name`)."""
     suite = SUITES[suite_name]
+    if retrain_check and suite.source_model_suite is not None:
+        raise SystemExit(
+            "--retrain-check re-trains on a suite's sources; a cross-domain suite's source is "
+            "its target"
+        )
     # --set may name a trainer's options too (cycle_weight=0); the config reads the rest.
     config = _config(preset, config_fields(overrides))  # raises early on an unknown field
     if suite.train_suite is not None and SUITES[suite.train_suite].sources != suite.sources:
@@ -1223,8 +1232,27 @@ def plan(
                 budget=train_budget + " per source",
             )
             stages.append(train)
+            reward_file = train_own / f"{train.name}.reward.safetensors"
+            for source in suite.sources if retrain_check else ():
+                stages.append(
+                    Stage(
+                        retrain_stage_name(method, source, seed),
+                        own,
+                        stage_transfer,
+                        (
+                            work_dir,
+                            f"{prefix}retrain/{slug(method)}/{short(source)}/seed{seed}",
+                            source,
+                            reward_file.read_bytes,
+                            preset,
+                            transfer_overrides(m_over, transfer_learner),
+                            seed,
+                        ),
+                        needs=(train.name,),
+                        budget=f"{config.for_task(source).transfer_steps:,} steps",
+                    )
+                )
             for target in suite.targets:
-                reward_file = train_own / f"{train.name}.reward.safetensors"
                 for k in range(config.for_task(target).transfer_candidates):
                     stages.append(
                         Stage(
@@ -1272,11 +1300,39 @@ def plan(
                         budget=transfer_budget,
                     )
                 )
+    for source in suite.sources if retrain_check else ():
+        oracle_base, oracle_prefix = base, ""
+        if tag and changes_oracle(preset, config_fields(oracle_overrides), source):
+            oracle_base, oracle_prefix = own, prefix
+        for seed in range(seeds):
+            stages.append(
+                Stage(
+                    retrain_stage_name("oracle", source, seed),
+                    oracle_base,
+                    stage_transfer,
+                    (
+                        work_dir,
+                        f"{oracle_prefix}retrain/oracle/{short(source)}/seed{seed}",
+                        source,
+                        None,
+                        preset,
+                        oracle_overrides,
+                        seed,
+                    ),
+                    budget=f"{config.for_task(source).transfer_steps:,} steps",
+                )
+            )
     for policy in ("random", "experts"):
         stages.append(
             Stage(f"evaluate-{policy}", base, stage_evaluate, (suite, policy, config.eval_episodes))
         )
     return suite, config, stages
+
+
+def retrain_stage_name(method: str, source: str, seed: int) -> str:
+    """The source re-training check's stage: a fresh learner on ``method``'s reward alone in
+    its own source task ``source`` (``"oracle"``: on the source's true reward)."""
+    return f"retrain-{stage_slug(method)}-{short(source).lower()}-seed{seed}"
 
 
 #: Config fields that do not change what a reward learner trains: where its results go,
@@ -1385,7 +1441,7 @@ def changes_oracle(preset: str, overrides: dict, target: str) -> bool:
 def check_oracles(stages: list[Stage], config) -> None:
     """A committed oracle stage must have been trained with the current learner settings."""
     for stage in stages:
-        if stage.name.startswith("transfer-oracle") and stage.done():
+        if stage.name.startswith(("transfer-oracle", "retrain-oracle")) and stage.done():
             target = stage.args[2]  # stage_transfer(work, run, target, ...)
             wanted = oracle_settings(learner_settings(config, target))
             saved = oracle_settings(stage.load()["result"].get("learner_settings") or {})
@@ -1469,8 +1525,44 @@ def reward_pearson(
     return out
 
 
+def retrain_results(suite: Suite, seeds: int, methods, stages: list[Stage]) -> dict:
+    """The source re-training check (``--retrain-check``) of each method whose every seed
+    and source has finished, with the source oracles', read from the stage folders: per
+    source, the fresh learner's true return per seed, its oracle's, and their ratio."""
+    folders = list(dict.fromkeys(s.folder for s in stages))
+
+    def record(name: str) -> dict | None:
+        for folder in folders:
+            path = folder / f"{name}.json"
+            if path.exists():
+                return json.loads(path.read_text())["result"]
+        return None
+
+    out: dict = {}
+    for method in methods:
+        cells = {}
+        for source in suite.sources:
+            mine = [record(retrain_stage_name(method, source, k)) for k in range(seeds)]
+            oracle = [record(retrain_stage_name("oracle", source, k)) for k in range(seeds)]
+            if any(r is None for r in mine + oracle):
+                break
+            returns = [r["evaluation"]["mean"] for r in mine]
+            references = [r["evaluation"]["mean"] for r in oracle]
+            cells[source] = {
+                "per_seed": returns,
+                "oracle_per_seed": references,
+                "over_oracle_per_seed": [
+                    _ratio(m, o) for m, o in zip(returns, references, strict=True)
+                ],
+            }
+        else:
+            out[method] = cells
+    return out
+
+
 def summarize(suite: Suite, config, seeds: int, methods, stages: list[Stage]) -> dict:
     by = {s.name: s.load() for s in stages}
+    retrain = retrain_results(suite, seeds, methods, stages)
     episodes = min(PEARSON_EPISODES, config.eval_episodes)
     pearson = reward_pearson(suite, seeds, methods, stages, episodes)
     experts = by["evaluate-experts"]["result"]
@@ -1499,6 +1591,8 @@ def summarize(suite: Suite, config, seeds: int, methods, stages: list[Stage]) ->
         row["source_score_per_seed"] = per_seed_sources[method]
         row["final_w1_per_seed"] = [t["final_w1"] for t in trains]
         row["pearson_expert_random"] = pearson[method]
+        if method in retrain:
+            row["retrain_check"] = retrain[method]
         irl_share[method] = float(
             sum(t["irl_time_s"] for t in trains) / max(sum(t["wall_time_s"] for t in trains), 1e-9)
         )
@@ -1765,6 +1859,29 @@ def markdown(name: str, suite: Suite, args, config, overrides, summary, stages, 
             )
         )
     lines.append("")
+    checked = {m: r["retrain_check"] for m, r in summary["rows"].items() if "retrain_check" in r}
+    if checked:
+        lines.append(
+            "Source re-training check (`--retrain-check`): a fresh learner on the learned reward "
+            "alone in each of its own sources (the transfer's learner and budget), x the same "
+            "learner on that source's true reward, per seed; no target is touched. A reward "
+            "that does not re-train in its sources should not be expected to transfer; one "
+            "that does may still not transfer:"
+        )
+        lines.append("")
+        for method, cells in checked.items():
+            lines.append(
+                f"- {method}: "
+                + "; ".join(
+                    f"{short(source)} "
+                    + ", ".join(
+                        f"{m:,.0f} ({_times(q)})"
+                        for m, q in zip(c["per_seed"], c["over_oracle_per_seed"], strict=True)
+                    )
+                    for source, c in cells.items()
+                )
+            )
+        lines.append("")
     for label, row in rows.items():
         for target, cell in row.get("targets", {}).items():
             if "candidates_per_seed" not in cell:
@@ -1999,6 +2116,13 @@ def main(argv: list[str] | None = None, executor=None) -> dict:
         "before any transfer runs",
     )
     parser.add_argument(
+        "--retrain-check",
+        action="store_true",
+        help="also re-train a fresh learner on each method's reward alone in each of its "
+        "sources, against that source's oracle (no target is touched); every table then "
+        "reports the stages that have finished",
+    )
+    parser.add_argument(
         "--table-only",
         action="store_true",
         help="run nothing: write the table from the stages already finished, with the rows "
@@ -2043,6 +2167,7 @@ def main(argv: list[str] | None = None, executor=None) -> dict:
         args.work_dir,
         args.results_dir,
         transfer_learner=args.transfer_learner,
+        retrain_check=args.retrain_check,
     )
     transfer_config = _config(
         args.preset, config_fields(transfer_overrides(overrides, args.transfer_learner))
@@ -2053,7 +2178,10 @@ def main(argv: list[str] | None = None, executor=None) -> dict:
         parser.error("--train-only excludes --shared-only, --methods-only and --table-only")
     planned = stages
     if args.methods_only or args.train_only:
-        own = method_stage_names(stages, methods, () if args.train_only else suite.targets)
+        if args.train_only:
+            own = method_stage_names(stages, methods, ())
+        else:
+            own = method_stage_names(stages, methods, suite.targets, suite.sources)
         stages = [s for s in stages if s.name == "demonstrations" or s.name in own]
     if not any("demonstrations" in s.needs for s in stages):
         # Nothing here reads them (--shared-only): leave them to the invocation beside this one.

@@ -1179,3 +1179,41 @@ def test_the_demonstration_resets_of_a_recipe_reach_its_sources_not_its_transfer
     assert train.args[4]["learner_demo_reset"] == 0.5
     oracle = next(s for s in stages if s.name.startswith("transfer-oracle"))
     assert "-demo" not in str(oracle.folder)  # the preset's oracle serves
+
+
+def test_the_retrain_check_retrains_each_reward_in_its_sources_against_their_oracles(
+    smoke_run, tmp_path
+):
+    import shutil
+
+    runner, root, argv, _ = smoke_run
+    shutil.copytree(root, tmp_path / "bench")
+    copy = [a.replace(str(root), str(tmp_path / "bench")) for a in argv]
+    data = runner.main([*copy, "--methods", "TraIRL", "--retrain-check"])
+    stages = tmp_path / "bench" / "results" / "smoke-smoke" / "stages"
+    for name in ("trairl", "oracle"):
+        for source in ("halfcheetah-reardisabled", "halfcheetah-frontdisabled"):
+            assert (stages / f"retrain-{name}-{source}-seed0.json").exists()
+    cells = data["rows"]["TraIRL"]["retrain_check"]
+    assert set(cells) == set(data["sources"])
+    for cell in cells.values():
+        assert len(cell["per_seed"]) == len(cell["oracle_per_seed"]) == 1
+    assert (
+        "Source re-training check"
+        in (tmp_path / "bench" / "results" / "smoke_transfer_smoke.md").read_text()
+    )
+    # A later table without the flag still reports the checks that have finished.
+    again = runner.main([*copy, "--methods", "TraIRL", "--table-only"])
+    assert again["rows"]["TraIRL"]["retrain_check"] == cells
+    with pytest.raises(SystemExit, match="a cross-domain suite's source is its target"):
+        runner.plan(
+            "smoke-one-shot",
+            "smoke",
+            1,
+            ("One-shot (TraIRL)",),
+            {},
+            None,
+            tmp_path,
+            tmp_path,
+            retrain_check=True,
+        )
