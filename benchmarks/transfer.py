@@ -1864,9 +1864,10 @@ def markdown(name: str, suite: Suite, args, config, overrides, summary, stages, 
         lines.append(
             "Source re-training check (`--retrain-check`): a fresh learner on the learned reward "
             "alone in each of its own sources (the transfer's learner and budget), x the same "
-            "learner on that source's true reward, per seed; no target is touched. A reward "
-            "that does not re-train in its sources should not be expected to transfer; one "
-            "that does may still not transfer:"
+            "learner on that source's true reward, per seed; no target is touched. It tells "
+            "whether a reward trains a learner where it was learned; it does not predict the "
+            "transfer ratio (one HalfCheetah reward re-trained at 0.00 in a source and "
+            "transferred at 0.73):"
         )
         lines.append("")
         for method, cells in checked.items():
