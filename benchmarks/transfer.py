@@ -1865,9 +1865,8 @@ def markdown(name: str, suite: Suite, args, config, overrides, summary, stages, 
             "Source re-training check (`--retrain-check`): a fresh learner on the learned reward "
             "alone in each of its own sources (the transfer's learner and budget), x the same "
             "learner on that source's true reward, per seed; no target is touched. It tells "
-            "whether a reward trains a learner where it was learned; it does not predict the "
-            "transfer ratio (one HalfCheetah reward re-trained at 0.00 in a source and "
-            "transferred at 0.73):"
+            "whether a reward trains a learner where it was learned, not how well it "
+            "transfers (docs/training_notes.md, the re-training check):"
         )
         lines.append("")
         for method, cells in checked.items():
