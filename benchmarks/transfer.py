@@ -1866,7 +1866,7 @@ def markdown(name: str, suite: Suite, args, config, overrides, summary, stages, 
             "alone in each of its own sources (the transfer's learner and budget), x the same "
             "learner on that source's true reward, per seed; no target is touched. It tells "
             "whether a reward trains a learner where it was learned, not how well it "
-            "transfers (docs/training_notes.md, the re-training check):"
+            'transfers (docs/training_notes.md, "The source re-training check"):'
         )
         lines.append("")
         for method, cells in checked.items():
