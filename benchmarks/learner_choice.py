@@ -86,7 +86,7 @@ CANDIDATES: dict[str, tuple[str, dict]] = {
 DEFAULT_TARGET = "TraIRLAnt-Legs01Disabled-v0"
 
 
-def test_targets() -> set[str]:
+def tested_targets() -> set[str]:
     """Every test target of the transfer benchmark's tables."""
     from transfer import SUITES
 
@@ -183,7 +183,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--core", type=int, default=None, help="pin to this core")
     parser.add_argument("--work-dir", default="runs/benchmarks/learner_choice")
     args = parser.parse_args(argv)
-    if args.target in test_targets():
+    if args.target in tested_targets():
         parser.error(
             f"{args.target} is a test target of a transfer table; choose a learner on a "
             f"validation target such as {DEFAULT_TARGET}"

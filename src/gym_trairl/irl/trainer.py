@@ -263,12 +263,10 @@ class TraIRLTrainer:
         cfg, every = self.config, self.config.learner_reinit_every
         if not every or self.iteration % every or self.iteration > cfg.iterations - every:
             return
-        generation = self.iteration // every
-        i = (generation - 1) % len(self.sources)
+        turn = self.iteration // every - 1  # 0 for the first re-initialisation of the run
+        i = turn % len(self.sources)
         self.learners[i].close()
-        self.learners[i] = self._make_learner(
-            i, generation=(generation - 1) // len(self.sources) + 1
-        )
+        self.learners[i] = self._make_learner(i, generation=turn // len(self.sources) + 1)
 
     def learner_reward(self, i: int) -> RewardModel:
         """The reward the learner of source ``i`` trains on: the exported reward (TraIRL's
