@@ -83,6 +83,18 @@ CANDIDATES: dict[str, tuple[str, dict]] = {
         {"learner_kwargs": {**CPU_PPO, "learning_rate": 1e-4}, "learner_log_std_init": -1.0},
     ),
 }
+#: The budget of the SAC candidates: the SAC experts of legs 1,3 and 0,2 reached 3,402 and
+#: 3,366 in 350k steps (docs/locomotion_experts.md); SAC runs at ~93 env steps/s on Ant.
+SAC_STEPS = 300_000
+CANDIDATES["sac-cpu-sac"] = (
+    f"the experts' cpu-sac SAC (SB3 defaults, 256x256, 10k warm-up steps) with the loop's "
+    f"action noise 0.2, {SAC_STEPS // 1000}k steps",
+    {
+        "learner": "SAC",
+        "learner_kwargs": {"learning_starts": 10_000},
+        "transfer_steps": SAC_STEPS,
+    },
+)
 DEFAULT_TARGET = "TraIRLAnt-Legs01Disabled-v0"
 
 
