@@ -67,6 +67,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from common import RESULTS_DIR, machine, machine_line, one_core  # noqa: E402
 from results_index import write_index  # noqa: E402
 
+from gym_trairl.analysis.uncertainty import describe, interval  # noqa: E402
 from gym_trairl.atomic_files import write_bytes_atomic, write_json_atomic  # noqa: E402
 from gym_trairl.experts import PAPER_EXPERT_RETURNS  # noqa: E402
 from gym_trairl.irl.config import (  # noqa: E402
@@ -1548,12 +1549,12 @@ def retrain_results(suite: Suite, seeds: int, methods, stages: list[Stage]) -> d
                 break
             returns = [r["evaluation"]["mean"] for r in mine]
             references = [r["evaluation"]["mean"] for r in oracle]
+            ratios = [_ratio(m, o) for m, o in zip(returns, references, strict=True)]
             cells[source] = {
                 "per_seed": returns,
                 "oracle_per_seed": references,
-                "over_oracle_per_seed": [
-                    _ratio(m, o) for m, o in zip(returns, references, strict=True)
-                ],
+                "over_oracle_per_seed": ratios,
+                "iqm_over_oracle": _interval(ratios),
             }
         else:
             out[method] = cells
@@ -1635,6 +1636,10 @@ def summarize(suite: Suite, config, seeds: int, methods, stages: list[Stage]) ->
                 verdict["goal_share_over_oracle"] = (
                     cell["goal_share"] / ref["goal_share"] if ref["goal_share"] > 0 else None
                 )
+            verdict["per_seed_over_oracle_mean"] = [
+                _ratio(m, ref["mean"]) for m in cell["per_seed"]
+            ]
+            verdict["iqm_over_oracle_mean"] = _interval(verdict["per_seed_over_oracle_mean"])
             if "pearson_per_seed" in cell:
                 verdict["pearson_per_seed"] = cell["pearson_per_seed"]
             verdict["pearson_expert_random_per_seed"] = pearson[method][target]["per_seed"]
@@ -1648,8 +1653,28 @@ def summarize(suite: Suite, config, seeds: int, methods, stages: list[Stage]) ->
         }
         for method in methods
     }
+    aggregate = {}
+    for method in methods:
+        by_target = {
+            t: verdicts[f"{method} -> {short(t)}"]["per_seed_over_oracle_mean"]
+            for t in suite.targets
+        }
+        if all(None not in v for v in by_target.values()):
+            aggregate[method] = interval(by_target)
     timing = {"irl_share_of_training_wall_time": irl_share}
-    return {"rows": rows, "verdicts": verdicts, "selection": selection, "timing": timing}
+    return {
+        "rows": rows,
+        "verdicts": verdicts,
+        "aggregate_over_targets": aggregate,
+        "selection": selection,
+        "timing": timing,
+    }
+
+
+def _interval(ratios: list[float | None]) -> dict | None:
+    """The IQM and 95 % bootstrap CI over seeds of per-seed ratios to the oracle
+    (:mod:`gym_trairl.analysis.uncertainty`), or None where a ratio is undefined."""
+    return None if None in ratios else interval(ratios)
 
 
 def _own_reward_return(record: dict, oracle: bool) -> dict:
@@ -1838,7 +1863,7 @@ def markdown(name: str, suite: Suite, args, config, overrides, summary, stages, 
                 else ""
             )
         )
-    lines.append("")
+    lines += _interval_table(suite, summary)
     lines.append(
         f"Pearson r of each row's learned reward and the true reward, per seed, on the states "
         f"of {min(PEARSON_EPISODES, config.eval_episodes)} episodes of the task's shipped expert "
@@ -1877,6 +1902,11 @@ def markdown(name: str, suite: Suite, args, config, overrides, summary, stages, 
                     + ", ".join(
                         f"{m:,.0f} ({_times(q)})"
                         for m, q in zip(c["per_seed"], c["over_oracle_per_seed"], strict=True)
+                    )
+                    + (
+                        f", IQM {describe(c['iqm_over_oracle'])}"
+                        if c.get("iqm_over_oracle")
+                        else ""
                     )
                     for source, c in cells.items()
                 )
@@ -1955,6 +1985,37 @@ def markdown(name: str, suite: Suite, args, config, overrides, summary, stages, 
         "",
     ]
     return "\n".join(lines)
+
+
+def _interval_table(suite: Suite, summary: dict) -> list[str]:
+    """Each method's ratio to the oracle's mean return: IQM [95 % CI] over seeds per target,
+    and over every target (the bootstrap stratified by target)."""
+    methods = list(summary["selection"])
+    aggregate = summary["aggregate_over_targets"]
+    if not methods:
+        return []
+    several = len(suite.targets) > 1
+    head = [short(t) for t in suite.targets] + (["all targets"] if several else [])
+    seeds = len(next(iter(summary["verdicts"].values()))["per_seed_over_oracle_mean"])
+    lines = [
+        "",
+        f"Ratio to the oracle's mean return, IQM [95 % CI] over {seeds} seeds "
+        "(rliable's interquartile mean and percentile bootstrap, stratified by target where "
+        "targets are pooled; n/a where the oracle's return is not positive):",
+        "",
+        "| method | " + " | ".join(head) + " |",
+        "|---|" + "---|" * len(head),
+    ]
+    for method in methods:
+        cells = []
+        for t in suite.targets:
+            cell = summary["verdicts"][f"{method} -> {short(t)}"]["iqm_over_oracle_mean"]
+            cells.append("n/a" if cell is None else describe(cell))
+        if several:
+            cells.append(describe(aggregate[method]) if method in aggregate else "n/a")
+        lines.append(f"| {method} | " + " | ".join(cells) + " |")
+    lines.append("")
+    return lines
 
 
 def _header(columns: list, tags: dict, extra: tuple[str, ...]) -> list[str]:

@@ -72,8 +72,14 @@ def test_the_smoke_suite_writes_its_table_and_every_stage(smoke_run):
         assert all(-1.0 <= r <= 1.0 for c in cells.values() for r in c["per_seed"])
         verdict = saved["verdicts"][f"{method} -> HalfCheetah-NoDisability"]
         assert verdict["pearson_expert_random_per_seed"] == cells[target]["per_seed"]
+        ratios = verdict["per_seed_over_oracle_mean"]
+        if None not in ratios:  # the IQM and its CI over seeds, of the same ratios
+            cell = verdict["iqm_over_oracle_mean"]
+            assert cell["seeds"] == 1 and cell["iqm"] == pytest.approx(ratios[0])
+            assert cell["ci_low"] <= cell["iqm"] <= cell["ci_high"]
     table = (results / "smoke_transfer_smoke.md").read_text()
     assert "- AIRL-ME: HalfCheetah-RearDisabled " in table
+    assert "IQM [95 % CI] over 1 seeds" in table and "| TraIRL | " in table
 
 
 def test_a_rerun_skips_every_finished_stage(smoke_run, capsys):
