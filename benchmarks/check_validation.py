@@ -489,7 +489,7 @@ def rescore(args) -> dict:
 
 
 def _runner():
-    import transfer as runner
+    import suite_runner as runner
 
     return runner
 

@@ -100,7 +100,7 @@ DEFAULT_TARGET = "TraIRLAnt-Legs01Disabled-v0"
 
 def tested_targets() -> set[str]:
     """Every test target of the transfer benchmark's tables."""
-    from transfer import SUITES
+    from suite_runner import SUITES
 
     return {t for suite in SUITES.values() if suite.role == "test" for t in suite.targets}
 

@@ -24,13 +24,18 @@ def choice(tmp_path, monkeypatch):
 
 
 @pytest.mark.parametrize("name", sorted(load_benchmark("learner_choice").CANDIDATES))
-def test_every_candidate_builds_a_ppo_learner_with_its_settings(name):
+def test_every_candidate_builds_its_learner_with_its_settings(name):
     _, overrides = load_benchmark("learner_choice").CANDIDATES[name]
     config = get_config("cpu", learner_backend="sb3", **overrides)
     learner = Learner(ANT01, config, seed=0, reward_fn=None)
     try:
         model = learner.model
         expected = dict(config.learner_kwargs)
+        assert type(model).__name__ == config.learner
+        if config.learner == "SAC":
+            assert model.learning_starts == expected["learning_starts"]
+            assert config.for_task(ANT01).transfer_steps == overrides["transfer_steps"]
+            return
         assert model.learning_rate == expected["learning_rate"]
         assert model.n_steps == (config.learner_rollout_steps or config.learner_steps_per_iteration)
         assert model.policy.log_std.detach().mean().item() == pytest.approx(

@@ -1,4 +1,5 @@
-"""The suite runner (benchmarks/transfer.py) on its `smoke` suite."""
+"""The suite runner (benchmarks/transfer.py, the package benchmarks/suite_runner) on its
+`smoke` suite."""
 
 from __future__ import annotations
 
@@ -14,8 +15,8 @@ from tests.conftest import load_benchmark
 
 
 def load_runner():
-    """benchmarks/transfer.py as a module its worker processes can import too."""
-    return load_benchmark("transfer")
+    """The suite runner's package, importable by its worker processes too."""
+    return load_benchmark("suite_runner")
 
 
 @pytest.fixture(scope="module")
@@ -333,7 +334,7 @@ def test_a_stage_records_the_commit_and_date_it_ran_at(tmp_path, monkeypatch):
     # In the worker: the commit checked out when the stage started; a Ray node outside the
     # repository knows none, and the invocation's stands.
     at_stage = {"git_commit": "bbbbbbb", "date_utc": "2026-01-01 05:00", "python": ""}
-    monkeypatch.setattr(runner, "machine", lambda: at_stage)
+    monkeypatch.setattr(runner.executors, "machine", lambda: at_stage)
     stages = [runner.Stage("train-x-seed0", tmp_path, lambda: {"result": {}}, ())]
     with ThreadPoolExecutor(1) as pool:
         runner.run_stages(stages, workers=1, meta=invocation, executor=pool)
@@ -387,7 +388,7 @@ def test_two_invocations_beside_each_other_never_run_one_stage_twice(tmp_path, m
     from concurrent.futures import ThreadPoolExecutor
 
     runner = load_runner()
-    monkeypatch.setattr(runner, "CLAIM_POLL_S", 0.05)
+    monkeypatch.setattr(runner.executors, "CLAIM_POLL_S", 0.05)
     ran = []
 
     def fn(name):
@@ -422,7 +423,7 @@ def test_an_invocation_whose_last_stage_another_one_runs_returns_once_it_is_done
     from concurrent.futures import ThreadPoolExecutor
 
     runner = load_runner()
-    monkeypatch.setattr(runner, "CLAIM_POLL_S", 0.05)
+    monkeypatch.setattr(runner.executors, "CLAIM_POLL_S", 0.05)
     a = runner.Stage("transfer-oracle-a-seed1", tmp_path, lambda: {"result": {}}, ())
     _claimed_by(a, os.getppid())
     finish = threading.Timer(0.2, lambda: a.save({"result": {}}, elapsed=1.0, meta={}))
@@ -439,7 +440,7 @@ def test_a_claim_whose_invocation_stopped_is_run_here_and_a_failed_stage_release
     from concurrent.futures import ThreadPoolExecutor
 
     runner = load_runner()
-    monkeypatch.setattr(runner, "CLAIM_POLL_S", 0.05)
+    monkeypatch.setattr(runner.executors, "CLAIM_POLL_S", 0.05)
     a = runner.Stage("train-a-seed0", tmp_path, lambda: {"result": {}}, ())
     _claimed_by(a, _dead_pid())
     with ThreadPoolExecutor(1) as pool:
@@ -488,7 +489,7 @@ def _transfer_record(mean: float, goals: list[bool] | None, r: float) -> dict:
 
 def test_a_goal_suite_reports_goal_rates_and_pearson_r_per_seed():
     runner = load_runner()
-    cell = runner._target_cell(
+    cell = runner.summary._target_cell(
         [_transfer_record(-5.0, [True, False], 0.6), _transfer_record(-3.0, [True, True], 0.8)]
     )
     assert cell["goal_per_seed"] == [0.5, 1.0] and cell["goal_share"] == 0.75
@@ -497,14 +498,14 @@ def test_a_goal_suite_reports_goal_rates_and_pearson_r_per_seed():
     columns = [("targets", target)]
     rows = {"TraIRL": {"targets": {target: cell}}, "Random": {"targets": {target: {"mean": 1}}}}
     suite = runner.SUITES["assistive"]
-    lines = runner._goal_table(suite, rows, columns, {"targets": " (target)"}, 25)
+    lines = runner.report._goal_table(suite, rows, columns, {"targets": " (target)"}, 25)
     assert any(line.startswith("| TraIRL | 0.75 | 0.50, 1.00 |") for line in lines)
     assert any(line.startswith("| Random |  |") for line in lines)
     # Tasks without a goal: no goal table, no goal keys.
-    plain = runner._target_cell([_transfer_record(10.0, None, 0.5)])
+    plain = runner.summary._target_cell([_transfer_record(10.0, None, 0.5)])
     assert "goal_share" not in plain
     rows = {"TraIRL": {"targets": {target: plain}}}
-    assert runner._goal_table(suite, rows, columns, {"targets": ""}, 25) == []
+    assert runner.report._goal_table(suite, rows, columns, {"targets": ""}, 25) == []
 
 
 def test_methods_only_and_shared_only_split_a_suite_between_two_invocations(tmp_path):
@@ -1141,9 +1142,10 @@ def test_the_extended_assistive_suite_is_the_appendix_experiment_with_shipped_ex
 
 def test_ratios_to_a_non_positive_oracle_return_are_not_reported():
     runner = load_runner()
-    assert runner._ratio(-81.0, -14.0) is None and runner._ratio(3.0, 0.0) is None
-    assert runner._ratio(2.0, 4.0) == 0.5
-    assert runner._times(None) == "n/a" and runner._times(0.456) == "0.46"
+    summary = runner.summary
+    assert summary._ratio(-81.0, -14.0) is None and summary._ratio(3.0, 0.0) is None
+    assert summary._ratio(2.0, 4.0) == 0.5
+    assert summary.format_ratio(None) == "n/a" and summary.format_ratio(0.456) == "0.46"
 
 
 def test_train_only_reports_the_source_learners_as_the_table_scores_them(smoke_run, capsys):
