@@ -416,3 +416,20 @@ def test_a_bad_expert_sample_config_is_named(tmp_path, sample):
     config = {**sampled.config, "expert_sample": sample}
     with pytest.raises(ValueError, match="expert_sample should be null or an object"):
         RewardModel(sampled.tensors, config)
+
+
+def test_trairl_reward_ship_copies_a_checked_file_into_the_package(
+    tmp_path, monkeypatch, cheetah_reward_file
+):
+    import gym_trairl.rewards as rewards
+    from gym_trairl.cli import main
+
+    monkeypatch.setattr(rewards, "SHIPPED_REWARDS_DIR", tmp_path / "shipped")
+    (tmp_path / "shipped").mkdir()
+    assert main(["reward", "ship", str(cheetah_reward_file), "--name", "my-suite"]) == 0
+    assert rewards.shipped_reward("my-suite").read_bytes() == cheetah_reward_file.read_bytes()
+    bad = tmp_path / "bad.safetensors"
+    bad.write_bytes(b"not a reward")
+    assert main(["reward", "ship", str(bad), "--name", "other"]) == 2
+    assert main(["reward", "ship", str(cheetah_reward_file), "--name", "../up"]) == 2
+    assert sorted(p.name for p in (tmp_path / "shipped").iterdir()) == ["my-suite.safetensors"]

@@ -80,7 +80,7 @@ def test_the_smoke_suite_writes_its_table_and_every_stage(smoke_run):
             assert cell["ci_low"] <= cell["iqm"] <= cell["ci_high"]
     table = (results / "smoke_transfer_smoke.md").read_text()
     assert "- AIRL-ME: HalfCheetah-RearDisabled " in table
-    assert "IQM [95 % CI] over 1 seeds" in table and "| TraIRL | " in table
+    assert "IQM [95 % CI] over each row's seeds" in table and "| TraIRL | " in table
 
 
 def test_a_rerun_skips_every_finished_stage(smoke_run, capsys):
@@ -755,19 +755,10 @@ def test_transfer_candidates_run_as_stages_and_the_table_keeps_each_ones_best(tm
     assert "TraIRL -> HalfCheetah-Weakened: 2 candidates per seed" in text
 
 
-def test_a_table_of_extra_rows_gets_its_own_name():
+def test_one_table_per_suite_tag_and_preset():
     runner = load_runner()
-    assert runner.table_name("halfcheetah", None, None, "cpu") == "halfcheetah_transfer_cpu"
-    # The suite's own rows (or some of them) keep the suite's table name.
-    assert runner.table_name("halfcheetah", None, ["TraIRL"], "cpu") == "halfcheetah_transfer_cpu"
-    assert (
-        runner.table_name("halfcheetah", "gp", ["TraIRL", "ablations"], "cpu")
-        == "halfcheetah_transfer-gp-ablations_cpu"
-    )
-    assert (
-        runner.table_name("halfcheetah-val-weakened", None, ["TraIRL (lambda_GP 100)"], "cpu")
-        == "halfcheetah-val-weakened_transfer-trairl-lambda_gp100_cpu"
-    )
+    assert runner.table_name("halfcheetah", None, "cpu") == "halfcheetah_transfer_cpu"
+    assert runner.table_name("halfcheetah", "gp", "cpu") == "halfcheetah_transfer-gp_cpu"
 
 
 def test_single_source_suites_take_their_oracles_from_the_suites_that_target_each_task(tmp_path):
@@ -805,25 +796,45 @@ def test_assistive_v2_trains_on_widely_placed_sources_and_reads_the_assistive_or
     assert by["transfer-trairl-scratchitch-static-seed0"].folder == own
 
 
-def test_table_only_keeps_the_rows_whose_every_stage_has_finished(tmp_path):
+def test_a_table_holds_every_finished_row_and_seed_whatever_was_asked(tmp_path):
     runner = load_runner()
-    suite, _, stages = runner.plan(
-        "smoke", "smoke", 2, ("TraIRL", "f-IRL (ground)"), {}, None, tmp_path / "w", tmp_path / "r"
+    work, results = tmp_path / "w", tmp_path / "r"
+    _, _, stages = runner.plan(
+        "smoke", "smoke", 3, ("TraIRL", "f-IRL (ground)", "RIME"), {}, None, work, results
     )
-    irl = {s.name for s in stages if "-f-irl-ground-" in s.name}
+    # TraIRL: 3 seeds; f-IRL: seed 0 and seed 2 (not 1); RIME: a training alone; oracle: 3.
+    unfinished = {"train-f-irl-ground-seed1"} | {
+        s.name for s in stages if s.name.startswith("transfer-rime-")
+    }
     for s in stages:
-        if s.name not in irl:
+        if s.name not in unfinished:
             s.path.write_text("{}")
-    kept, done, left_out = runner.finished_rows(stages, ("TraIRL", "f-IRL (ground)"), suite)
-    assert done == ("TraIRL",) and left_out == ("f-IRL (ground)",)
-    assert {s.name for s in kept} == {s.name for s in stages} - irl
-    # One of f-IRL's stages finished is not enough: all of its seeds and targets are needed.
-    next(s for s in stages if s.name == "train-f-irl-ground-seed0").path.write_text("{}")
-    assert runner.finished_rows(stages, ("TraIRL", "f-IRL (ground)"), suite)[1] == ("TraIRL",)
-    # A row is read against the oracle: without it there is no table.
-    next(s for s in stages if s.name.startswith("transfer-oracle-")).path.unlink()
+    # Asked for TraIRL alone, 1 seed: the table still holds f-IRL's and TraIRL's 3 seeds.
+    _, _, kept, rows, seeds, left_out = runner.table_scope(
+        "smoke", "smoke", ("TraIRL",), 1, {}, None, work, results
+    )
+    assert rows == ("TraIRL", "f-IRL (ground)") and left_out == ()
+    assert seeds == {"TraIRL": 3, "f-IRL (ground)": 1}
+    names = {s.name for s in kept}
+    assert "train-trairl-seed2" in names and "train-f-irl-ground-seed2" not in names
+    assert all(s.path.exists() for s in kept)
+    # An asked-for row without one finished seed is named.
+    *_, left_out = runner.table_scope("smoke", "smoke", ("RIME",), 1, {}, None, work, results)
+    assert left_out == ("RIME",)
+    # No row holds more seeds than the oracle has.
+    next(
+        s for s in stages if s.name == "transfer-oracle-halfcheetah-nodisability-seed1"
+    ).path.unlink()
+    assert runner.table_scope("smoke", "smoke", ("TraIRL",), 1, {}, None, work, results)[4] == {
+        "TraIRL": 1,
+        "f-IRL (ground)": 1,
+    }
+    # A row is read against the oracle: without its first seed there is no table.
+    next(
+        s for s in stages if s.name == "transfer-oracle-halfcheetah-nodisability-seed0"
+    ).path.unlink()
     with pytest.raises(SystemExit, match="shared stages not finished: \\['transfer-oracle-"):
-        runner.finished_rows(stages, ("TraIRL", "f-IRL (ground)"), suite)
+        runner.table_scope("smoke", "smoke", ("TraIRL",), 1, {}, None, work, results)
 
 
 def test_a_row_with_traIRLs_recipe_under_the_preset_reads_traIRLs_stages(tmp_path):

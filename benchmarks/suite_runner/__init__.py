@@ -73,11 +73,11 @@ from .plan import (
     changes_oracle,
     check_oracles,
     check_trainings,
-    finished_rows,
     method_stage_names,
     oracle_settings,
     plan,
     retrain_stage_name,
+    table_scope,
     transfer_stage_name,
 )
 from .suites import SUITES, Suite
@@ -101,7 +101,6 @@ __all__ = [
     "config_fields",
     "expand_methods",
     "expert_scaled",
-    "finished_rows",
     "main",
     "method_stage_names",
     "oracle_settings",
@@ -117,6 +116,7 @@ __all__ = [
     "stage_slug",
     "summarize",
     "table_name",
+    "table_scope",
     "transfer_overrides",
     "transfer_stage_name",
 ]

@@ -24,7 +24,7 @@ from .methods import (
     table_name,
     transfer_overrides,
 )
-from .plan import check_oracles, check_trainings, finished_rows, method_stage_names, plan
+from .plan import check_oracles, check_trainings, method_stage_names, plan, table_scope
 from .report import curves, markdown
 from .suites import SUITES
 from .summary import source_report, summarize
@@ -94,15 +94,9 @@ def main(argv: list[str] | None = None, executor=None) -> dict:
     parser.add_argument(
         "--table-only",
         action="store_true",
-        help="run nothing: write the table from the stages already finished, with the rows "
-        "whose every stage has finished (the others are named in the table and left out); "
-        "the oracle, random and expert stages must have finished",
-    )
-    parser.add_argument(
-        "--ship",
-        action="store_true",
-        help="copy the TraIRL reward chosen on the sources into the package "
-        "(src/gym_trairl/data/rewards/<suite>.safetensors)",
+        help="run nothing: write the table from the stages already finished (every table "
+        "holds each row's finished seeds; the demonstrations, random and expert stages and the "
+        "oracle's first seed must have finished)",
     )
     parser.add_argument(
         "--no-progress",
@@ -122,7 +116,6 @@ def main(argv: list[str] | None = None, executor=None) -> dict:
     os.environ["TRAIRL_STAGE_PROGRESS"] = "0" if args.no_progress else "1"
     if overrides and not args.tag:
         parser.error("--set changes the recipe: name its result folder with --tag")
-    requested = args.methods
     if args.methods:
         args.methods = list(dict.fromkeys(expand_methods(args.methods)))
     methods = () if args.shared_only else tuple(args.methods or suite.methods)
@@ -158,15 +151,9 @@ def main(argv: list[str] | None = None, executor=None) -> dict:
     check_oracles(stages, transfer_config)
     check_trainings(stages)
     meta = machine()
-    left_out: tuple[str, ...] = ()
-    if args.table_only:
-        if args.shared_only or args.methods_only:
-            parser.error("--table-only writes a table; --shared-only and --methods-only write none")
-        stages, methods, left_out = finished_rows(stages, methods, suite)
-        if not methods:
-            raise SystemExit(f"--table-only: no row has finished all its stages ({left_out})")
-        args.methods = list(methods)
-    else:
+    if args.table_only and (args.shared_only or args.methods_only):
+        parser.error("--table-only writes a table; --shared-only and --methods-only write none")
+    if not args.table_only:
         if executor is None and args.ray_address:
             executor = RayExecutor(args.ray_address)
         run_stages(stages, args.workers, meta, executor, args.first_core)
@@ -176,9 +163,33 @@ def main(argv: list[str] | None = None, executor=None) -> dict:
         return {"sources": report}
     if args.shared_only or args.methods_only:
         return {}
-    summary = summarize(suite, transfer_config, args.seeds, methods, stages)
+    # The table: every finished row and seed of the suite and tag, not only this invocation's.
+    suite, config, stages, methods, seeds, left_out = table_scope(
+        args.suite,
+        args.preset,
+        methods,
+        args.seeds,
+        overrides,
+        args.tag,
+        args.work_dir,
+        args.results_dir,
+        transfer_learner=args.transfer_learner,
+    )
+    if not methods:
+        raise SystemExit(f"no table: no row has finished all the stages of a seed ({left_out})")
+    return write_table(
+        args, suite, config, transfer_config, overrides, stages, methods, seeds, left_out, meta
+    )
+
+
+def write_table(
+    args, suite, config, transfer_config, overrides, stages, methods, seeds, left_out, meta
+) -> dict:
+    """Write the table's JSON, Markdown and figure, and update the results index."""
+    summary = summarize(suite, transfer_config, seeds, methods, stages)
     same = [m for m in methods if m in SAME_AS_TRAIRL]  # rows read from TraIRL's stages
-    name = table_name(args.suite, args.tag, requested, args.preset)
+    name = table_name(args.suite, args.tag, args.preset)
+    args.seeds, args.methods = max(seeds.values()), list(methods)
     data = {
         "suite": args.suite,
         "role": suite.role,
@@ -188,6 +199,7 @@ def main(argv: list[str] | None = None, executor=None) -> dict:
         "config": json.loads(json.dumps(config.to_dict())),
         "transfer_learner": args.transfer_learner,
         "seeds": list(range(args.seeds)),
+        "seeds_per_row": seeds,
         "sources": suite.sources,
         "targets": suite.targets,
         "methods": methods,
@@ -197,16 +209,16 @@ def main(argv: list[str] | None = None, executor=None) -> dict:
         "stage_wall_clock_s": {s.name: s.load()["wall_clock_s"] for s in stages},
         "machine": meta,
     }
-    if args.ship:
-        if suite.role != "test" or "TraIRL" not in methods:
-            parser.error("--ship needs a test suite with the TraIRL method")
-        from gym_trairl.rewards import SHIPPED_REWARDS_DIR
-
+    if suite.role == "test" and "TraIRL" in methods:
         seed = summary["selection"]["TraIRL"]["chosen_seed"]
         stage = next(s for s in stages if s.name == f"train-trairl-seed{seed}")
-        reward = (stage.folder / f"{stage.name}.reward.safetensors").read_bytes()
-        write_bytes_atomic(SHIPPED_REWARDS_DIR / f"{args.suite}.safetensors", reward)
-        data["shipped"] = {"seed": seed, "file": f"{args.suite}.safetensors"}
+        reward = stage.folder / f"{stage.name}.reward.safetensors"
+        shown = _relative(reward)
+        data["reward_to_ship"] = {
+            "seed": seed,
+            "file": shown,
+            "command": f"trairl reward ship {shown} --name {args.suite}",
+        }
     out = args.results_dir
     write_json_atomic(out / f"{name}.json", data)
     text = markdown(args.suite, suite, args, transfer_config, overrides, summary, stages, meta)
@@ -215,13 +227,24 @@ def main(argv: list[str] | None = None, executor=None) -> dict:
             f"\nSame recipe as TraIRL under `{args.preset}`, so the same stages and figures: "
             f"{', '.join(same)}.\n"
         )
+    if "reward_to_ship" in data:
+        command = data["reward_to_ship"]["command"]
+        text += f"\nTo ship TraIRL's reward chosen on the sources: `{command}`.\n"
     if left_out:
-        text += f"\nNot finished, left out of this table (`--table-only`): {', '.join(left_out)}.\n"
+        text += f"\nNo finished seed yet, not in this table: {', '.join(left_out)}.\n"
     write_bytes_atomic(out / f"{name}.md", text.encode())
-    curves(suite, summary["rows"], methods, args.seeds, stages, out / f"{name}.png")
+    curves(suite, summary["rows"], methods, seeds, stages, out / f"{name}.png")
     write_index(out)  # benchmarks/results/README.md names the new page
     print(text)
     return data
+
+
+def _relative(path: Path) -> str:
+    """``path`` relative to the working directory where it lies below it."""
+    try:
+        return str(path.resolve().relative_to(Path.cwd().resolve()))
+    except ValueError:
+        return str(path)
 
 
 if __name__ == "__main__":

@@ -9,8 +9,6 @@ from gym_trairl.irl.config import (
     parse_config_overrides,
 )
 
-from .suites import SUITES
-
 #: Reward learners: preset fields each changes (TraIRL is the preset itself); ``trainer``
 #: names a baseline's trainer (``gym_trairl.baselines.REWARD_LEARNERS``), the learners and
 #: budget staying the preset's.
@@ -120,19 +118,9 @@ def expand_methods(names) -> list[str]:
     return [m for n in names for m in METHOD_GROUPS.get(n, (n,))]
 
 
-def table_name(suite_name: str, tag, requested, preset: str) -> str:
-    """The results' file stem: suite, ``--tag`` and the requested rows beyond the suite's own.
-
-    ``requested`` is what ``--methods`` named (groups unexpanded), or None for the suite's rows.
-    """
-    own = SUITES[suite_name].methods
-    extra = [slug(n) for n in requested or () if n not in own]
-    return (
-        f"{suite_name}_transfer"
-        + (f"-{tag}" if tag else "")
-        + (f"-{'-'.join(extra)}" if extra else "")
-        + f"_{preset}"
-    )
+def table_name(suite_name: str, tag, preset: str) -> str:
+    """The results' file stem of a suite and ``--tag``: one table holds all their rows."""
+    return f"{suite_name}_transfer" + (f"-{tag}" if tag else "") + f"_{preset}"
 
 
 def slug(name: str) -> str:

@@ -4,6 +4,7 @@ stage whose recorded settings differ from the run's."""
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 
 from gym_trairl.irl.transfer import candidate_seed
@@ -28,7 +29,7 @@ from .stages import (
     stage_train,
     stage_transfer,
 )
-from .suites import SUITES, Suite
+from .suites import SUITES
 
 
 def method_stage_names(stages: list[Stage], methods, targets, sources=()) -> set[str]:
@@ -47,25 +48,121 @@ def method_stage_names(stages: list[Stage], methods, targets, sources=()) -> set
     return {s.name for s in stages if s.name.startswith(prefixes)}
 
 
-def finished_rows(stages: list[Stage], methods, suite: Suite):
-    """For ``--table-only``: the stages and methods of the rows whose every stage (of
-    :func:`plan`'s ``stages``) has finished, and the methods left out.
+#: A stage's seed in its name (``train-trairl-seed2``, ``transfer-...-seed0-try1``).
+SEED_IN_NAME = re.compile(r"-seed(\d+)(?:-try\d+)?$")
+
+
+def table_scope(
+    suite_name: str,
+    preset: str,
+    methods,
+    seeds: int,
+    overrides: dict,
+    tag,
+    work,
+    results,
+    *,
+    transfer_learner: str = "recipe",
+):
+    """What a table holds: every row of the suite and tag with finished stages, each with all
+    its finished seeds, whatever one invocation asked for, so that a table never loses seeds.
+
+    The rows are ``methods`` and every other row of :data:`METHODS` whose training has
+    finished in the folders this suite reads. A row holds the seeds 0, 1, ... whose every
+    stage (its training and each transfer) has finished, up to the oracle's. A seed beyond
+    ``seeds`` counts once it has finished.
+
+    Returns:
+        ``(suite, config, stages, rows, seeds_per_row, left_out)``: the finished stages the
+        table reads, its rows, ``{row: seed count}`` and the asked-for rows without one
+        finished seed.
 
     Raises:
-        SystemExit: when a stage no method owns (demonstrations, oracle, random, expert) has
-            not finished: no row can be read against it.
+        SystemExit: when a stage no row owns (demonstrations, random, expert, the oracle's
+            first seed) has not finished: no row can be read against it.
     """
-    owned = {m: method_stage_names(stages, (m,), suite.targets, suite.sources) for m in methods}
-    everyone = set().union(*owned.values()) if owned else set()
-    # A stage's result file is what the table reads (not what it left in the work dir).
+    suite, config, first = plan(
+        suite_name,
+        preset,
+        1,
+        methods,
+        overrides,
+        tag,
+        work,
+        results,
+        transfer_learner=transfer_learner,
+    )
+    names = {p.stem for f in {s.folder for s in first} for p in f.glob("*.json")}
+    found = [
+        m
+        for m in METHODS
+        if m not in methods
+        and f"train-{slug(m)}-seed0" in names
+        and not same_recipe_as_trairl(m, preset, config_fields(overrides))
+        and _plans(suite_name, preset, m, overrides, tag, work, results, transfer_learner)
+    ]
+    rows = tuple(methods) + tuple(found)
+    most = max([seeds, *(int(m.group(1)) + 1 for n in names if (m := SEED_IN_NAME.search(n)))])
+    suite, config, stages = plan(
+        suite_name,
+        preset,
+        most,
+        rows,
+        overrides,
+        tag,
+        work,
+        results,
+        transfer_learner=transfer_learner,
+    )
     finished = {s.name for s in stages if s.path.exists()}
+
+    def leading_seeds(owned: set[str]) -> int:
+        by_seed: dict[int, set[str]] = {}
+        for name in owned:
+            by_seed.setdefault(int(SEED_IN_NAME.search(name).group(1)), set()).add(name)
+        n = 0
+        while n in by_seed and by_seed[n] <= finished:
+            n += 1
+        return n
+
+    oracle = {s.name for s in stages if s.name.startswith("transfer-oracle-")}
+    oracle_seeds = leading_seeds(oracle)
+    owned = {m: method_stage_names(stages, (m,), suite.targets) for m in rows}
+    everyone = set().union(oracle, *owned.values())
     unfinished = [s.name for s in stages if s.name not in everyone | finished]
+    if oracle_seeds == 0:
+        unfinished += sorted(oracle - finished)[:1]
     if unfinished:
-        raise SystemExit(f"--table-only: shared stages not finished: {unfinished}")
-    done = tuple(m for m in methods if owned[m] <= finished)
-    keep = (set(finished) - everyone) | set().union(*(owned[m] for m in done))
-    left_out = tuple(m for m in methods if m not in done)
-    return [s for s in stages if s.name in keep], done, left_out
+        raise SystemExit(f"no table: shared stages not finished: {unfinished}")
+    seeds_per_row = {m: min(leading_seeds(owned[m]), oracle_seeds) for m in rows}
+    kept = tuple(m for m in rows if seeds_per_row[m] > 0)
+    left_out = tuple(m for m in methods if m not in kept)
+    seeds_per_row = {m: seeds_per_row[m] for m in kept}
+    keep = set(finished) - everyone
+    keep |= {n for n in oracle if int(SEED_IN_NAME.search(n).group(1)) < oracle_seeds}
+    for m in kept:
+        keep |= {n for n in owned[m] if int(SEED_IN_NAME.search(n).group(1)) < seeds_per_row[m]}
+    return suite, config, [s for s in stages if s.name in keep], kept, seeds_per_row, left_out
+
+
+def _plans(suite_name, preset, method, overrides, tag, work, results, transfer_learner) -> bool:
+    """Whether ``method`` is a row this suite can hold (a cross-domain trainer is not one of
+    a suite within one domain)."""
+    try:
+        plan(
+            suite_name,
+            preset,
+            1,
+            (method,),
+            overrides,
+            tag,
+            work,
+            results,
+            transfer_learner=transfer_learner,
+        )
+    except (SystemExit, ValueError):
+        return False
+    return True
 
 
 def _try(k: int) -> str:

@@ -19,7 +19,7 @@ from .executors import Stage
 from .methods import short, stage_slug
 from .plan import transfer_stage_name
 from .suites import Suite
-from .summary import PEARSON_EPISODES, format_ratio
+from .summary import PEARSON_EPISODES, format_ratio, seed_count
 
 
 def markdown(name: str, suite: Suite, args, config, overrides, summary, stages, meta) -> str:
@@ -38,7 +38,8 @@ def markdown(name: str, suite: Suite, args, config, overrides, summary, stages, 
     if args.transfer_learner != "recipe":
         command += f" --transfer-learner {args.transfer_learner}"
     lines = [
-        f"# Transfer: `{name}` ({suite.description}), preset `{args.preset}`, {args.seeds} seeds",
+        f"# Transfer: `{name}` ({suite.description}), preset `{args.preset}`, "
+        + _seeds_line(summary),
         "",
         f"`{command}`"
         + (" (a validation split: no test target is used)" if suite.role == "validation" else ""),
@@ -255,6 +256,16 @@ def markdown(name: str, suite: Suite, args, config, overrides, summary, stages, 
     return "\n".join(lines)
 
 
+def _seeds_line(summary: dict) -> str:
+    """``"3 seeds"``, or ``"up to 5 seeds (TraIRL 5, RIME 3)"`` where rows hold different
+    counts (a table holds every finished seed of each row)."""
+    per_row = {m: len(sel["scores"]) for m, sel in summary["selection"].items()}
+    counts = set(per_row.values())
+    if len(counts) <= 1:
+        return f"{next(iter(counts), 0)} seeds"
+    return f"up to {max(counts)} seeds (" + ", ".join(f"{m} {n}" for m, n in per_row.items()) + ")"
+
+
 def _interval_table(suite: Suite, summary: dict) -> list[str]:
     """Each method's ratio to the oracle's mean return: IQM [95 % CI] over seeds per target,
     and over every target (the bootstrap stratified by target)."""
@@ -264,10 +275,9 @@ def _interval_table(suite: Suite, summary: dict) -> list[str]:
         return []
     several = len(suite.targets) > 1
     head = [short(t) for t in suite.targets] + (["all targets"] if several else [])
-    seeds = len(next(iter(summary["verdicts"].values()))["per_seed_over_oracle_mean"])
     lines = [
         "",
-        f"Ratio to the oracle's mean return, IQM [95 % CI] over {seeds} seeds "
+        "Ratio to the oracle's mean return, IQM [95 % CI] over each row's seeds "
         "(rliable's interquartile mean and percentile bootstrap, stratified by target where "
         "targets are pooled; n/a where the oracle's return is not positive):",
         "",
@@ -330,7 +340,7 @@ def _target_prefix(suite: Suite, target: str) -> str:
 
 
 def curves(
-    suite: Suite, table_rows: dict, methods, seeds: int, stages: list[Stage], path: Path
+    suite: Suite, table_rows: dict, methods, seeds: int | dict, stages: list[Stage], path: Path
 ) -> None:
     import matplotlib
 
@@ -342,9 +352,9 @@ def curves(
     fig, axes = plt.subplots(1, n, figsize=(5 * n, 3.8), squeeze=False)
     axes = axes[0]
     palette = plt.rcParams["axes.prop_cycle"].by_key()["color"]
-    colors = dict(zip([*methods, "Oracle"], palette, strict=False))
+    colors = {m: palette[i % len(palette)] for i, m in enumerate([*methods, "Oracle"])}
     for method in methods:
-        for seed in range(seeds):
+        for seed in range(seed_count(seeds, method)):
             stage = by[f"train-{stage_slug(method)}-seed{seed}"]
             rows = list(
                 csv.DictReader(io.StringIO((stage.folder / f"{stage.name}.log.csv").read_text()))
@@ -359,12 +369,13 @@ def curves(
     for j, target in enumerate(suite.targets):
         ax = axes[len(suite.sources) + j]
         for method in [*methods, "Oracle"]:
-            for seed in range(seeds):
+            stage_method = "oracle" if method == "Oracle" else method
+            n = seed_count(seeds, stage_method)
+            for seed in range(n):
                 # Every candidate's curve (the summary's choice); the ones not kept faint.
                 cell = table_rows[method]["targets"][target]
-                chosen = cell.get("chosen_candidate_per_seed", [0] * seeds)[seed]
-                count = len(cell.get("candidates_per_seed", [[None]] * seeds)[seed])
-                stage_method = "oracle" if method == "Oracle" else method
+                chosen = cell.get("chosen_candidate_per_seed", [0] * n)[seed]
+                count = len(cell.get("candidates_per_seed", [[None]] * n)[seed])
                 for k in range(count):
                     name = transfer_stage_name(stage_method, target, seed, k)
                     episodes = records[name]["result"]["training_episodes"]

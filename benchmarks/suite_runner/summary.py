@@ -18,7 +18,17 @@ from .plan import retrain_stage_name, transfer_stage_name
 from .suites import Suite
 
 
-def source_report(suite: Suite, methods, seeds: int, stages: list[Stage]) -> tuple[dict, str]:
+def seed_count(seeds: int | dict[str, int], method: str) -> int:
+    """How many seeds (0, 1, ...) of ``method``'s row a table holds: ``seeds`` itself, or
+    its entry where rows hold different counts (``"oracle"``: the most of any row)."""
+    if isinstance(seeds, int):
+        return seeds
+    return max(seeds.values(), default=0) if method == "oracle" else seeds[method]
+
+
+def source_report(
+    suite: Suite, methods, seeds: int | dict, stages: list[Stage]
+) -> tuple[dict, str]:
     """For ``--train-only``: each finished training's source learners, as data and Markdown.
 
     Per method and seed: each source's mean true return (and goal rate where the task
@@ -46,7 +56,7 @@ def source_report(suite: Suite, methods, seeds: int, stages: list[Stage]) -> tup
     ]
     for method in methods:
         data[method] = {}
-        for seed in range(seeds):
+        for seed in range(seed_count(seeds, method)):
             record = by.get(f"train-{stage_slug(method)}-seed{seed}")
             if record is None:
                 continue
@@ -119,7 +129,11 @@ def task_states(env_id: str, episodes: int = PEARSON_EPISODES):
 
 
 def reward_pearson(
-    suite: Suite, seeds: int, methods, stages: list[Stage], episodes: int = PEARSON_EPISODES
+    suite: Suite,
+    seeds: int | dict,
+    methods,
+    stages: list[Stage],
+    episodes: int = PEARSON_EPISODES,
 ) -> dict:
     """Per method, task (sources and targets) and seed: Pearson r of the training's reward
     file and the task's true reward on the shipped expert's and random actions' states.
@@ -136,20 +150,22 @@ def reward_pearson(
     out: dict = {}
     for method in methods:
         per_task: dict = {t: [] for t in tasks}
-        for seed in range(seeds):
+        for seed in range(seed_count(seeds, method)):
             name = f"train-{stage_slug(method)}-seed{seed}"
             model = RewardModel.load(folders[name] / f"{name}.reward.safetensors")
             for task in tasks:
                 s, r, _ = states[task]
                 try:
-                    per_task[task].append(reward_correlation(model, s, r)["r"])
-                except ValueError:
-                    per_task[task].append(None)
+                    value = reward_correlation(model, s, r)["r"]
+                except ValueError:  # the file does not read this task's observations
+                    value = None
+                # A reward constant on these states has no correlation (None, not NaN).
+                per_task[task].append(value if value is not None and np.isfinite(value) else None)
         out[method] = {t: {"states": states[t][2], "per_seed": v} for t, v in per_task.items()}
     return out
 
 
-def retrain_results(suite: Suite, seeds: int, methods, stages: list[Stage]) -> dict:
+def retrain_results(suite: Suite, seeds: int | dict, methods, stages: list[Stage]) -> dict:
     """The source re-training check (``--retrain-check``) of each method whose every seed
     and source has finished, with the source oracles', read from the stage folders: per
     source, the fresh learner's true return per seed, its oracle's, and their ratio."""
@@ -166,8 +182,9 @@ def retrain_results(suite: Suite, seeds: int, methods, stages: list[Stage]) -> d
     for method in methods:
         cells = {}
         for source in suite.sources:
-            mine = [record(retrain_stage_name(method, source, k)) for k in range(seeds)]
-            oracle = [record(retrain_stage_name("oracle", source, k)) for k in range(seeds)]
+            n = seed_count(seeds, method)
+            mine = [record(retrain_stage_name(method, source, k)) for k in range(n)]
+            oracle = [record(retrain_stage_name("oracle", source, k)) for k in range(n)]
             if any(r is None for r in mine + oracle):
                 break
             returns = [r["evaluation"]["mean"] for r in mine]
@@ -184,7 +201,7 @@ def retrain_results(suite: Suite, seeds: int, methods, stages: list[Stage]) -> d
     return out
 
 
-def summarize(suite: Suite, config, seeds: int, methods, stages: list[Stage]) -> dict:
+def summarize(suite: Suite, config, seeds: int | dict, methods, stages: list[Stage]) -> dict:
     by = {s.name: s.load() for s in stages}
     retrain = retrain_results(suite, seeds, methods, stages)
     episodes = min(PEARSON_EPISODES, config.eval_episodes)
@@ -200,7 +217,8 @@ def summarize(suite: Suite, config, seeds: int, methods, stages: list[Stage]) ->
     irl_share: dict[str, float] = {}
     for method in methods:
         row: dict = {"sources": {}, "targets": {}}
-        trains = [by[f"train-{stage_slug(method)}-seed{s}"]["result"] for s in range(seeds)]
+        n = seed_count(seeds, method)
+        trains = [by[f"train-{stage_slug(method)}-seed{s}"]["result"] for s in range(n)]
         for env_id in suite.sources:
             means = [t["sources"][env_id]["mean"] for t in trains]
             row["sources"][env_id] = {"mean": float(np.mean(means)), "per_seed": means}
@@ -222,13 +240,13 @@ def summarize(suite: Suite, config, seeds: int, methods, stages: list[Stage]) ->
         )
         for target in suite.targets:
             row["targets"][target] = _target_cell(
-                [_chosen(by, method, target, s, config) for s in range(seeds)]
+                [_chosen(by, method, target, s, config) for s in range(n)]
             )
         rows[method] = row
     oracle = {"targets": {}}
     for target in suite.targets:
         oracle["targets"][target] = _target_cell(
-            [_chosen(by, "oracle", target, s, config) for s in range(seeds)]
+            [_chosen(by, "oracle", target, s, config) for s in range(seed_count(seeds, "oracle"))]
         )
     rows["Oracle"] = oracle
     for label, key in (("Random", "evaluate-random"), ("Expert (shipped)", "evaluate-experts")):
@@ -241,7 +259,9 @@ def summarize(suite: Suite, config, seeds: int, methods, stages: list[Stage]) ->
     for method in methods:
         for target in suite.targets:
             cell, ref = rows[method]["targets"][target], oracle["targets"][target]
-            ratios = [_ratio(m, o) for m, o in zip(cell["per_seed"], ref["per_seed"], strict=True)]
+            # The oracle's seeds beyond this row's are in its mean, not in the pairs.
+            paired = ref["per_seed"][: len(cell["per_seed"])]
+            ratios = [_ratio(m, o) for m, o in zip(cell["per_seed"], paired, strict=True)]
             verdict = {
                 "mean_over_oracle": _ratio(cell["mean"], ref["mean"]),
                 "per_seed_over_oracle_seed": ratios,

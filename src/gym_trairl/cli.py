@@ -457,10 +457,29 @@ def build_parser() -> argparse.ArgumentParser:
     ck.add_argument("--json", default=None, help="also write the result here")
     ck.set_defaults(func=_check)
 
+    rw = sub.add_parser("reward", help="reward files: ship one into the package")
+    rsub = rw.add_subparsers(dest="reward_command", required=True)
+    rship = rsub.add_parser(
+        "ship",
+        help="copy a reward file into the package as a shipped reward",
+        description="Copy a reward file (a training's, e.g. the one a benchmark table chose on "
+        "its sources) into the package, where shipped_reward(NAME) finds it.",
+    )
+    rship.add_argument("reward", help="reward file (.safetensors)")
+    rship.add_argument("--name", required=True, help="the shipped reward's name (halfcheetah)")
+    rship.set_defaults(func=_reward_ship)
+
     from gym_trairl.analysis.commands import add_parser as add_analyze
 
     add_analyze(sub)
     return parser
+
+
+def _reward_ship(args) -> int:
+    from gym_trairl.rewards import ship_reward
+
+    print(f"shipped: {args.reward} -> {ship_reward(args.reward, args.name)}")
+    return 0
 
 
 def _check(args) -> int:

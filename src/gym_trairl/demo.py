@@ -87,7 +87,7 @@ def transfer_demo(steps: int, work: Path, random_return: float):
     if not PRETRAINED_REWARD.exists():
         print(
             "[transfer] skipped: the pretrained HalfCheetah reward is not shipped yet "
-            "(benchmarks/transfer.py halfcheetah --ship writes it).\n"
+            "(trairl reward ship, with the file a benchmark table chose, writes it).\n"
         )
         return None
     from gym_trairl.experts import load_manifest

@@ -36,6 +36,7 @@ __all__ = [
     "as_reward_model",
     "expected_tensor_shapes",
     "read_reward_file",
+    "ship_reward",
     "shipped_reward",
     "write_reward_file",
 ]
@@ -52,3 +53,30 @@ def shipped_reward(name: str = "halfcheetah") -> Path:
         available = sorted(p.stem for p in SHIPPED_REWARDS_DIR.glob("*.safetensors"))
         raise FileNotFoundError(f"no shipped reward {name!r}; expected one of {available}")
     return path
+
+
+def ship_reward(reward_file: str | Path, name: str) -> Path:
+    """Copy a reward file into the package, as the shipped reward ``name`` (what
+    :func:`shipped_reward` then returns). The file is read and checked as a reward file
+    first, and written by a temporary file and a rename.
+
+    Raises:
+        ValueError: for a ``name`` that is not lower-case letters, digits and ``-``, or a
+            file that is not a reward file.
+        FileNotFoundError: for a missing file.
+    """
+    import re
+
+    from gym_trairl.atomic_files import write_bytes_atomic
+
+    if not re.fullmatch(r"[a-z0-9][a-z0-9-]*", name):
+        raise ValueError(
+            f"expected a shipped reward name like 'halfcheetah' or 'ant', got {name!r}"
+        )
+    path = Path(reward_file)
+    if not path.is_file():
+        raise FileNotFoundError(f"no reward file at {path}")
+    RewardModel.load(path)  # raises for a file that is not a reward file
+    target = SHIPPED_REWARDS_DIR / f"{name}.safetensors"
+    write_bytes_atomic(target, path.read_bytes())
+    return target
