@@ -25,8 +25,10 @@ lint: venv
 	$(BIN)/ruff check src tests benchmarks scripts
 	$(BIN)/ruff format --check src tests benchmarks scripts
 
+# One pytest worker per core; the tests that share the runner's smoke suite stay on one
+# (tests/conftest.py).
 test: lint
-	MUJOCO_GL=egl $(BIN)/python -m pytest
+	MUJOCO_GL=egl $(BIN)/python -m pytest -n auto --dist loadgroup
 
 clean:
 	rm -rf $(VENV) build src/*.egg-info .pytest_cache

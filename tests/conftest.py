@@ -14,6 +14,26 @@ import pytest
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 
+#: Tests that take tens of seconds: they start first under pytest-xdist (``make test``).
+SLOW = pytest.mark.slow
+
+
+@pytest.hookimpl(tryfirst=True)  # before pytest-xdist reads the groups
+def pytest_collection_modifyitems(config, items):
+    """For ``make test`` (pytest-xdist, ``--dist loadgroup``): the tests that share the
+    runner's smoke suite (the ``smoke_run`` fixture, built once per worker) run on one
+    worker, and they and the tests marked slow start first, so that the other workers fill
+    in around them instead of waiting at the end."""
+    for item in items:
+        if "smoke_run" in item.fixturenames:
+            item.add_marker(pytest.mark.xdist_group("smoke-run"))
+    items.sort(
+        key=lambda item: (
+            0 if "smoke_run" in item.fixturenames or item.get_closest_marker("slow") else 1
+        )
+    )
+
+
 def load_script(name: str):
     """Import ``scripts/<name>.py`` (the scripts are not part of the package) as a module."""
     path = Path(__file__).parents[1] / "scripts" / f"{name}.py"

@@ -388,6 +388,7 @@ def test_validation_seeds_are_disjoint_from_the_evaluation_seeds():
         assert not evaluation & validation
 
 
+@pytest.mark.slow
 def test_sbx_sac_experts_export_and_resume(tmp_path):
     pytest.importorskip("sbx")
     from sbx import SAC

@@ -194,7 +194,7 @@ def test_an_oracle_serves_every_termination_that_shifts_only_a_learned_reward():
     env = runner.oracle_settings({**base, "learner_termination": "env"})
     for shifted in ("offset", "penalty"):
         assert runner.oracle_settings({**base, "learner_termination": shifted}) == env
-    assert runner.oracle_settings(base) == env  # files from before the field existed
+    assert runner.oracle_settings(base) == env  # a record without the field
     assert runner.oracle_settings({**base, "learner_termination": "ignore"}) != env
 
 
@@ -729,6 +729,7 @@ def test_a_transfer_only_recipe_reuses_the_untagged_trainings(tmp_path):
     assert train == results / "assistive-cpu-kl" / "stages"
 
 
+@pytest.mark.slow
 def test_transfer_candidates_run_as_stages_and_the_table_keeps_each_ones_best(tmp_path):
     runner = load_runner()
     argv = ["smoke-weakened", "--seeds", "1", "--workers", "2", "--methods", "TraIRL"]
