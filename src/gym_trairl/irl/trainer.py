@@ -304,9 +304,8 @@ class TraIRLTrainer:
         with one or two coordinates where no expert goes, so the reward learns that such a
         coordinate alone makes a state unlike the expert's). They reach all three updates as
         learner states: the VAE, so the encoder maps them away from the expert's abstract
-        states (without it the latent of an upside-down HalfCheetah lay within ~0.3 of the
-        expert's, too close for a 1-Lipschitz critic to tell apart), and the critic and the
-        reward, which then rate them with the learners'.
+        states (far enough for a 1-Lipschitz critic to tell them apart), and the critic and
+        the reward, which then rate them with the learners'.
         """
         cfg = self.config
         k = int(round(cfg.background_share * len(states)))
@@ -534,88 +533,89 @@ class TraIRLTrainer:
         return model
 
     def train(self, progress: bool = True, stop_after: int | None = None) -> RewardModel:
-        """Run the remaining iterations; write ``reward.safetensors``; return the reward.
+        """Run the remaining iterations of Algorithm 1; write ``reward.safetensors``; return
+        the reward.
 
         Args:
             progress: show a progress bar.
             stop_after: stop (checkpointed, resumable) after this many iterations in total.
         """
-        from tqdm.auto import tqdm
-
         cfg = self.config
         end = cfg.iterations if stop_after is None else min(cfg.iterations, stop_after)
-        bar = tqdm(
-            total=cfg.iterations,
-            initial=self.iteration,
-            desc="TraIRL",
-            unit="it",
-            disable=not progress,
-        )
-        writer = self._tensorboard()
+        log = _IterationLog(self, progress)
         while self.iteration < end:
             started = time.monotonic()
-            latest = []
-            for i, learner in enumerate(self.learners):  # lines 4-7: state-only trajectories
-                rollouts = []
-                for j in range(learner.rollouts_per_iteration):
-                    if j:  # PPO trains after each of its rollouts (line 10, current reward)
-                        learner.update()
-                    rollouts.append(self._collected(learner, learner.collect_rollout()))
-                samples = torch.cat(rollouts)
-                self.learner_states[i].append(samples)
-                latest.append(samples)
+            states = self.collect_states()  # lines 4-7: state-only trajectories
             collected = time.monotonic()
-            stats = self.update_reward(latest)  # line 9
-            self.reward_model = self.export(expert_sample=False)
-            for i, learner in enumerate(self.learners):
-                learner.set_reward(self.learner_reward(i))
-                if self.config.learner_termination == "offset":
-                    stats[f"alive_offset/source{i}"] = learner.alive_offset
-                elif self.config.learner_termination == "penalty":
-                    stats[f"termination_penalty/source{i}"] = learner.termination_penalty
+            stats = self.update_reward(states)  # line 9
+            stats.update(self.hand_reward_to_learners())
             irl_done = time.monotonic()
             for learner in self.learners:  # line 10: the last rollout, on the updated reward
                 learner.update()
-            finished = time.monotonic()
+            self._count_time(started, collected, irl_done, time.monotonic())
             self.iteration += 1
             if self.iteration > cfg.iterations - cfg.reward_average_iterations:
                 self._average_parameters()
             self._reinitialize_learner()
-            # Relabelling happens inside update(); it is cheap and counted with the learner.
-            self.irl_time += irl_done - collected
-            self.learner_time += (collected - started) + (finished - irl_done)
-            self.wall_time += finished - started
-            row = {
-                "iteration": self.iteration,
-                "env_steps": sum(lrn.env_steps for lrn in self.learners),
-                "wall_time_s": round(self.wall_time, 2),
-                "irl_time_s": round(self.irl_time, 2),
-                "learner_time_s": round(self.learner_time, 2),
-                **{k: round(v, 6) for k, v in stats.items()},
-            }
-            for i, learner in enumerate(self.learners):
-                returns = learner.recent_true_returns()[-5:]
-                row[f"true_return/source{i}"] = round(float(np.mean(returns)), 2) if returns else ""
-            self.history.append(row)
-            for key, value in row.items():
-                if key != "iteration" and value != "":
-                    writer.add_scalar(key, value, self.iteration)
-            writer.flush()
+            log.write(self._log_row(stats))
             self.save_checkpoint()
-            bar.update(1)
-            bar.set_postfix(
-                **{
-                    key: " ".join(
-                        f"{row[f'{key}/source{i}']:.2f}" for i in range(len(self.sources))
-                    )
-                    for key in self.PROGRESS_KEYS
-                },
-                ret=" ".join(str(row[f"true_return/source{i}"]) for i in range(len(self.sources))),
-            )
-        bar.close()
-        writer.close()
+        log.close()
+        return self._finish()
+
+    def collect_states(self) -> list[torch.Tensor]:
+        """One iteration's learner states per source, kept in the state buffers. PPO trains
+        after each of its rollouts but the last (line 10, on the current reward)."""
+        latest = []
+        for i, learner in enumerate(self.learners):
+            rollouts = []
+            for j in range(learner.rollouts_per_iteration):
+                if j:
+                    learner.update()
+                rollouts.append(self._collected(learner, learner.collect_rollout()))
+            samples = torch.cat(rollouts)
+            self.learner_states[i].append(samples)
+            latest.append(samples)
+        return latest
+
+    def hand_reward_to_learners(self) -> dict[str, float]:
+        """Export the updated reward and give it to every learner; the learners' termination
+        offsets or penalties, for the log."""
+        self.reward_model = self.export(expert_sample=False)
+        stats = {}
+        for i, learner in enumerate(self.learners):
+            learner.set_reward(self.learner_reward(i))
+            if self.config.learner_termination == "offset":
+                stats[f"alive_offset/source{i}"] = learner.alive_offset
+            elif self.config.learner_termination == "penalty":
+                stats[f"termination_penalty/source{i}"] = learner.termination_penalty
+        return stats
+
+    def _count_time(self, started: float, collected: float, irl_done: float, finished: float):
+        # Relabelling happens inside update(); it is cheap and counted with the learner.
+        self.irl_time += irl_done - collected
+        self.learner_time += (collected - started) + (finished - irl_done)
+        self.wall_time += finished - started
+
+    def _log_row(self, stats: dict) -> dict:
+        row = {
+            "iteration": self.iteration,
+            "env_steps": sum(lrn.env_steps for lrn in self.learners),
+            "wall_time_s": round(self.wall_time, 2),
+            "irl_time_s": round(self.irl_time, 2),
+            "learner_time_s": round(self.learner_time, 2),
+            **{k: round(v, 6) for k, v in stats.items()},
+        }
+        for i, learner in enumerate(self.learners):
+            returns = learner.recent_true_returns()[-5:]
+            row[f"true_return/source{i}"] = round(float(np.mean(returns)), 2) if returns else ""
+        self.history.append(row)
+        return row
+
+    def _finish(self) -> RewardModel:
+        """The reward; after the last iteration, the learners' evaluation and the run's
+        reward (and source model) files too."""
         model = self.export()
-        if self.iteration >= cfg.iterations:
+        if self.iteration >= self.config.iterations:
             self.evaluate_learners()
             model.save(self.run_dir / "reward.safetensors")
             if self.WRITES_SOURCE_MODEL and self.encoder is not None:
@@ -771,3 +771,39 @@ class TraIRLTrainer:
         for i, learner in enumerate(self.learners):
             learner.load(folder / f"learner{i}")
             learner.set_reward(self.learner_reward(i))
+
+
+class _IterationLog:
+    """A training's progress bar and TensorBoard writer: one :meth:`write` per iteration."""
+
+    def __init__(self, trainer: TraIRLTrainer, progress: bool):
+        from tqdm.auto import tqdm
+
+        self.trainer = trainer
+        self.bar = tqdm(
+            total=trainer.config.iterations,
+            initial=trainer.iteration,
+            desc="TraIRL",
+            unit="it",
+            disable=not progress,
+        )
+        self.writer = trainer._tensorboard()
+
+    def write(self, row: dict) -> None:
+        for key, value in row.items():
+            if key != "iteration" and value != "":
+                self.writer.add_scalar(key, value, row["iteration"])
+        self.writer.flush()
+        n = len(self.trainer.sources)
+        self.bar.update(1)
+        self.bar.set_postfix(
+            **{
+                key: " ".join(f"{row[f'{key}/source{i}']:.2f}" for i in range(n))
+                for key in self.trainer.PROGRESS_KEYS
+            },
+            ret=" ".join(str(row[f"true_return/source{i}"]) for i in range(n)),
+        )
+
+    def close(self) -> None:
+        self.bar.close()
+        self.writer.close()
