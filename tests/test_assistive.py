@@ -248,8 +248,7 @@ def test_bad_arguments_are_rejected():
         "TraIRLFeeding-Static-v0",
         "TraIRLFeeding-TremorWristDisabled-v0",
         "TraIRLDrinking-Tremor-v0",
-        # From the old drinking home (elbow -2.356) the locked elbow kept the cup ~0.08 m or
-        # more from the mouth (scripts/assistive_diagnostics.py): these two were unsolvable.
+        # With the elbow locked near its start pose the cup must still reach the mouth.
         "TraIRLDrinking-StaticElbowDisabled-v0",
         "TraIRLDrinking-TremorElbowDisabled-v0",
     ],

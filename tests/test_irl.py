@@ -386,6 +386,7 @@ def test_demonstrations_of_another_task_are_rejected(tmp_path, monkeypatch):
         SourceTask.from_demonstrations(REAR, "trairl/halfcheetah-frontdisabled-expert-v0")
 
 
+@pytest.mark.slow
 def test_a_killed_run_resumes_and_completes(tmp_path, monkeypatch):
     from gym_trairl.experts.demonstrations import collect_demonstrations
 
@@ -526,7 +527,7 @@ def test_own_reward_return_is_the_policys_return_on_the_reward_it_trained_on(
         total, done = total + reward, terminated or truncated
     learned = own_reward_return(TARGET, model, config, policy, seed=2, episodes=1)
     assert learned["returns"][0] == pytest.approx(total, rel=1e-6)
-    # A finished run recorded before the field existed gets it on its next read.
+    # A finished run's record without the field gets it on its next read.
     saved = json.loads((tmp_path / "o" / "result.json").read_text())
     del saved["own_reward_return"]
     (tmp_path / "o" / "result.json").write_text(json.dumps(saved))
@@ -904,6 +905,22 @@ def test_expert_states_of_the_wrong_size_are_refused_before_the_run_folder(tmp_p
     assert not (tmp_path / "run").exists()
     with pytest.raises(ValueError, match=r"shape \(n, 17\) expected"):
         gym_trairl.train([REAR], [np.zeros((10, 5))], tmp_path / "api", preset="smoke")
+    assert not (tmp_path / "api").exists()
+
+
+def test_a_reward_file_of_another_task_is_refused_before_the_transfer_folder(
+    tmp_path, cheetah_reward_file
+):
+    # A HalfCheetah reward (17 observations) for an Ant target (27).
+    with pytest.raises(ValueError, match="observation"):
+        transfer(
+            "TraIRLAnt-Legs01Disabled-v0", cheetah_reward_file, get_config("smoke"), tmp_path / "t"
+        )
+    assert not (tmp_path / "t").exists()
+    with pytest.raises(ValueError, match="observation"):
+        gym_trairl.transfer(
+            "TraIRLAnt-Legs01Disabled-v0", cheetah_reward_file, tmp_path / "api", preset="smoke"
+        )
     assert not (tmp_path / "api").exists()
 
 

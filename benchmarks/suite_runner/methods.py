@@ -25,9 +25,7 @@ METHODS: dict[str, dict] = {
     "One-shot (TraIRL)": {"trainer": "one-shot"},
     "One-shot (no cycle)": {"trainer": "one-shot", "cycle_weight": 0.0},
     "Zero-shot (TraIRL)": {"trainer": "zero-shot"},
-    # A longer adaptation: the encoder's W1 was still rising at 75 iterations, HalfCheetah's.
-    # On ant-to-halfcheetah-val (3 seeds) its adapted learner ran (2,029, -91, 903 against
-    # 75 iterations' -5 on average); a fresh learner on its final reward did not (-13).
+    # A longer adaptation (docs/guide.md, "Another domain").
     "One-shot (250 iterations)": {"trainer": "one-shot", "iterations": 250},
     # The comparison the paper makes, at the same length.
     "One-shot (250 iterations, no cycle)": {
@@ -37,12 +35,8 @@ METHODS: dict[str, dict] = {
     },
     # Zero-shot at the same length.
     "Zero-shot (250 iterations)": {"trainer": "zero-shot", "iterations": 250},
-    # lambda_WGAN (the paper gives no value; 1 above): in one seed of three the encoder never
-    # rated the one trajectory's abstract states above the learner's (W1 < 0 for all 250
-    # iterations, on both the validation and the test target) while L_VAE (about 9) and
-    # L_Cycle (about 1) outweighed L_WGAN (about 0.1). A larger weight, tried on
-    # ant-to-halfcheetah-val: W1 rose in every seed (7.3, 7.1, 6.8 against 0.68, 0.05, 3.04)
-    # but the adapted learners did worse (840, 187, -18 against 2,029, -91, 903); not taken.
+    # A larger lambda_WGAN in the adaptation (the paper gives no value; 1 above; measured in
+    # docs/guide.md, "Another domain").
     "One-shot (250 iterations, lambda_WGAN 10)": {
         "trainer": "one-shot",
         "iterations": 250,

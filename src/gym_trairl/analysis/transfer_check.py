@@ -6,8 +6,8 @@ learned reward per step, the mean of each term of the true reward the env report
 (``info["reward_ctrl"]``, ``info["reward_forward"]``, ...), the episode's length, the
 forward velocity, and for HalfCheetah the torso angle.
 A policy that scores close to the expert on the learned reward but far below it on the
-true return has found states the reward overrates (the benchmark's TraIRL seed 1 lay on
-its back, torso angle 3.3 rad, at 0.58 per step against the expert's 0.62)::
+true return has found states the reward overrates (a HalfCheetah on its back, say, with
+its torso angle near pi)::
 
     python -m gym_trairl.analysis.transfer_check TRANSFER_RUN_DIR --reward REWARD_FILE
 """

@@ -29,16 +29,12 @@ TASK_KINDS = ("feeding", "scratch_itch", "drinking")
 
 #: Start pose of the arm: the hand points forward (+x), towards the person.
 HOME_QPOS = np.array([0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785])
-#: Scratch itch starts with the hand over the forearm (the tool tip about 0.25 m from the
-#: itch, as the spoon starts from the mouth); from HOME_QPOS the tip starts 0.56 m away and
-#: PPO (``cpu`` preset, 300k steps) only got to an average of 0.25 m, never scratching.
-#: Drinking starts with the cup upright, its rim about 0.10 m in front of and 0.14 m above the
-#: mouth (mean of 20 seeded starts; 0.02-0.26 m above), and the elbow (joint 4) at -2.0 rad.
-#: With the elbow locked at HOME_QPOS's -2.356 (+- 0.1), as the ``ElbowDisabled`` tasks lock
-#: it, the other six joints could not bring the upright cup closer than 0.081 m to the mouth
-#: (median of 12 seeded starts, worst 0.129 m; goal radius 0.04 m), even kinematically: those
-#: tasks were unsolvable, and PPO (600k steps) stopped 0.09 m away. From this pose: median
-#: 0.007 m, worst 0.029 m (``scripts/assistive_diagnostics.py``).
+#: Per-task start poses. Scratch itch starts with the hand over the forearm, the tool tip
+#: about 0.25 m from the itch (as the spoon starts near the mouth). Drinking starts with the
+#: cup upright, its rim about 0.10 m in front of and 0.14 m above the mouth, and the elbow
+#: (joint 4) at -2.0 rad, from where the ``ElbowDisabled`` tasks, whose elbow stays locked
+#: near it, can still bring the cup to the mouth (``scripts/assistive_diagnostics.py``
+#: measures the reachable distance; docs/assistive_experts.md has the figures).
 TASK_HOME_QPOS = {
     "scratch_itch": np.array([0.15, -0.2, 0.2, -2.05, 0.0, 1.6, 0.8]),
     "drinking": np.array([0.0, -0.4, 0.0, -2.0, 0.0, 1.6, 0.785]),

@@ -4,19 +4,13 @@
   3e-4, gamma 0.99, batch 1024, net [400, 300], buffer 1e6, action noise N(0, 0.2), the rest
   SB3's defaults). The paper trains "until convergence"; we name 1M steps. About 19 env
   steps/s on a 2-core CPU, so about 15 hours per expert.
-* ``cpu``: PPO with rl-zoo's tuned HalfCheetah settings and VecNormalize (about 600 env
-  steps/s on 2 cores). A deviation from the paper, chosen for CPU budgets. The same settings
-  serve every domain; on Ant they are hit or miss (1M steps: legs 1, 2 disabled 3,041, 92%
-  of the paper's expert; legs 0, 3 / legs 1, 3 disabled / no disability 1,744 / 1,882 /
-  2,184, episodes cut short by jumps above the healthy range; docs/locomotion_experts.md).
-* ``cpu-sac``: SB3's default SAC (256x256, batch 256) with rl-zoo's 10k warm-up steps,
-  about 60-70 env steps/s on 2 cores: slower than PPO but it reaches higher returns on the
-  disabled-leg HalfCheetah tasks, where PPO plateaus, and it solved Drinking-
-  StaticElbowDisabled in 300k steps where PPO stalled near 50%. Its observations are not
-  normalized; with ``normalize_observations=True`` (an override) it learned that task three
-  times as fast (docs/assistive_experts.md), and Ant-NoDisability reached 4,291 in 550k
-  steps where two unnormalized seeds stalled below 850; on HalfCheetah-RearDisabled it was
-  slower (docs/locomotion_experts.md).
+* ``cpu``: PPO with rl-zoo's tuned HalfCheetah settings and VecNormalize, a deviation from
+  the paper chosen for CPU budgets. The same settings serve every domain; on Ant they are
+  hit or miss (docs/locomotion_experts.md).
+* ``cpu-sac``: SB3's default SAC (256x256, batch 256) with rl-zoo's 10k warm-up steps:
+  slower than PPO, but it reaches higher returns where PPO plateaus (the disabled-leg tasks,
+  some assistive ones); ``normalize_observations=True`` (an override) helps it on some tasks
+  and not on others (docs/assistive_experts.md, docs/locomotion_experts.md).
 """
 
 from __future__ import annotations
