@@ -3,7 +3,7 @@
 Two parts, in one run on one machine:
 
 1. **Throughput.** For HalfCheetah and Ant, env steps per second of the TraIRL learner
-   (``gym_trairl.irl.learners.Learner``, the collect / update loop of Algorithms 1 and 2)
+   (``gym_trairl.learners.learner.Learner``, the collect / update loop of Algorithms 1 and 2)
    for PPO with the ``cpu`` preset, SAC with the expert preset ``cpu-sac``'s settings
    (256x256, SB3's defaults) and SAC with the ``paper`` preset (400x300, batch 1024), each
    with the ``sb3`` (torch) and the ``sbx`` (JAX) backend. HalfCheetah learns from the
@@ -65,7 +65,7 @@ def throughput(domain: str, setting: str, backend: str, iterations: int) -> dict
     """Env steps/s of ``iterations`` collect + update rounds, after two warm-up rounds."""
     one_core(0)
     from gym_trairl.irl import get_config
-    from gym_trairl.irl.learners import Learner
+    from gym_trairl.learners.learner import Learner
     from gym_trairl.rewards import as_reward_model
 
     preset, overrides, steps = SETTINGS[setting]

@@ -5,7 +5,7 @@
 
 ``--loop sb3-learn`` profiles the library's own ``PPO.learn`` (its ``collect_rollouts``,
 ``DummyVecEnv`` and ``VecNormalize``), ``--loop learner`` the TraIRL learner
-(``gym_trairl.irl.learners.Learner``: numpy policy snapshot, lean vec envs, relabelled
+(``gym_trairl.learners.learner.Learner``: numpy policy snapshot, lean vec envs, relabelled
 rewards). ``--n-envs`` (``sb3-learn`` only) splits the 512-step rollout over parallel envs.
 Prints env steps/s without the profiler, then cProfile's summary sorted by cumulative time.
 The process is pinned to one core. docs/learner_speed.md quotes its output.
@@ -73,7 +73,7 @@ def main() -> None:
             model.learn(steps, reset_num_timesteps=False)
     else:
         from gym_trairl.irl import get_config
-        from gym_trairl.irl.learners import Learner
+        from gym_trairl.learners.learner import Learner
         from gym_trairl.rewards import as_reward_model, shipped_reward
 
         config = get_config("cpu", learner_backend=args.backend)

@@ -39,7 +39,8 @@ LONG = 10**9
 def paper_sized_reward():
     import torch
 
-    from gym_trairl.irl.networks import Encoder, RewardNet, to_reward_model
+    from gym_trairl.irl.abstraction import Encoder
+    from gym_trairl.irl.networks import RewardNet, to_reward_model
 
     torch.manual_seed(0)
     return to_reward_model(Encoder(17, 10), RewardNet(10), np.zeros(17), np.ones(17), [ENV_ID])
@@ -157,7 +158,8 @@ def main() -> None:
     import torch
 
     torch.set_num_threads(1)
-    from gym_trairl.irl.networks import Encoder, RewardNet
+    from gym_trairl.irl.abstraction import Encoder
+    from gym_trairl.irl.networks import RewardNet
     from gym_trairl.rewards.model import _reward_kernel
 
     torch.manual_seed(0)

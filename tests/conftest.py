@@ -59,7 +59,8 @@ def make_reward_model(obs_size: int = 17, latent: int = 10, output: str = "tanh"
     """A paper-sized reward (encoder [32, 32, 32], reward [16, 16]) with random weights."""
     import torch
 
-    from gym_trairl.irl.networks import Encoder, RewardNet, to_reward_model
+    from gym_trairl.irl.abstraction import Encoder
+    from gym_trairl.irl.networks import RewardNet, to_reward_model
 
     torch.manual_seed(seed)
     encoder = Encoder(obs_size, latent)

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import torch
 
-from gym_trairl.analysis.sensitivity import reward_sensitivity
+from gym_trairl.analysis.reward_sensitivity import reward_sensitivity
 from gym_trairl.irl.networks import RewardNet, to_reward_model
 
 
@@ -43,7 +43,7 @@ def test_transfer_check_compares_the_policy_with_the_expert_and_random(
 
 # -- the abstraction analyses (trairl analyze) -------------------------------------------------
 def test_algorithm_3_similarity_is_one_exactly_where_the_encoder_ignores_a_dimension():
-    from gym_trairl.analysis.abstraction import sensitivity_profile
+    from gym_trairl.analysis.latent_sensitivity import sensitivity_profile
     from tests.conftest import make_reward_model
 
     model, encoder, reward = make_reward_model()

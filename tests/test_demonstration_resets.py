@@ -8,9 +8,9 @@ import pytest
 
 import gym_trairl  # noqa: F401
 from gym_trairl.irl import SourceTask, TraIRLTrainer, get_config
-from gym_trairl.irl.demonstration_resets import DemonstrationResets
-from gym_trairl.irl.learners import Learner
 from gym_trairl.irl.transfer import transfer
+from gym_trairl.learners.demonstration_resets import DemonstrationResets
+from gym_trairl.learners.learner import Learner
 
 REAR, FRONT = "TraIRLHalfCheetah-RearDisabled-v0", "TraIRLHalfCheetah-FrontDisabled-v0"
 ANT = "TraIRLAnt-Legs12Disabled-v0"

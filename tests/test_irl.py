@@ -214,7 +214,7 @@ def test_the_reward_variance_penalty_bounds_the_reward(tmp_path):
 
 
 def test_ppo_rollouts_within_an_iteration_each_update_the_policy(tmp_path):
-    from gym_trairl.irl.learners import Learner
+    from gym_trairl.learners.learner import Learner
 
     config = get_config("smoke", learner_steps_per_iteration=256, learner_rollout_steps=64)
     learner = Learner(TARGET, config, seed=0, reward_fn=lambda s: s[:, 8])
@@ -588,7 +588,7 @@ def test_domain_values_apply_to_their_domain_only():
 def test_ignored_terminations_reach_the_time_limit_and_keep_the_env_terminations_in_info():
     import gymnasium as gym
 
-    from gym_trairl.irl.learners import IgnoreTermination
+    from gym_trairl.learners.learner import IgnoreTermination
 
     env = IgnoreTermination(gym.make("TraIRLAnt-NoDisability-v0", max_episode_steps=60))
     env.reset(seed=0)
@@ -606,7 +606,7 @@ def test_ignored_terminations_reach_the_time_limit_and_keep_the_env_terminations
 
 
 def test_a_learner_that_ignores_terminations_wraps_its_env(tmp_path):
-    from gym_trairl.irl.learners import IgnoreTermination, Learner
+    from gym_trairl.learners.learner import IgnoreTermination, Learner
 
     config = get_config("smoke", learner_termination="ignore")
     learner = Learner("TraIRLAnt-NoDisability-v0", config, seed=0, reward_fn=None)
@@ -654,7 +654,7 @@ def _goal_env():
 
 @pytest.mark.parametrize("learner", ["PPO", "SAC"])
 def test_the_goal_bonus_adds_c_to_the_learned_reward_of_goal_transitions(learner):
-    from gym_trairl.irl.learners import Learner
+    from gym_trairl.learners.learner import Learner
 
     config = get_config(
         "smoke",
@@ -678,7 +678,7 @@ def test_the_goal_bonus_adds_c_to_the_learned_reward_of_goal_transitions(learner
 
 
 def test_the_goal_bonus_needs_a_learned_reward_and_an_env_that_reports_goals():
-    from gym_trairl.irl.learners import Learner
+    from gym_trairl.learners.learner import Learner
 
     config = get_config("smoke")
     with pytest.raises(ValueError, match="oracle"):
@@ -695,7 +695,7 @@ def test_the_goal_bonus_needs_a_learned_reward_and_an_env_that_reports_goals():
 
 
 def test_a_centred_reward_loses_its_running_mean_before_the_ppo_update(tmp_path):
-    from gym_trairl.irl.learners import Learner
+    from gym_trairl.learners.learner import Learner
 
     config = get_config("smoke", learner_normalize_reward=False, learner_rollout_steps=128)
 
@@ -737,7 +737,7 @@ def test_an_overridden_field_replaces_the_domains_own_value():
 
 
 def test_the_offset_termination_shifts_the_learned_reward_by_its_lower_bound():
-    from gym_trairl.irl.learners import IgnoreTermination, Learner, reward_lower_bound
+    from gym_trairl.learners.learner import IgnoreTermination, Learner, reward_lower_bound
     from tests.conftest import make_reward_model
 
     clipped, _, _ = make_reward_model(output="clip")
@@ -752,7 +752,7 @@ def test_the_offset_termination_shifts_the_learned_reward_by_its_lower_bound():
     lrn.close()
     # Without a lower bound (AIRL-ME's, I2L's, SFM's identity output): minus the reward's
     # minimum on random actions' states, drawn by the learner when it meets such a reward.
-    from gym_trairl.irl.learners import alive_offset, needs_offset_states, random_action_states
+    from gym_trairl.learners.learner import alive_offset, needs_offset_states, random_action_states
 
     identity = make_reward_model(output="identity")[0]
     assert reward_lower_bound(identity) is None
@@ -774,7 +774,7 @@ def test_the_offset_termination_shifts_the_learned_reward_by_its_lower_bound():
 
 
 def test_the_quantile_offset_lifts_all_but_that_share_of_random_states_to_zero():
-    from gym_trairl.irl.learners import (
+    from gym_trairl.learners.learner import (
         OFFSET_STATES_STEPS,
         Learner,
         alive_offset,
@@ -826,7 +826,7 @@ class _FallsEveryFiveSteps(gym.Env):
 
 
 def test_the_termination_penalty_is_the_offset_less_a_constant_per_episode():
-    from gym_trairl.irl.learners import Learner, alive_offset, termination_penalty
+    from gym_trairl.learners.learner import Learner, alive_offset, termination_penalty
     from tests.conftest import make_reward_model
 
     clipped = make_reward_model(output="clip")[0]  # lower bound -0.05

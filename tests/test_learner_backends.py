@@ -8,8 +8,8 @@ import torch
 
 import gym_trairl  # noqa: F401
 from gym_trairl.irl import get_config
-from gym_trairl.irl.learner_backends import GaussianActorCritic, LeanDummyVecEnv, LeanVecNormalize
-from gym_trairl.irl.learners import Learner
+from gym_trairl.learners.backends import GaussianActorCritic, LeanDummyVecEnv, LeanVecNormalize
+from gym_trairl.learners.learner import Learner
 
 TARGET = "TraIRLHalfCheetah-NoDisability-v0"
 BACKENDS = ["sb3", "sbx"]

@@ -8,7 +8,7 @@ import json
 import pytest
 
 from gym_trairl.irl.config import get_config
-from gym_trairl.irl.learners import Learner
+from gym_trairl.learners.learner import Learner
 from tests.conftest import load_benchmark
 
 ANT01 = "TraIRLAnt-Legs01Disabled-v0"

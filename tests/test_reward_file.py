@@ -299,7 +299,8 @@ def test_the_kernel_batches_of_every_size_match_numpy(cheetah_reward_file, monke
 def test_the_support_penalty_subtracts_the_distance_outside_the_experts_box(tmp_path, backend):
     import torch
 
-    from gym_trairl.irl.networks import Encoder, RewardNet
+    from gym_trairl.irl.abstraction import Encoder
+    from gym_trairl.irl.networks import RewardNet
 
     torch.manual_seed(0)
     encoder, reward = Encoder(17, 10), RewardNet(10)

@@ -18,12 +18,8 @@ from pathlib import Path
 
 import numpy as np
 
-from gym_trairl.analysis.abstraction import (
-    reward_correlation,
-    rollout_states,
-    sensitivity_profile,
-    w1_table,
-)
+from gym_trairl.analysis.abstraction import reward_correlation, rollout_states, w1_table
+from gym_trairl.analysis.latent_sensitivity import sensitivity_profile
 from gym_trairl.atomic_files import write_bytes_atomic, write_json_atomic
 from gym_trairl.provenance import machine, machine_line
 from gym_trairl.rewards import RewardModel

@@ -281,7 +281,7 @@ class TraIRLConfig:
 
 
 #: The learners' SB3 settings: the paper's SAC, and rl-zoo's HalfCheetah PPO for ``cpu``
-#: (its n_steps becomes the iteration's steps, see ``irl/learners.py``).
+#: (its n_steps becomes the iteration's steps, see ``learners/learner.py``).
 PAPER_SAC = PAPER_SAC_SETTINGS
 CPU_PPO = RL_ZOO_HALFCHEETAH_PPO
 

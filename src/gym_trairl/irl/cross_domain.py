@@ -41,9 +41,9 @@ from collections.abc import Mapping
 import numpy as np
 import torch
 
+from gym_trairl.irl.abstraction import Decoder, Encoder, sample_latent, vae_loss
 from gym_trairl.irl.config import TraIRLConfig
-from gym_trairl.irl.networks import Decoder, Encoder
-from gym_trairl.irl.objectives import critic_value, sample_latent, vae_loss
+from gym_trairl.irl.objectives import critic_value
 from gym_trairl.irl.source_model import SourceModel
 from gym_trairl.irl.trainer import SourceTask, TraIRLTrainer
 from gym_trairl.rewards import RewardModel

@@ -1,8 +1,7 @@
 """TraIRL's networks in torch (paper, Section 4; appendix table "Hyperparameter setting of TraIRL").
 
-* :class:`Encoder` p_phi(z|s): a gated linear unit ``sigmoid(s V + b_v) * (s W + b_w)``
-  (Section 4.1), a Tanh MLP, then the mean and log-std of a diagonal Gaussian z.
-* :class:`Decoder` q_psi_i(s|z): one per source task, a Tanh MLP to the state's mean.
+The encoder and the decoders (the abstraction) are in :mod:`gym_trairl.irl.abstraction`.
+
 * :class:`Critic` D_omega(z): the WGAN critic, a Tanh MLP to a scalar.
 * :class:`RewardNet` R_theta(z): a Tanh MLP to a scalar with a Tanh output (or a clip).
 * :class:`MinRewardNet`: the minimum of several Tanh MLP heads (RIME's robust reward).
@@ -14,6 +13,7 @@ reward into a :class:`gym_trairl.rewards.RewardModel` (a reward file).
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
 import torch
@@ -21,6 +21,9 @@ from torch import nn
 
 import gym_trairl
 from gym_trairl.rewards import RewardModel
+
+if TYPE_CHECKING:
+    from gym_trairl.irl.abstraction import Encoder
 
 
 def mlp(sizes: Sequence[int], activate_last: bool = False) -> nn.Sequential:
@@ -35,53 +38,6 @@ def mlp(sizes: Sequence[int], activate_last: bool = False) -> nn.Sequential:
 
 def _linears(seq: nn.Sequential) -> list[nn.Linear]:
     return [m for m in seq if isinstance(m, nn.Linear)]
-
-
-class GLU(nn.Module):
-    """``sigmoid(x V + b_v) * (x W + b_w)``: the encoder's gated input layer (Section 4.1)."""
-
-    def __init__(self, n_in: int, n_out: int):
-        super().__init__()
-        self.gate = nn.Linear(n_in, n_out)
-        self.linear = nn.Linear(n_in, n_out)
-
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return torch.sigmoid(self.gate(x)) * self.linear(x)
-
-
-class Encoder(nn.Module):
-    """p_phi(z|s) = N(mu_phi(s), diag(sigma_phi(s)^2)), shared by all source tasks."""
-
-    def __init__(
-        self,
-        observation_size: int,
-        latent_size: int,
-        hidden_sizes: Sequence[int] = (32, 32, 32),
-        glu_size: int | None = None,
-    ):
-        super().__init__()
-        self.observation_size, self.latent_size = observation_size, latent_size
-        self.hidden_sizes = tuple(hidden_sizes)
-        self.glu_size = glu_size or observation_size
-        self.glu = GLU(observation_size, self.glu_size)
-        self.body = mlp([self.glu_size, *self.hidden_sizes], activate_last=True)
-        self.mean = nn.Linear(self.hidden_sizes[-1], latent_size)
-        self.log_std = nn.Linear(self.hidden_sizes[-1], latent_size)
-
-    def forward(self, s: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        h = self.body(self.glu(s))
-        return self.mean(h), self.log_std(h).clamp(-10.0, 2.0)
-
-
-class Decoder(nn.Module):
-    """q_psi_i(s|z): a unit-variance Gaussian whose mean is a Tanh MLP of z."""
-
-    def __init__(self, latent_size: int, observation_size: int, hidden_sizes=(64, 64, 64)):
-        super().__init__()
-        self.net = mlp([latent_size, *hidden_sizes, observation_size])
-
-    def forward(self, z: torch.Tensor) -> torch.Tensor:
-        return self.net(z)
 
 
 class Critic(nn.Module):

@@ -1,7 +1,6 @@
 """The three terms of TraIRL's objective (paper, Section 4.3, equation for L).
 
-* :func:`vae_loss`: L_VAE (Section 4.1), one reconstruction term per source task through
-  that task's decoder, plus lambda_D times the KL to N(0, I).
+* L_VAE (Section 4.1): :func:`gym_trairl.irl.abstraction.vae_loss`.
 * :func:`critic_value` and :func:`gradient_penalty`: L_WGAN (Section 4.2). The critic
   maximizes E_E[D] - E_L[D], its estimate of W1(rho_E(z), rho_L(z)), kept 1-Lipschitz.
 * :func:`reward_covariance_loss`: L_F's gradient (Theorem 1 with expert-mixed samples,
@@ -11,29 +10,6 @@
 from __future__ import annotations
 
 import torch
-
-
-def kl_to_standard_normal(mean: torch.Tensor, log_std: torch.Tensor) -> torch.Tensor:
-    """KL(N(mean, std^2) || N(0, I)), summed over latent dimensions, per sample."""
-    return 0.5 * (mean.pow(2) + torch.exp(2 * log_std) - 1.0 - 2 * log_std).sum(-1)
-
-
-def sample_latent(mean: torch.Tensor, log_std: torch.Tensor) -> torch.Tensor:
-    """z ~ p_phi(z|s) by reparameterization."""
-    return mean + torch.exp(log_std) * torch.randn_like(mean)
-
-
-def vae_loss(encoder, decoder, states: torch.Tensor, kl_weight: float):
-    """-E[log q_psi(s|z)] + lambda_D KL(p_phi(z|s) || p(z)) for one task (Eq. L_VAE).
-
-    The decoder is a unit-variance Gaussian, so -log q is half the squared error (up to a
-    constant). Returns ``(loss, reconstruction, kl, z)``, ``z`` the reparameterized sample.
-    """
-    mean, log_std = encoder(states)
-    z = sample_latent(mean, log_std)
-    reconstruction = 0.5 * (decoder(z) - states).pow(2).sum(-1).mean()
-    kl = kl_to_standard_normal(mean, log_std).mean()
-    return reconstruction + kl_weight * kl, reconstruction, kl, z
 
 
 def critic_value(critic, z_expert: torch.Tensor, z_learner: torch.Tensor) -> torch.Tensor:

@@ -26,8 +26,9 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from gym_trairl.irl.abstraction import Decoder, Encoder
 from gym_trairl.irl.config import TraIRLConfig, latent_size_for
-from gym_trairl.irl.networks import Critic, Decoder, Encoder, RewardNet
+from gym_trairl.irl.networks import Critic, RewardNet
 from gym_trairl.rewards.safetensors_io import read_safetensors, write_safetensors
 
 SOURCE_MODEL_FORMAT = "gym_trairl.source_model"

@@ -35,17 +35,12 @@ import torch
 
 import gym_trairl
 from gym_trairl.atomic_files import write_bytes_atomic, write_json_atomic
+from gym_trairl.irl.abstraction import Decoder, Encoder, sample_latent, vae_loss
 from gym_trairl.irl.config import TraIRLConfig, latent_size_for
-from gym_trairl.irl.learners import Learner
-from gym_trairl.irl.networks import Critic, Decoder, Encoder, RewardNet, to_reward_model
-from gym_trairl.irl.objectives import (
-    critic_value,
-    gradient_penalty,
-    reward_covariance_loss,
-    sample_latent,
-    vae_loss,
-)
+from gym_trairl.irl.networks import Critic, RewardNet, to_reward_model
+from gym_trairl.irl.objectives import critic_value, gradient_penalty, reward_covariance_loss
 from gym_trairl.irl.tasks import EnvLike, make_env
+from gym_trairl.learners.learner import Learner
 from gym_trairl.rewards import RewardModel
 
 #: Columns of the per-iteration log, in order (CSV header and TensorBoard tags).

@@ -33,7 +33,8 @@ from gym_trairl.irl.config import (
     CANDIDATE_SELECTION_SEED_OFFSET,
     TraIRLConfig,
 )
-from gym_trairl.irl.learners import (
+from gym_trairl.irl.tasks import EnvLike, make_env, task_name
+from gym_trairl.learners.learner import (
     IgnoreTermination,
     Learner,
     alive_offset,
@@ -41,7 +42,6 @@ from gym_trairl.irl.learners import (
     random_action_states,
     termination_penalty,
 )
-from gym_trairl.irl.tasks import EnvLike, make_env, task_name
 from gym_trairl.rewards import RewardModel, as_reward_model
 
 

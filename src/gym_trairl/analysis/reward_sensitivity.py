@@ -5,7 +5,7 @@ A finite-difference version of the paper's abstraction sensitivity analysis (app
 change of R per step of ``step`` standard deviations in each state dimension, at the given
 states. Run on a training run's checkpoint::
 
-    python -m gym_trairl.analysis.sensitivity RUN_DIR
+    python -m gym_trairl.analysis.reward_sensitivity RUN_DIR
 """
 
 from __future__ import annotations

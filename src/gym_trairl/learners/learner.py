@@ -28,14 +28,14 @@ from stable_baselines3.common.running_mean_std import RunningMeanStd
 
 from gym_trairl.experts.presets import PAPER_SAC_ACTION_NOISE
 from gym_trairl.irl.config import TraIRLConfig
-from gym_trairl.irl.learner_backends import (
+from gym_trairl.irl.tasks import EnvLike, make_env, task_name
+from gym_trairl.learners.backends import (
     GaussianActorCritic,
     LeanDummyVecEnv,
     LeanVecNormalize,
     algorithms,
     build_model,
 )
-from gym_trairl.irl.tasks import EnvLike, make_env, task_name
 
 RewardFn = Callable[[np.ndarray], np.ndarray]
 
@@ -345,7 +345,7 @@ class Learner:
         def make() -> gym.Env:
             base = make_env(env)
             if reset_states is not None:
-                from gym_trairl.irl.demonstration_resets import DemonstrationResets
+                from gym_trairl.learners.demonstration_resets import DemonstrationResets
 
                 base = DemonstrationResets(base, reset_states, config.learner_demo_reset, seed)
             if config.learner_termination == "ignore":

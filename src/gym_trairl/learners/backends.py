@@ -1,4 +1,4 @@
-"""Learner backends: what the RL learners of :mod:`gym_trairl.irl.learners` need of SB3 / SBX.
+"""Learner backends: what the RL learners of :mod:`gym_trairl.learners.learner` need of SB3 / SBX.
 
 Every use of a Stable-Baselines3 or SBX internal is here, so a new SB3 release has one
 file to check:
