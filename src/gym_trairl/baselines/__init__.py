@@ -18,7 +18,7 @@ its reward so that a step alive is never worth less than ending
 (``learner_termination="offset"``, the ``cpu`` preset's for Ant): TraIRL's tanh reward by its
 bound, +1; the identity-output rewards of AIRL-ME, I2L and SFM, which have no bound, by
 minus their minimum on random actions' states
-(:func:`gym_trairl.irl.learners.termination_shift`).
+(:func:`gym_trairl.learners.learner.termination_shift`).
 """
 
 from gym_trairl.baselines.airl_abstraction import AIRLAbstractionTrainer

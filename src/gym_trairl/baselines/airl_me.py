@@ -52,9 +52,9 @@ from gym_trairl.baselines.common import (
     with_learner_log_std,
 )
 from gym_trairl.irl.config import TraIRLConfig
-from gym_trairl.irl.learners import Learner
 from gym_trairl.irl.networks import RewardNet, mlp
 from gym_trairl.irl.trainer import SourceTask, TraIRLTrainer
+from gym_trairl.learners.learner import Learner
 from gym_trairl.rewards import RewardModel
 
 

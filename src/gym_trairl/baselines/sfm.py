@@ -46,10 +46,10 @@ import torch
 from gym_trairl.baselines.airl_me import AIRLMESource
 from gym_trairl.baselines.common import VAEAbstraction, split_transitions, transition_rows
 from gym_trairl.irl.config import TraIRLConfig
-from gym_trairl.irl.learners import Learner
 from gym_trairl.irl.networks import RewardNet, mlp
 from gym_trairl.irl.tasks import make_env
 from gym_trairl.irl.trainer import TraIRLTrainer
+from gym_trairl.learners.learner import Learner
 from gym_trairl.rewards import RewardModel
 
 

@@ -95,7 +95,7 @@ def _make_vec_env(env_id: str, preset: ExpertPreset, seed: int, monitor_dir: Pat
 
 def _new_model(preset: ExpertPreset, venv, seed: int):
     """The preset's SB3 model (the factory the IRL learners use too)."""
-    from gym_trairl.irl.learner_backends import build_model
+    from gym_trairl.learners.backends import build_model
 
     if preset.algorithm not in ("PPO", "SAC"):
         raise ValueError(f"preset {preset.name!r}: unknown algorithm {preset.algorithm!r}")
@@ -114,7 +114,7 @@ def _new_model(preset: ExpertPreset, venv, seed: int):
 
 def _algorithm_class(preset: ExpertPreset):
     """The SB3 / SBX class that loads the preset's checkpoints."""
-    from gym_trairl.irl.learner_backends import algorithms
+    from gym_trairl.learners.backends import algorithms
 
     return algorithms(preset.backend)[preset.algorithm]
 
