@@ -4,24 +4,25 @@ Run with ``make demo`` (or ``python -m gym_trairl.demo``). It
 
 1. makes every registered task, rolls out a random policy and prints a table;
 2. shows each shipped expert's recorded true return beside the random policy's;
-3. if the pretrained HalfCheetah reward is shipped, trains a fresh PPO policy on it alone in
-   ``TraIRLHalfCheetah-NoDisability-v0`` (Algorithm 2) and prints its true return beside a
-   random policy's and the expert's;
+3. trains a fresh PPO policy on the shipped HalfCheetah reward alone in
+   ``TraIRLHalfCheetah-NoDisability-v0`` (Algorithm 2; in a second process, beside steps 1,
+   2 and 4) and prints its true return beside a random policy's and the expert's, and how
+   far it is from the expert;
 4. collects a few demonstrations from the shipped HalfCheetah experts and runs a few TraIRL
    iterations on them (Algorithm 1), printing the critic's W1 estimate per source;
 5. saves a plot of steps 3-4, and a GIF of the policy of step 3.
 
 Everything it writes (datasets, runs, the reward file, ``demo.png``, ``transferred.gif``)
 goes to ``demo_output/``.
-
-Parts whose inputs are not shipped yet are skipped with a message saying what is missing.
 """
 
 from __future__ import annotations
 
 import argparse
+import multiprocessing
 import os
 import shutil
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import gymnasium as gym
@@ -29,9 +30,13 @@ import numpy as np
 
 import gym_trairl
 from gym_trairl.evaluation import evaluate
+from gym_trairl.irl.config import CPU
 from gym_trairl.rewards import SHIPPED_REWARDS_DIR
 
 TARGET = "TraIRLHalfCheetah-NoDisability-v0"
+#: The transfer's budget: twice the ``cpu`` preset's, which the demo's second process trains
+#: in about four minutes on one core of the 2-core dev machine (docs/guide.md, "The demo").
+DEMO_TRANSFER_STEPS = 2 * CPU.transfer_steps
 PRETRAINED_REWARD = SHIPPED_REWARDS_DIR / "halfcheetah.safetensors"
 
 
@@ -77,31 +82,56 @@ def print_tasks(episodes: int) -> dict[str, float]:
         random_returns[row["env_id"]] = row["random_return"]
     print(
         f"\nrandom: mean true return of {episodes} seeded episodes; expert: the shipped "
-        "expert's 25-episode mean (manifest.json); '-': not shipped yet. disabled: legs "
+        "expert's 25-episode mean (manifest.json); '-': no expert ships for it. disabled: legs "
         "(HalfCheetah, Ant) or arm joints (assistive tasks, action index).\n"
     )
     return random_returns
 
 
-def transfer_demo(steps: int, work: Path, random_return: float):
-    if not PRETRAINED_REWARD.exists():
-        print(
-            "[transfer] skipped: the pretrained HalfCheetah reward is not shipped yet "
-            "(trairl reward ship, with the file a benchmark table chose, writes it).\n"
-        )
-        return None
-    from gym_trairl.experts import load_manifest
+def run_transfer(steps: int, work: Path) -> dict:
+    """Algorithm 2 on the shipped reward: a fresh PPO learner (the ``cpu`` preset's) trains on
+    the learned reward alone in :data:`TARGET`; its evaluation on the true reward. Runs in a
+    process of its own, beside the rest of the demo."""
+    import torch
+
     from gym_trairl.irl import get_config
     from gym_trairl.irl.transfer import transfer
 
-    print(f"[transfer] PPO, {steps:,} steps on the shipped learned reward in {TARGET} ...")
+    torch.set_num_threads(1)
     evaluation, record = transfer(
-        TARGET, PRETRAINED_REWARD, get_config("cpu", transfer_steps=steps), work / "transfer"
+        TARGET,
+        PRETRAINED_REWARD,
+        get_config("cpu", transfer_steps=steps),
+        work / "transfer",
+        progress=False,
     )
+    return {
+        "mean": evaluation.mean,
+        "std": evaluation.std,
+        "text": str(evaluation),
+        "wall_time_s": record["wall_time_s"],
+    }
+
+
+def report_transfer(result: dict, steps: int, work: Path, random_return: float):
+    """Print the transferred policy's true return beside a random policy's and the expert's,
+    and how far it is from the expert; record a clip of it."""
+    from gym_trairl.experts import load_manifest
+
     expert = load_manifest().get(TARGET, {}).get("return_mean")
-    print(f"  learned-reward policy: {evaluation}")
+    print(
+        f"[transfer] a fresh PPO policy, {steps:,} steps on the shipped learned reward alone "
+        f"in {TARGET} ({result['wall_time_s'] / 60:.1f} min):"
+    )
+    print(f"  learned-reward policy: {result['text']}")
     print(f"  random policy:         {random_return:,.1f}")
-    print(f"  shipped expert:        {expert:,.1f}" if expert else "  shipped expert: -")
+    if expert:
+        print(f"  shipped expert:        {expert:,.1f}")
+        share = (result["mean"] - random_return) / (expert - random_return)
+        print(
+            f"  the learned-reward policy earns {result['mean'] / expert:.2f} x the expert's "
+            f"true return ({share:.2f} of the way from random actions to the expert)"
+        )
     try:
         from gym_trairl.render import load_policy, record
 
@@ -122,9 +152,6 @@ def training_demo(iterations: int, work: Path):
     from gym_trairl.irl import SourceTask, TraIRLTrainer, get_config
 
     sources = [e for e in load_manifest() if e.startswith("TraIRLHalfCheetah-") and e != TARGET]
-    if not sources:
-        print("[training] skipped: no HalfCheetah source-task expert is shipped yet.\n")
-        return None
     print(
         f"[training] {iterations} TraIRL iterations (cpu preset) on 3 demonstrations "
         f"from each shipped source expert: {', '.join(sources)}"
@@ -133,9 +160,7 @@ def training_demo(iterations: int, work: Path):
     tasks = []
     for env_id in sources:
         dataset = collect_demonstrations(env_id, episodes=3, seed=0)
-        tasks.append(
-            SourceTask(env_id, __import__("numpy").concatenate(demonstration_states(dataset)))
-        )
+        tasks.append(SourceTask(env_id, np.concatenate(demonstration_states(dataset))))
     config = get_config("cpu", iterations=iterations)
     trainer = TraIRLTrainer(tasks, config, work / "traIRL", seed=0)
     trainer.train(progress=True)
@@ -153,30 +178,16 @@ def plot(monitor_csv, history, path: Path) -> None:
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(1, 2, figsize=(11, 4))
-    if monitor_csv is not None and Path(monitor_csv).exists():
-        lines = Path(monitor_csv).read_text().splitlines()[2:]
-        returns = [float(line.split(",")[0]) for line in lines]
-        steps = np.cumsum([int(line.split(",")[1]) for line in lines])
-        axes[0].plot(steps, returns)
-    else:
-        axes[0].text(
-            0.5,
-            0.5,
-            "not run: no pretrained reward shipped",
-            ha="center",
-            transform=axes[0].transAxes,
-        )
+    lines = Path(monitor_csv).read_text().splitlines()[2:]
+    returns = [float(line.split(",")[0]) for line in lines]
+    steps = np.cumsum([int(line.split(",")[1]) for line in lines])
+    axes[0].plot(steps, returns)
     axes[0].set_title("transfer: true return while training on the learned reward", fontsize=9)
     axes[0].set_xlabel("env steps")
-    if history:
-        its = [r["iteration"] for r in history]
-        for key in [k for k in history[0] if k.startswith("w1/")]:
-            axes[1].plot(its, [r[key] for r in history], label=key)
-        axes[1].legend(fontsize=8)
-    else:
-        axes[1].text(
-            0.5, 0.5, "not run: no source expert shipped", ha="center", transform=axes[1].transAxes
-        )
+    its = [r["iteration"] for r in history]
+    for key in [k for k in history[0] if k.startswith("w1/")]:
+        axes[1].plot(its, [r[key] for r in history], label=key)
+    axes[1].legend(fontsize=8)
     axes[1].set_title("training: critic's W1 estimate per source", fontsize=9)
     axes[1].set_xlabel("iteration")
     fig.tight_layout()
@@ -187,20 +198,34 @@ def plot(monitor_csv, history, path: Path) -> None:
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--episodes", type=int, default=2, help="random-policy episodes per task")
-    parser.add_argument("--transfer-steps", type=int, default=100_000)
+    parser.add_argument(
+        "--transfer-steps",
+        type=int,
+        default=DEMO_TRANSFER_STEPS,
+        help=f"the transferred learner's env steps ({DEMO_TRANSFER_STEPS:,})",
+    )
     parser.add_argument("--iterations", type=int, default=3)
     parser.add_argument("--work-dir", type=Path, default=Path("demo_output"))
     args = parser.parse_args(argv)
     import torch
 
     torch.set_num_threads(1)
-    random_returns = print_tasks(args.episodes)
     work = args.work_dir
     if work.exists():
         shutil.rmtree(work)  # the demo always starts afresh
     work.mkdir(parents=True)
-    monitor = transfer_demo(args.transfer_steps, work, random_returns[TARGET])
-    history = training_demo(args.iterations, work)
+    # The transfer (the longest part) trains in a second process while this one goes on.
+    with ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn")) as pool:
+        future = pool.submit(run_transfer, args.transfer_steps, work)
+        print(
+            f"[transfer] started in a second process: {args.transfer_steps:,} PPO steps on "
+            "the shipped HalfCheetah reward\n"
+        )
+        random_returns = print_tasks(args.episodes)
+        history = training_demo(args.iterations, work)
+        print("[transfer] waiting for the second process ...")
+        result = future.result()
+    monitor = report_transfer(result, args.transfer_steps, work, random_returns[TARGET])
     plot(monitor, history, work / "demo.png")
 
 
