@@ -395,7 +395,14 @@ def test_sbx_sac_experts_export_and_resume(tmp_path):
 
     from gym_trairl.experts.policy import export_sb3_policy
 
-    model = SAC("MlpPolicy", gym.make(CHEETAH), learning_starts=10, seed=0)
+    # The networks of the override below: JAX compiles each shape once.
+    model = SAC(
+        "MlpPolicy",
+        gym.make(CHEETAH),
+        learning_starts=10,
+        seed=0,
+        policy_kwargs={"net_arch": [32, 32]},
+    )
     model.learn(40)
     policy = export_sb3_policy(model)
     obs = np.random.default_rng(1).normal(size=(16, 17))
