@@ -6,13 +6,14 @@ file that is read strictly and never executes anything it holds.
 
 * :mod:`~gym_trairl.rewards.file_format`: the file's metadata, config and tensors
   (``docs/reward_file.md``); :mod:`~gym_trairl.rewards.safetensors_io` reads and writes
-  safetensors without the ``safetensors`` package.
+  the safetensors container (with the ``safetensors`` package, numpy only: no torch).
 * :mod:`~gym_trairl.rewards.model`: :class:`RewardModel`, the reward evaluated with numpy or
   with the compiled kernel (``_reward_kernel.c``). Its scoring API, which the wrappers use:
   ``model(obs)`` (checked), :meth:`RewardModel.score_one` and
   :meth:`RewardModel.score_batch` (hot paths after a one-time observation-space check),
   :meth:`RewardModel.next_step_mask` (a vector env's autoreset bookkeeping).
-* :func:`shipped_reward`: the rewards that come with the package.
+* :func:`shipped_reward`: the rewards that come with the package; :func:`ship_reward` (and
+  ``trairl reward ship``) adds one.
 """
 
 from __future__ import annotations
