@@ -343,6 +343,28 @@ def test_an_unknown_reward_learner_is_named(tmp_path):
         trainer_for("gail", [REAR], get_config("smoke"), tmp_path)
 
 
+@pytest.mark.parametrize("method", ["airl-me", "i2l", "rime"])
+def test_a_baselines_own_learner_log_std_is_an_option_of_the_baselines_that_have_one(
+    tmp_path, monkeypatch, method
+):
+    from gym_trairl.baselines import trainer_for
+    from gym_trairl.experts.demonstrations import collect_demonstrations
+
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path / "datasets"))
+    rng = np.random.default_rng(0)
+    collect_demonstrations(
+        REAR, episodes=1, expert=lambda obs: rng.uniform(-1, 1, 6).astype(np.float32)
+    )
+    config = get_config("smoke")
+    if method == "rime":
+        with pytest.raises(ValueError, match="has none"):
+            trainer_for(method, [REAR], config, tmp_path / "r", baseline_log_std_init=-1.0)
+        return
+    trainer = trainer_for(method, [REAR], config, tmp_path / "r", baseline_log_std_init=-1.5)
+    log_std = trainer.learners[0].model.policy.log_std.detach().numpy()
+    np.testing.assert_allclose(log_std, -1.5)
+
+
 # -- I2L ---------------------------------------------------------------------------------------
 def short_episode_sources(steps: int = 100) -> list[SourceTask]:
     """Sources whose episodes end after ``steps`` steps, so the smoke preset finishes some."""

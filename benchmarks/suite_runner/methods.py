@@ -169,7 +169,13 @@ def preset_config(preset: str, overrides: dict):
 #: Method fields that are a trainer's options, not config fields (one-shot transfer's).
 #: ``adaptation_wgan_weight`` is the one-shot encoder's lambda_WGAN (``OneShotTrainer``'s
 #: ``wgan_weight``; the config's own ``wgan_weight`` is the source critic's).
-TRAINER_OPTIONS = ("source_model", "cycle_weight", "adaptation_wgan_weight", "relabel")
+TRAINER_OPTIONS = (
+    "source_model",
+    "cycle_weight",
+    "adaptation_wgan_weight",
+    "relabel",
+    "baseline_log_std_init",  # AIRL-ME's and I2L's own learners (baselines.trainer_for)
+)
 
 
 def config_fields(row: dict) -> dict:

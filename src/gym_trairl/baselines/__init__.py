@@ -21,6 +21,8 @@ minus their minimum on random actions' states
 (:func:`gym_trairl.learners.learner.termination_shift`).
 """
 
+from dataclasses import replace
+
 from gym_trairl.baselines.airl_abstraction import AIRLAbstractionTrainer
 from gym_trairl.baselines.airl_me import AIRL_ME, AIRLMEConfig, AIRLMESource, AIRLMETrainer
 from gym_trairl.baselines.i2l import I2L, I2LConfig, I2LTrainer, PriorityBuffer
@@ -61,6 +63,8 @@ def trainer_for(
     task, its demonstrations' first episode the one expert trajectory, and ``options``
     give ``source_model`` (a file) and optionally ``cycle_weight`` and ``wgan_weight``;
     ``"zero-shot"`` the same without a demonstration, ``relabel`` its goal criterion.
+    ``"airl-me"`` and ``"i2l"`` take ``baseline_log_std_init``: the initial log std of
+    their own learners, instead of their default (:class:`AIRLMEConfig`, :class:`I2LConfig`).
 
     Raises:
         ValueError: an unknown name, or not one dataset ID per source.
@@ -114,21 +118,32 @@ def trainer_for(
             resume=resume,
             **options,
         )
+    own = {}
+    if "baseline_log_std_init" in options:
+        if name not in ("airl-me", "i2l"):
+            raise ValueError(
+                "baseline_log_std_init sets the initial log std of AIRL-ME's and I2L's own "
+                f"learners; reward learner {name!r} has none (set learner_log_std_init)"
+            )
+        own["learner_log_std_init"] = float(options.pop("baseline_log_std_init"))
+        if name == "i2l":
+            own["ant_learner_log_std_init"] = own["learner_log_std_init"]
     if options:
         raise ValueError(f"reward learner {name!r} takes no options, found {sorted(options)}")
     if name in ("airl-me", "airl-abstraction", "sfm-abstraction"):
         sources = [AIRLMESource.from_demonstrations(e, d) for e, d in pairs]
-        cls = {
-            "airl-me": AIRLMETrainer,
-            "airl-abstraction": AIRLAbstractionTrainer,
-            "sfm-abstraction": SFMTrainer,
-        }[name]
+        if name == "airl-me":
+            airl = replace(AIRL_ME, **own)
+            return AIRLMETrainer(sources, config, run_dir, seed=seed, resume=resume, airl=airl)
+        cls = {"airl-abstraction": AIRLAbstractionTrainer, "sfm-abstraction": SFMTrainer}[name]
         return cls(sources, config, run_dir, seed=seed, resume=resume)
     sources = [SourceTask.from_demonstrations(e, d) for e, d in pairs]
     if name == "rime":
         return RIMETrainer(sources, config, run_dir, seed=seed, resume=resume)
     if name == "i2l":
-        return I2LTrainer(sources, config, run_dir, seed=seed, resume=resume)
+        return I2LTrainer(
+            sources, config, run_dir, seed=seed, resume=resume, i2l=replace(I2L, **own)
+        )
     if name == "f-irl":
         config = config.replace(abstraction="none")
     return TraIRLTrainer(sources, config, run_dir, seed=seed, resume=resume)
