@@ -166,9 +166,10 @@ def reward_pearson(
 
 
 def retrain_results(suite: Suite, seeds: int | dict, methods, stages: list[Stage]) -> dict:
-    """The source re-training check (``--retrain-check``) of each method whose every seed
-    and source has finished, with the source oracles', read from the stage folders: per
-    source, the fresh learner's true return per seed, its oracle's, and their ratio."""
+    """The source re-training check (``--retrain-check``) of each method, read from the
+    stage folders: the seeds 0, 1, ... whose check (and its oracle's) has finished in every
+    source, per source the fresh learner's true return per seed, its oracle's, their
+    ratio and its IQM and CI. A row whose seed 0 has not finished has none."""
     folders = list(dict.fromkeys(s.folder for s in stages))
 
     def record(name: str) -> dict | None:
@@ -180,15 +181,26 @@ def retrain_results(suite: Suite, seeds: int | dict, methods, stages: list[Stage
 
     out: dict = {}
     for method in methods:
+        # The seeds 0, 1, ... whose check has finished in every source (up to the row's).
+        n = 0
+        while n < seed_count(seeds, method) and all(
+            record(retrain_stage_name(m, source, n)) is not None
+            for source in suite.sources
+            for m in (method, "oracle")
+        ):
+            n += 1
+        if n == 0:
+            continue
         cells = {}
         for source in suite.sources:
-            n = seed_count(seeds, method)
-            mine = [record(retrain_stage_name(method, source, k)) for k in range(n)]
-            oracle = [record(retrain_stage_name("oracle", source, k)) for k in range(n)]
-            if any(r is None for r in mine + oracle):
-                break
-            returns = [r["evaluation"]["mean"] for r in mine]
-            references = [r["evaluation"]["mean"] for r in oracle]
+            returns = [
+                record(retrain_stage_name(method, source, k))["evaluation"]["mean"]
+                for k in range(n)
+            ]
+            references = [
+                record(retrain_stage_name("oracle", source, k))["evaluation"]["mean"]
+                for k in range(n)
+            ]
             ratios = [_ratio(m, o) for m, o in zip(returns, references, strict=True)]
             cells[source] = {
                 "per_seed": returns,
@@ -196,8 +208,7 @@ def retrain_results(suite: Suite, seeds: int | dict, methods, stages: list[Stage
                 "over_oracle_per_seed": ratios,
                 "iqm_over_oracle": _interval(ratios),
             }
-        else:
-            out[method] = cells
+        out[method] = cells
     return out
 
 
