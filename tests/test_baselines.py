@@ -363,6 +363,12 @@ def test_a_baselines_own_learner_log_std_is_an_option_of_the_baselines_that_have
     trainer = trainer_for(method, [REAR], config, tmp_path / "r", baseline_log_std_init=-1.5)
     log_std = trainer.learners[0].model.policy.log_std.detach().numpy()
     np.testing.assert_allclose(log_std, -1.5)
+    if method == "airl-me":
+        other = trainer_for(method, [REAR], config, tmp_path / "s", airl_discriminator_steps=2)
+        assert other.airl.discriminator_steps == 2
+    else:
+        with pytest.raises(ValueError, match="no AIRL-ME discriminator"):
+            trainer_for(method, [REAR], config, tmp_path / "s", airl_discriminator_steps=2)
 
 
 # -- I2L ---------------------------------------------------------------------------------------

@@ -175,6 +175,7 @@ TRAINER_OPTIONS = (
     "adaptation_wgan_weight",
     "relabel",
     "baseline_log_std_init",  # AIRL-ME's and I2L's own learners (baselines.trainer_for)
+    "airl_discriminator_steps",  # AIRL-ME's discriminator updates per iteration
 )
 
 

@@ -64,7 +64,8 @@ def trainer_for(
     give ``source_model`` (a file) and optionally ``cycle_weight`` and ``wgan_weight``;
     ``"zero-shot"`` the same without a demonstration, ``relabel`` its goal criterion.
     ``"airl-me"`` and ``"i2l"`` take ``baseline_log_std_init``: the initial log std of
-    their own learners, instead of their default (:class:`AIRLMEConfig`, :class:`I2LConfig`).
+    their own learners, instead of their default (:class:`AIRLMEConfig`, :class:`I2LConfig`);
+    ``"airl-me"`` also ``airl_discriminator_steps`` (its discriminator updates per iteration).
 
     Raises:
         ValueError: an unknown name, or not one dataset ID per source.
@@ -119,6 +120,13 @@ def trainer_for(
             **options,
         )
     own = {}
+    if "airl_discriminator_steps" in options:
+        if name != "airl-me":
+            raise ValueError(
+                "airl_discriminator_steps sets AIRL-ME's discriminator updates per iteration; "
+                f"reward learner {name!r} has no AIRL-ME discriminator"
+            )
+        own["discriminator_steps"] = int(options.pop("airl_discriminator_steps"))
     if "baseline_log_std_init" in options:
         if name not in ("airl-me", "i2l"):
             raise ValueError(
