@@ -3,8 +3,6 @@ PYTHON ?= python3.11
 VENV ?= .venv
 BIN := $(VENV)/bin
 # An unpinned torch would download a multi-GB CUDA build: pin the CPU build first.
-# --no-compile: Python compiles the modules it imports on first use, not every file of
-# torch, JAX and Ray at install.
 TORCH := torch==2.13.0
 
 .PHONY: venv demo test lint clean
@@ -14,8 +12,8 @@ $(BIN)/python:
 	$(BIN)/python -m pip install --quiet --upgrade pip
 
 $(VENV)/.installed: $(BIN)/python pyproject.toml setup.py src/gym_trairl/rewards/_reward_kernel.c
-	$(BIN)/python -m pip install --quiet --no-compile $(TORCH)
-	$(BIN)/python -m pip install --quiet --no-compile -e ".[train,jax,distributed,render,test]"
+	$(BIN)/python -m pip install --quiet $(TORCH)
+	$(BIN)/python -m pip install --quiet -e ".[train,jax,distributed,render,test]"
 	touch $@
 
 venv: $(VENV)/.installed
