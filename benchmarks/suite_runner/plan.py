@@ -52,6 +52,11 @@ def method_stage_names(stages: list[Stage], methods, targets, sources=()) -> set
 SEED_IN_NAME = re.compile(r"-seed(\d+)(?:-try\d+)?$")
 
 
+def _seed_of(name: str) -> int:
+    """The seed in a stage's name (:data:`SEED_IN_NAME`)."""
+    return int(SEED_IN_NAME.search(name).group(1))
+
+
 def table_scope(
     suite_name: str,
     preset: str,
@@ -119,7 +124,7 @@ def table_scope(
     def leading_seeds(owned: set[str]) -> int:
         by_seed: dict[int, set[str]] = {}
         for name in owned:
-            by_seed.setdefault(int(SEED_IN_NAME.search(name).group(1)), set()).add(name)
+            by_seed.setdefault(_seed_of(name), set()).add(name)
         n = 0
         while n in by_seed and by_seed[n] <= finished:
             n += 1
@@ -139,9 +144,9 @@ def table_scope(
     left_out = tuple(m for m in methods if m not in kept)
     seeds_per_row = {m: seeds_per_row[m] for m in kept}
     keep = set(finished) - everyone
-    keep |= {n for n in oracle if int(SEED_IN_NAME.search(n).group(1)) < oracle_seeds}
+    keep |= {n for n in oracle if _seed_of(n) < oracle_seeds}
     for m in kept:
-        keep |= {n for n in owned[m] if int(SEED_IN_NAME.search(n).group(1)) < seeds_per_row[m]}
+        keep |= {n for n in owned[m] if _seed_of(n) < seeds_per_row[m]}
     return suite, config, [s for s in stages if s.name in keep], kept, seeds_per_row, left_out
 
 
