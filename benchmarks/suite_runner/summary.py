@@ -172,6 +172,7 @@ def retrain_results(suite: Suite, seeds: int | dict, methods, stages: list[Stage
     ratio and its IQM and CI. A row whose seed 0 has not finished has none."""
     folders = list(dict.fromkeys(s.folder for s in stages))
 
+    @functools.cache
     def record(name: str) -> dict | None:
         for folder in folders:
             path = folder / f"{name}.json"
