@@ -82,6 +82,14 @@ CANDIDATES: dict[str, tuple[str, dict]] = {
         "the cpu PPO with a 5x learning rate (1e-4) and log std -1",
         {"learner_kwargs": {**CPU_PPO, "learning_rate": 1e-4}, "learner_log_std_init": -1.0},
     ),
+    "ppo-cpu-gamma0.99": (
+        "the cpu PPO with gamma 0.99 (a fall 100 steps ahead still counts)",
+        {"learner_kwargs": {**CPU_PPO, "gamma": 0.99}},
+    ),
+    "ppo-cpu-2M": (
+        "the cpu PPO with twice the cpu budget (2M steps)",
+        {"transfer_steps": 2_000_000},
+    ),
 }
 #: The budget of the SAC candidates: the SAC experts of legs 1,3 and 0,2 reached 3,402 and
 #: 3,366 in 350k steps (docs/locomotion_experts.md); SAC runs at ~93 env steps/s on Ant.
