@@ -194,26 +194,59 @@ def test_trairl_analyze_tsne_embeds_both_spaces(tmp_path, cheetah_reward_file):
     assert (out / "t.png").stat().st_size > 0
 
 
-def test_the_reward_ladder_scores_rungs_from_random_actions_to_the_expert(tmp_path):
-    """scripts/reward_ladder.py on a random 17-dim reward: the true reward's progress runs
+def test_the_reward_ladder_scores_rungs_from_random_actions_to_the_expert(tmp_path, capsys):
+    """trairl analyze ladder on a random 17-dim reward: the true reward's progress runs
     from 0 (random actions) to 1 (the expert), and each rung's learned reward is reported."""
-    from tests.conftest import load_script, make_reward_model
+    import json
 
-    module = load_script("reward_ladder")
+    from gym_trairl.analysis import probes
+    from gym_trairl.cli import main
+    from tests.conftest import make_reward_model
+
     path = tmp_path / "r.safetensors"
     make_reward_model(obs_size=17, latent=4)[0].save(path)
-    out = tmp_path / "ladder"
+    out = tmp_path / "analysis"
     task = "TraIRLHalfCheetah-NoDisability-v0"
-    data = module.main([str(path), "--task", task, "--episodes", "1", "--out", str(out)])
-    true = data["true"]["progress"]
+    args = ["analyze", "ladder", str(path), "--task", task, "--episodes", "1"]
+    assert main([*args, "--out-dir", str(out), "--name", "ladder"]) == 0
+    data = json.loads((out / "ladder.json").read_text())
+    true = {float(k): v for k, v in data["true"]["progress"].items()}
     assert true[1.0] == 0.0 and true[0.0] == 1.0
-    assert data["true"]["mean"][0.0] > data["true"]["mean"][1.0] + 1  # the expert runs
+    assert data["true"]["mean"]["0.0"] > data["true"]["mean"]["1.0"] + 1  # the expert runs
     row = data["rewards"][str(path)]
-    assert set(row["mean"]) == set(module.RUNGS) and all(v >= 0 for v in row["std"].values())
-    assert row["progress"][1.0] == 0.0
-    assert module.progress({1.0: 2.0, 0.5: 2.0, 0.0: 2.0})[0.5] is None  # no gap, no scale
-    assert module.progress({1.0: 0.0, 0.5: 1.0, 0.0: 4.0})[0.5] == 0.25
-    assert (out.with_suffix(".png")).stat().st_size > 0
-    assert "eps 0.25" in out.with_suffix(".md").read_text()
-    with pytest.raises(SystemExit):
-        module.main([str(path), "--task", "TraIRLAnt-Leg0Disabled-v0", "--out", str(out)])
+    assert {float(k) for k in row["mean"]} == set(probes.RUNGS)
+    assert all(v >= 0 for v in row["std"].values()) and row["progress"]["1.0"] == 0.0
+    assert probes.progress({1.0: 2.0, 0.5: 2.0, 0.0: 2.0})[0.5] is None  # no gap, no scale
+    assert probes.progress({1.0: 0.0, 0.5: 1.0, 0.0: 4.0})[0.5] == 0.25
+    assert (out / "ladder.png").stat().st_size > 0
+    md = (out / "ladder.md").read_text()
+    assert "eps 0.25" in md and "trairl analyze ladder" in md  # the command that made it
+    # a task without a shipped expert, and a missing reward file: one clear error each
+    assert main(["analyze", "ladder", str(path), "--task", "TraIRLAnt-Leg0Disabled-v0"]) == 2
+    assert "shipped expert expected" in capsys.readouterr().err
+    assert main(["analyze", "ladder", str(tmp_path / "none.safetensors"), "--task", task]) == 2
+    assert "not found" in capsys.readouterr().err
+
+
+def test_the_flip_probe_rates_an_upside_down_cheetah(tmp_path):
+    """trairl analyze flip: random actions from a start on its back are upside down (root
+    angle near pi) and every set and swept angle gets a mean learned reward."""
+    from gym_trairl.analysis import probes
+    from gym_trairl.analysis.abstraction import rollout_states
+    from tests.conftest import make_reward_model
+
+    task = "TraIRLHalfCheetah-FrontDisabled-v0"
+    flipped, _ = rollout_states(task, None, 1, 0, max_steps=20, on_reset=probes._turn_over)
+    upright, _ = rollout_states(task, None, 1, 0, max_steps=20)
+    assert np.abs(flipped[:, probes.ROOT_ANGLE]).min() > 2.0
+    assert np.abs(upright[:, probes.ROOT_ANGLE]).max() < 1.0
+    path = tmp_path / "r.safetensors"
+    make_reward_model(obs_size=17, latent=4)[0].save(path)
+    models = probes.load_rewards([path])
+    data = probes.flip_probe(models, [task], episodes=1, steps=20)
+    entry = data["rewards"][str(path)][task]
+    assert len(entry["expert, root angle swept"]) == len(probes.FLIP_ANGLES)
+    assert all(np.isfinite(entry[k]) for k in ("expert", "random", "random, upside down"))
+    assert "upside down" in probes.flip_markdown(data)
+    with pytest.raises(ValueError, match="HalfCheetah tasks expected"):
+        probes.flip_probe(models, ["TraIRLAnt-Leg0Disabled-v0"])

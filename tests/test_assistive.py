@@ -333,8 +333,9 @@ def test_the_expert_presets_cover_the_assistive_domain():
 
 
 def test_the_locked_elbow_can_reach_the_mouth_from_the_drinking_start():
-    """scripts/assistive_diagnostics.py: from the old home the locked elbow kept the cup out
-    of reach; from the drinking start the other six joints reach the mouth."""
+    """scripts/assistive_diagnostics.py: from the one start pose shared by every task the
+    locked elbow keeps the cup out of reach; from the drinking start the other six joints
+    reach the mouth."""
     module = load_script("assistive_diagnostics")
     rows = {(r["env_id"], r["start"]): r for r in module.reachability(seeds=2)}
     drinking = "TraIRLDrinking-StaticElbowDisabled-v0"
@@ -343,7 +344,7 @@ def test_the_locked_elbow_can_reach_the_mouth_from_the_drinking_start():
     assert rows[("TraIRLScratchItch-StaticWristDisabled-v0", "current")]["worst_m"] < 0.01
     from gym_trairl.envs.assistive import TASK_HOME_QPOS
 
-    assert "drinking" in TASK_HOME_QPOS  # the check restored the start poses
+    assert "drinking" in TASK_HOME_QPOS  # drinking has a start pose of its own
 
 
 @pytest.mark.parametrize(
@@ -357,3 +358,25 @@ def test_the_scripted_controller_drinks_with_the_elbow_locked(env_id):
     result = evaluate(env, lambda obs: scripted_reach_action(env.unwrapped, obs), episodes=8)
     env.close()
     assert result.goal_share >= 0.75, result.goal_share
+
+
+def test_the_assistive_reward_probe_compares_target_and_source_places(tmp_path):
+    """trairl analyze assistive-reward: r of a reward with the true reward and the two
+    distances, on the target expert's and random actions' states; a missing policy file
+    is refused before any rollout."""
+    import json
+
+    from gym_trairl.cli import main
+    from tests.conftest import make_reward_model
+
+    size = gym.make("TraIRLScratchItch-Static-v0").observation_space.shape[0]
+    path = tmp_path / "r.safetensors"
+    make_reward_model(obs_size=size, latent=4)[0].save(path)
+    args = ["analyze", "assistive-reward", str(path), "--out-dir", str(tmp_path)]
+    assert main([*args, "--policy", f"x={tmp_path / 'none.safetensors'}"]) == 2
+    assert main([*args, "--name", "probe"]) == 0
+    data = json.loads((tmp_path / "probe.json").read_text())
+    row = data["rewards"][str(path)]
+    assert set(row) == {"expert", "random"} and len(data["source_tool_position"]) == 3
+    assert all(-1 <= v["r_true"] <= 1 and v["mean_distance_to_target"] > 0 for v in row.values())
+    assert row["expert"]["mean_distance_to_target"] < row["random"]["mean_distance_to_target"]

@@ -17,7 +17,6 @@ from gymnasium.utils.env_checker import check_env
 import gym_trairl
 from gym_trairl.envs import TraIRLAntEnv, TraIRLHalfCheetahEnv
 from gym_trairl.envs.disability import DISABLED_RGBA
-from tests.conftest import load_script
 
 ALL_IDS = tuple(i for i in gym_trairl.ENV_IDS if i.startswith(("TraIRLHalfCheetah", "TraIRLAnt")))
 
@@ -225,8 +224,9 @@ def test_making_a_task_writes_no_mujoco_log(tmp_path, monkeypatch):
 
 
 def test_ant_episode_ends_are_told_apart():
-    """scripts/ant_episode_ends.py: a jump above the healthy range is not a fall."""
-    module = load_script("ant_episode_ends")
+    """trairl analyze episode-ends: a jump above the healthy range is not a fall."""
+    from gym_trairl.analysis.probes import episode_end
+
     env = gym.make("TraIRLAnt-Legs03Disabled-v0")
     env.reset(seed=0)
     base = env.unwrapped
@@ -236,25 +236,42 @@ def test_ant_episode_ends_are_told_apart():
         qpos = base.data.qpos.copy()
         qpos[2] = z
         base.set_state(qpos, qvel)
-        ends[z] = module.episode_end(env, terminated=not base.is_healthy)
+        ends[z] = episode_end(env, terminated=not base.is_healthy)
     assert ends == {1.05: "above ceiling", 0.1: "below floor", 0.6: "truncated"}
     env.close()
 
 
 def test_the_ant_reward_probe_measures_where_a_reward_rises_from_standing(tmp_path):
-    """scripts/ant_reward_probe.py on a random 27-dim reward and a task without an expert."""
+    """trairl analyze ant-reward on a random 27-dim reward and a task without an expert."""
+    import json
+
+    from gym_trairl.cli import main
     from tests.conftest import make_reward_model
 
-    module = load_script("ant_reward_probe")
     path = tmp_path / "ant.safetensors"
     make_reward_model(obs_size=27, latent=16)[0].save(path)
-    data = module.main(
-        [str(path), "--task", "TraIRLAnt-Leg0Disabled-v0", "--out", str(tmp_path / "probe")]
-    )
-    entry = data["rewards"][str(path)]["TraIRLAnt-Leg0Disabled-v0"]
+    task = "TraIRLAnt-Leg0Disabled-v0"
+    args = ["analyze", "ant-reward", str(path), "--task", task, "--out-dir", str(tmp_path)]
+    assert main([*args, "--name", "probe"]) == 0
+    entry = json.loads((tmp_path / "probe.json").read_text())["rewards"][str(path)][task]
     assert "expert" not in entry and "velocity_slope" not in entry  # no shipped expert
     g = entry["standing_gradient"]
     assert g["std_from"] == "random" and len(g["per_std"]) == 27
     assert abs(g["steepest_per_std"]) == max(abs(v) for v in g["per_std"].values())
     assert g["steepest"] in g["per_std"]
     assert "at standing" in (tmp_path / "probe.md").read_text()
+    assert main(["analyze", "ant-reward", str(path), "--task", "TraIRLHopper-v0"]) == 2
+
+
+def test_episode_ends_counts_how_the_shipped_experts_episodes_end(tmp_path):
+    import json
+
+    from gym_trairl.cli import main
+
+    task = "TraIRLAnt-Legs13Disabled-v0"
+    args = ["analyze", "episode-ends", task, "--episodes", "1", "--out-dir", str(tmp_path)]
+    assert main([*args, "--name", "ends"]) == 0
+    data = json.loads((tmp_path / "ends.json").read_text())
+    (row,) = data["per_episode"]
+    assert sum(data["ends"].values()) == 1 and row["end"] in data["ends"]
+    assert row["end"] == "truncated" or row["length"] < 1000

@@ -426,3 +426,16 @@ def test_sbx_sac_experts_export_and_resume(tmp_path):
 
     with pytest.raises(ValueError, match="SBX trains the SAC experts only"):
         with_overrides(get_preset("cpu"), {"backend": "sbx"})
+
+
+def test_the_expert_table_has_a_row_and_a_train_command_per_shipped_expert(capsys):
+    from gym_trairl.cli import main
+    from gym_trairl.experts import load_manifest
+    from gym_trairl.experts.presets import domain_of
+
+    assert main(["expert", "table", "--domain", "Ant"]) == 0
+    rows = capsys.readouterr().out.strip().splitlines()[2:]
+    ants = [e for e in load_manifest() if domain_of(e) == "Ant"]
+    assert len(rows) == len(ants) > 0
+    for env_id, row in zip(sorted(ants), rows, strict=True):
+        assert f"`{env_id}`" in row and f"`trairl expert train {env_id} --preset" in row

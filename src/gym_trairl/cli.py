@@ -1,6 +1,6 @@
 """The ``trairl`` command line: experts and demonstrations, TraIRL training, and transfer.
 
-trairl expert train|eval|collect|ship|plot ...
+trairl expert train|eval|collect|ship|plot|table ...
 trairl train SOURCE_ID [SOURCE_ID ...] [--method trairl|f-irl|airl-me|airl-abstraction|
              sfm-abstraction|rime|i2l] --preset cpu --run-dir DIR [--resume]
 trairl transfer TARGET_ID (--reward FILE | --oracle) --preset cpu --run-dir DIR [--set F=V]
@@ -9,6 +9,7 @@ trairl one-shot TARGET_ID --source-model FILE --preset cpu --run-dir DIR [--cycl
 trairl source-model RUN_DIR --out FILE
 trairl render ENV_ID (--expert | --policy FILE_OR_RUN_DIR | --random) --out FILE.gif|.mp4
 trairl analyze sensitivity|w1|pearson|tsne REWARD ...
+trairl analyze ladder|ant-reward|assistive-reward|flip REWARD [REWARD ...] | episode-ends ENV_ID
 trairl check REWARD --target ENV_ID
 """
 
@@ -75,6 +76,13 @@ def _expert_plot(args) -> int:
     from gym_trairl.experts.curves import plot_training_curves
 
     print("plot:", plot_training_curves(args.run_dirs, args.out, smooth=args.smooth))
+    return 0
+
+
+def _expert_table(args) -> int:
+    from gym_trairl.experts.table import expert_table
+
+    print("\n".join(expert_table(args.domain)))
     return 0
 
 
@@ -289,6 +297,10 @@ def build_parser() -> argparse.ArgumentParser:
         "--smooth", type=int, default=1, help="average over this many log rows (default 1)"
     )
     plot.set_defaults(func=_expert_plot)
+
+    table = esub.add_parser("table", help="the shipped experts' table (Markdown)")
+    table.add_argument("--domain", choices=["HalfCheetah", "Ant", "Assistive"], default=None)
+    table.set_defaults(func=_expert_table)
 
     collect = esub.add_parser("collect", help="roll out an expert into a Minari dataset")
     collect.add_argument("env_id", help="the task")

@@ -18,10 +18,14 @@ Target experts are rolled out here for analysis only; no training reads them.
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from gym_trairl.rewards import RewardModel
+
+if TYPE_CHECKING:
+    import gymnasium as gym
 
 Policy = Callable[[np.ndarray], np.ndarray] | None
 
@@ -95,10 +99,16 @@ def critic_w1(
 
 
 def rollout_states(
-    env_id: str, policy: Policy, episodes: int = 5, seed: int = 0, max_steps: int = 1000
+    env_id: str,
+    policy: Policy,
+    episodes: int = 5,
+    seed: int = 0,
+    max_steps: int = 1000,
+    on_reset: Callable[[gym.Env], None] | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """The next states ``s'`` and true rewards of ``episodes`` seeded episodes (``policy``
-    None: uniform random actions)."""
+    None: uniform random actions); ``on_reset(env)``, if given, changes each episode's start
+    state after the reset (the analyses' one way to roll out)."""
     import gymnasium as gym
 
     states, rewards = [], []
@@ -107,6 +117,9 @@ def rollout_states(
         env.action_space.seed(seed)
         for episode in range(episodes):
             obs, _ = env.reset(seed=seed + episode)
+            if on_reset is not None:
+                on_reset(env)
+                obs = env.unwrapped._get_obs()
             for _ in range(max_steps):
                 action = env.action_space.sample() if policy is None else policy(obs)
                 obs, reward, terminated, truncated, _ = env.step(action)

@@ -4,6 +4,15 @@
     trairl analyze w1 REWARD --tasks ENV [ENV ...] [--pairs A:B ...] [--sample 1000]
     trairl analyze pearson REWARD --target ENV [--policy FILE ...] [--episodes 5]
     trairl analyze tsne REWARD --tasks ENV [ENV ...] [--per-set 500] [--perplexity 30]
+    trairl analyze ladder REWARD [REWARD ...] --task ENV [--episodes 2]
+    trairl analyze ant-reward REWARD [REWARD ...] [--task ENV ...]
+    trairl analyze assistive-reward REWARD [REWARD ...] [--source ENV] [--target ENV]
+        [--policy NAME=FILE ...]
+    trairl analyze flip REWARD [REWARD ...] [--task ENV ...]
+    trairl analyze episode-ends ENV [--policy FILE_OR_RUN_DIR] [--episodes 25]
+
+The first four analyse one reward's abstraction; the probes after them
+(:mod:`gym_trairl.analysis.probes`) compare what several rewards pay, and where.
 
 Each writes ``<out-dir>/<name>.{json,md,png}`` (default out-dir
 ``benchmarks/results/analysis``) with the command line that made it, the machine and the
@@ -18,6 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
+from gym_trairl.analysis import probes
 from gym_trairl.analysis.abstraction import reward_correlation, rollout_states, w1_table
 from gym_trairl.analysis.latent_sensitivity import sensitivity_profile
 from gym_trairl.atomic_files import write_bytes_atomic, write_json_atomic
@@ -57,6 +67,8 @@ def _write(args, name: str, data: dict, markdown: str, figure) -> list[Path]:
     paths = [out_dir / f"{name}.json", out_dir / f"{name}.md", out_dir / f"{name}.png"]
     write_json_atomic(paths[0], data)
     write_bytes_atomic(paths[1], (markdown + footer).encode())
+    if figure is None:
+        return paths[:2]
     import io
 
     buf = io.BytesIO()
@@ -280,6 +292,55 @@ def tsne(args) -> dict:
     return data
 
 
+# -- the reward probes ---------------------------------------------------------------------------
+def _probe(args, name: str, data: dict, markdown: str, figure=None) -> dict:
+    _write(args, args.name or name, data, markdown, figure)
+    print(markdown)
+    return data
+
+
+def ladder(args) -> dict:
+    models = probes.load_rewards(args.rewards)
+    data = probes.reward_ladder(models, args.task, args.episodes, args.seed)
+    plt = _plt()
+    fig = probes.ladder_figure(data, plt)
+    _probe(args, f"reward-ladder-{args.task}", data, probes.ladder_markdown(data), fig)
+    plt.close(fig)
+    return data
+
+
+def ant_reward(args) -> dict:
+    data = probes.ant_reward_probe(probes.load_rewards(args.rewards), args.task, args.seed)
+    return _probe(args, "ant-reward-probe", data, probes.ant_reward_markdown(data))
+
+
+def assistive_reward(args) -> dict:
+    policies = {}
+    for item in args.policy:
+        name, sep, file = item.partition("=")
+        if not sep or not name or not file:
+            raise ValueError(f"--policy: expected NAME=FILE, got {item!r}")
+        policies[name] = file
+    models = probes.load_rewards(args.rewards)
+    data = probes.assistive_reward_probe(models, args.source, args.target, policies)
+    return _probe(args, "assistive-reward-probe", data, probes.assistive_reward_markdown(data))
+
+
+def flip(args) -> dict:
+    models = probes.load_rewards(args.rewards)
+    data = probes.flip_probe(models, args.task, args.episodes, args.seed)
+    return _probe(args, "flip-probe", data, probes.flip_markdown(data))
+
+
+def episode_ends(args) -> dict:
+    from gym_trairl.experts import load_expert_or_checkpoint
+
+    policy = load_expert_or_checkpoint(args.env_id, args.policy)
+    data = probes.episode_ends(args.env_id, policy, args.episodes, args.seed)
+    name = f"episode-ends-{args.env_id}"
+    return _probe(args, name, data, probes.episode_ends_markdown(data))
+
+
 def add_parser(sub) -> None:
     """Register ``trairl analyze`` and its commands on the CLI's subparsers."""
     analyze = sub.add_parser("analyze", help="analyses of a learned reward and its abstraction")
@@ -347,3 +408,72 @@ def add_parser(sub) -> None:
     p.add_argument("--per-set", type=int, default=500, help="states drawn from each set")
     p.add_argument("--perplexity", type=float, default=30.0, help="t-SNE's perplexity (30)")
     p.set_defaults(func=tsne)
+
+    def outputs(p: argparse.ArgumentParser, seed: bool = True) -> None:
+        if seed:
+            p.add_argument("--seed", type=int, default=0, help="seed of the rollouts (0)")
+        p.add_argument(
+            "--out-dir",
+            default=str(DEFAULT_OUT),
+            help=f"where the .md and .json (and .png) go ({DEFAULT_OUT})",
+        )
+        p.add_argument("--name", default=None, help="file name stem of the outputs")
+
+    p = asub.add_parser(
+        "ladder", help="probe: rewards along a ladder of behaviours from random to expert"
+    )
+    p.add_argument("rewards", nargs="+", help="reward files")
+    p.add_argument("--task", required=True, help="a task with a shipped expert")
+    p.add_argument("--episodes", type=int, default=2, help="episodes per rung (2)")
+    outputs(p)
+    p.set_defaults(func=ladder)
+
+    p = asub.add_parser(
+        "ant-reward", help="probe: what Ant rewards pay for standing, flailing and walking"
+    )
+    p.add_argument("rewards", nargs="+", help="reward files")
+    p.add_argument(
+        "--task", nargs="+", default=None, help="Ant tasks probed (default: the sources)"
+    )
+    outputs(p)
+    p.set_defaults(func=ant_reward)
+
+    p = asub.add_parser(
+        "assistive-reward", help="probe: where assistive rewards send the tool in a target"
+    )
+    p.add_argument("rewards", nargs="+", help="reward files")
+    p.add_argument(
+        "--source",
+        default="TraIRLFeeding-Static-v0",
+        help="the source whose expert's tool position is compared (%(default)s)",
+    )
+    p.add_argument(
+        "--target", default="TraIRLScratchItch-Static-v0", help="the task probed (%(default)s)"
+    )
+    p.add_argument(
+        "--policy",
+        action="append",
+        default=[],
+        metavar="NAME=FILE",
+        help="also roll out this policy file in the target (a transfer's policy.safetensors)",
+    )
+    outputs(p, seed=False)
+    p.set_defaults(func=assistive_reward)
+
+    p = asub.add_parser("flip", help="probe: how HalfCheetah rewards rate an upside-down cheetah")
+    p.add_argument("rewards", nargs="+", help="reward files")
+    p.add_argument(
+        "--task", nargs="+", default=None, help="HalfCheetah tasks (default: the sources)"
+    )
+    p.add_argument("--episodes", type=int, default=3, help="random actions' episodes (3)")
+    outputs(p)
+    p.set_defaults(func=flip)
+
+    p = asub.add_parser("episode-ends", help="probe: how an Ant policy's episodes end")
+    p.add_argument("env_id", help="a TraIRLAnt-* task ID")
+    p.add_argument(
+        "--policy", default=None, help="an expert file or run folder (default: the shipped one)"
+    )
+    p.add_argument("--episodes", type=int, default=25, help="episodes (25)")
+    outputs(p)
+    p.set_defaults(func=episode_ends)

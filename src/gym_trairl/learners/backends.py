@@ -302,7 +302,7 @@ def ScannedPPO():  # noqa: N802 (a class factory: sbx is an optional dependency)
     loss ``policy + ent_coef * entropy + vf_coef * value`` (advantages normalized per
     minibatch) whose gradient over actor *and* critic together is clipped to
     ``max_grad_norm`` before their Adam steps. (SBX's own update clips the two gradients
-    separately, so a large value gradient no longer slows the policy's.) Only the Python loop
+    separately, so there a large value gradient does not slow the policy's.) Only the Python loop
     over minibatches, and its per-minibatch host synchronization, are gone. Falls back to
     SBX's ``train`` for the adaptive learning rate (``target_kl``) or a rollout that is not
     a multiple of the minibatch size.

@@ -1,21 +1,17 @@
 """The reference table of the shipped experts, from the package's manifest.
 
-    python scripts/expert_table.py [--domain HalfCheetah|Ant|Assistive]
-
-One row per shipped expert: algorithm, preset, overrides, steps, seed, return (25 episodes,
-the manifest's), the bar and whether it is met, and the command that trains it again.
+``trairl expert table [--domain HalfCheetah|Ant|Assistive]`` prints it;
 docs/locomotion_experts.md and docs/assistive_experts.md include its output.
 """
 
 from __future__ import annotations
 
-import argparse
-
 from gym_trairl.experts import load_manifest
 from gym_trairl.experts.presets import domain_of
 
 
-def command(env_id: str, entry: dict) -> str:
+def train_command(env_id: str, entry: dict) -> str:
+    """The ``trairl expert train`` command that trains a manifest entry's expert again."""
     parts = [f"trairl expert train {env_id} --preset {entry['preset']}"]
     if entry.get("seed"):
         parts.append(f"--seed {entry['seed']}")
@@ -32,7 +28,11 @@ def command(env_id: str, entry: dict) -> str:
     return " ".join(parts)
 
 
-def rows(domain: str | None = None) -> list[str]:
+def expert_table(domain: str | None = None) -> list[str]:
+    """The Markdown rows of the shipped experts' reference table (``trairl expert table``):
+    one per expert in the manifest (of ``domain`` only, if given), with its algorithm,
+    preset, overrides, steps, seed, return, the bar and whether it is met, and the command
+    that trains it again."""
     manifest = load_manifest()
     header = "| task | algorithm, preset | overrides | steps | seed | return (25 episodes) | bar |"
     lines = [header + " meets | command |", "|---|---|---|---:|---:|---:|---:|---|---|"]
@@ -58,17 +58,6 @@ def rows(domain: str | None = None) -> list[str]:
         meets = "yes" if e["meets_quality_bar"] else "no"
         lines.append(
             f"| `{env_id}` | {e['algorithm']} `{e['preset']}` | {overrides} | {steps} | "
-            f"{e.get('seed', 0)} | {ret} | {bar} | {meets} | `{command(env_id, e)}` |"
+            f"{e.get('seed', 0)} | {ret} | {bar} | {meets} | `{train_command(env_id, e)}` |"
         )
     return lines
-
-
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--domain", choices=["HalfCheetah", "Ant", "Assistive"], default=None)
-    args = parser.parse_args()
-    print("\n".join(rows(args.domain)))
-
-
-if __name__ == "__main__":
-    main()
