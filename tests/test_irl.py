@@ -489,6 +489,45 @@ def test_transfer_candidates_keep_the_learner_its_own_reward_rates_highest(
         transfer(TARGET, cheetah_reward_file, config, run, seed=3, progress=False)
 
 
+def test_a_transfer_keeps_the_policy_its_own_reward_rates_best(tmp_path, cheetah_reward_file):
+    """transfer_keep_best_every: the policy rated best on the learner's own reward among
+    the ratings (every 2 of 4 iterations) is the one saved and evaluated, and a resumed run
+    restores the ratings and the kept policy from its checkpoint."""
+    import shutil
+
+    from gym_trairl.experts import load_expert
+    from gym_trairl.irl.transfer import own_reward_return
+
+    config = get_config("smoke", transfer_steps=1024, transfer_keep_best_every=2)
+    run = tmp_path / "t"
+    _, record = transfer(TARGET, cheetah_reward_file, config, run, seed=1, progress=False)
+    kept = record["kept_policy"]
+    assert [r["iteration"] for r in kept["rated"]] == [2, 4]
+    scores = [r["own_reward_mean"] for r in kept["rated"]]
+    best = max(range(2), key=lambda i: (scores[i], i))
+    assert kept["iteration"] == kept["rated"][best]["iteration"]
+    # the saved policy is the kept one: its own-reward return is the kept rating
+    again = own_reward_return(
+        TARGET, RewardModel.load(cheetah_reward_file), config, run / "policy.safetensors", seed=1
+    )
+    assert again["mean"] == pytest.approx(scores[best], rel=1e-6)
+    assert record["own_reward_return"]["mean"] == pytest.approx(scores[best], rel=1e-6)
+    assert load_expert(run / "policy.safetensors").metadata["trained_on"] == "learned reward"
+    copy = tmp_path / "resumed"
+    shutil.copytree(run, copy)
+    (copy / "result.json").unlink()
+    (copy / "policy.safetensors").unlink()
+    _, resumed = transfer(
+        TARGET, cheetah_reward_file, config, copy, seed=1, resume=True, progress=False
+    )
+    assert resumed["kept_policy"] == kept and resumed["evaluation"] == record["evaluation"]
+    obs = np.random.default_rng(0).normal(size=(8, 17))
+    a, b = (load_expert(r / "policy.safetensors") for r in (run, copy))
+    np.testing.assert_array_equal([a(o) for o in obs], [b(o) for o in obs])
+    with pytest.raises(ValueError, match="transfer_keep_best_every must be >= 0"):
+        get_config("smoke", transfer_keep_best_every=-1)
+
+
 def test_the_oracles_own_returns_are_its_monitored_true_returns(tmp_path):
     import csv
 

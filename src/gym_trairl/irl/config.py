@@ -151,6 +151,9 @@ class TraIRLConfig:
     """PPO: a transfer's learner subtracts the reward's running mean."""
     transfer_candidates: int = 1
     """K fresh learners per transfer; the one its own reward rates best is kept."""
+    transfer_keep_best_every: int = 0
+    """every this many iterations a transfer's policy is rated on its own reward and the
+    best one is kept (0: the final policy)."""
     eval_episodes: int = 25
     """episodes of each true-return evaluation (paper: 25)."""
     learner_demo_reset: float = 0.0
@@ -202,6 +205,11 @@ class TraIRLConfig:
         if self.offset_quantile is not None and not 0.0 < self.offset_quantile < 1.0:
             raise ValueError(
                 f"offset_quantile must be None or in (0, 1), got {self.offset_quantile!r}"
+            )
+        if self.transfer_keep_best_every < 0:
+            raise ValueError(
+                "transfer_keep_best_every must be >= 0 (0: keep the final policy), got "
+                f"{self.transfer_keep_best_every}"
             )
         if self.learner_buffer_iterations < 0 or self.learner_reinit_every < 0:
             raise ValueError(

@@ -13,6 +13,12 @@ own seed) and the one whose trained policy scores highest on the reward it train
 kept (:func:`choose_candidate`): a learner that settled in a poor local optimum (a
 cheetah running on its back) is set aside by the learned reward itself, without reading the
 target's true return. The oracle gets the same K and rule on its own reward.
+
+With ``config.transfer_keep_best_every`` N > 0, every N iterations (and at the end) the
+learner's deterministic policy is rated the same way, on its own reward over
+``CANDIDATE_SELECTION_EPISODES`` episodes, and the best-rated policy is the transfer's
+result, as the experts keep their best checkpoint (on the true reward, their own): a policy
+that was walking and has since begun to fall is not the one evaluated.
 """
 
 from __future__ import annotations
@@ -217,9 +223,11 @@ def _transfer_one(
     )
     ckpt = run_dir / "checkpoint"
     state = {"iteration": 0, "wall_time": 0.0}
+    keeper = _BestPolicy(target, model, config, seed)
     if resume and (ckpt / "state.json").exists():
         state = json.loads((ckpt / "state.json").read_text())
         learner.load(ckpt / "learner")
+        keeper.load(ckpt, state)
     bar = tqdm(
         total=iterations,
         initial=state["iteration"],
@@ -237,21 +245,27 @@ def _transfer_one(
         if returns:
             bar.set_postfix(true_return=f"{sum(returns) / len(returns):.0f}")
         bar.update(1)
+        every = config.transfer_keep_best_every
+        if every and (state["iteration"] % every == 0 or state["iteration"] == iterations):
+            keeper.rate(learner, state["iteration"])
         if state["iteration"] % checkpoint_every == 0 or state["iteration"] == iterations:
             tmp = run_dir / "checkpoint.tmp"
             shutil.rmtree(tmp, ignore_errors=True)
             tmp.mkdir(parents=True)
             learner.save(tmp / "learner")
+            keeper.save(tmp, state)
             write_json_atomic(tmp / "state.json", state)
             shutil.rmtree(ckpt, ignore_errors=True)
             os.replace(tmp, ckpt)
     bar.close()
-    learner.export_policy(
-        {"trained_on": "true reward" if model is None else "learned reward"}
-    ).save(run_dir / "policy.safetensors")
+    trained_on = {"trained_on": "true reward" if model is None else "learned reward"}
+    policy = keeper.policy if keeper.policy is not None else learner.export_policy(trained_on)
+    policy.metadata.update(trained_on)
+    policy.save(run_dir / "policy.safetensors")
+    act = learner.act if keeper.policy is None else keeper.policy
     eval_env = make_env(target)
     try:
-        evaluation = evaluate(eval_env, learner.act, episodes=config.eval_episodes, seed=seed)
+        evaluation = evaluate(eval_env, act, episodes=config.eval_episodes, seed=seed)
     finally:
         eval_env.close()
     record = {
@@ -272,16 +286,55 @@ def _transfer_one(
         ),
         "evaluation": evaluation.to_dict(),
     }
+    if config.transfer_keep_best_every:
+        record["kept_policy"] = {"iteration": keeper.iteration, "rated": keeper.ratings}
     learner.close()
     write_json_atomic(result_path, record)
     return evaluation, record
+
+
+class _BestPolicy:
+    """The best-rated policy of a transfer so far (``transfer_keep_best_every``): each
+    :meth:`rate` scores the learner's deterministic policy by :func:`own_reward_return` and
+    keeps it if it beats every earlier one (the later one on a tie). Saved with, and
+    restored from, the transfer's checkpoint."""
+
+    FILE = "kept_policy.safetensors"
+
+    def __init__(self, target, model, config: TraIRLConfig, seed: int):
+        self.target, self.model, self.config, self.seed = target, model, config, seed
+        self.policy = None
+        self.iteration: int | None = None
+        self.ratings: list[dict] = []
+
+    def rate(self, learner: Learner, iteration: int) -> None:
+        policy = learner.export_policy()
+        score = own_reward_return(self.target, self.model, self.config, policy, self.seed)
+        self.ratings.append({"iteration": iteration, "own_reward_mean": score["mean"]})
+        if self.policy is None or score["mean"] >= max(
+            r["own_reward_mean"] for r in self.ratings[:-1]
+        ):
+            self.policy, self.iteration = policy, iteration
+
+    def save(self, folder: Path, state: dict) -> None:
+        state["kept_policy"] = {"iteration": self.iteration, "rated": self.ratings}
+        if self.policy is not None:
+            self.policy.save(folder / self.FILE)
+
+    def load(self, folder: Path, state: dict) -> None:
+        from gym_trairl.experts import load_expert
+
+        kept = state.get("kept_policy") or {}
+        self.iteration, self.ratings = kept.get("iteration"), list(kept.get("rated", []))
+        if (folder / self.FILE).exists():
+            self.policy = load_expert(folder / self.FILE)
 
 
 def own_reward_return(
     target: EnvLike,
     reward: RewardModel | None,
     config: TraIRLConfig,
-    policy_path: str | os.PathLike,
+    policy_path,
     seed: int,
     episodes: int = CANDIDATE_SELECTION_EPISODES,
 ) -> dict:
@@ -293,8 +346,8 @@ def own_reward_return(
     reward of the state reached (plus the offset, or less the penalty on termination, of
     ``learner_termination``), plus ``goal_bonus`` where the target reports
     ``goal_reached``; in the env the learner trained in (without terminations for
-    ``learner_termination="ignore"``). The policy is the
-    deterministic one of ``policy_path``; episode ``i`` resets with seed
+    ``learner_termination="ignore"``). The policy is the deterministic one of
+    ``policy_path`` (a policy file, or an ExpertPolicy); episode ``i`` resets with seed
     ``CANDIDATE_SELECTION_SEED_OFFSET + seed + i``.
 
     Returns:
@@ -303,7 +356,9 @@ def own_reward_return(
     from gym_trairl.experts import load_expert
 
     config = config.for_task(task_name(target))
-    policy = load_expert(policy_path)
+    policy = (
+        load_expert(policy_path) if isinstance(policy_path, (str, os.PathLike)) else policy_path
+    )
     env = make_env(target)
     if config.learner_termination == "ignore":
         env = IgnoreTermination(env)
