@@ -86,15 +86,6 @@ CANDIDATES: dict[str, tuple[str, dict]] = {
         "the cpu PPO with gamma 0.99 (a fall 100 steps ahead still counts)",
         {"learner_kwargs": {**CPU_PPO, "gamma": 0.99}},
     ),
-    "ppo-cpu-keep-best": (
-        "the cpu PPO keeping its best policy on its own reward, rated every 25 iterations "
-        "(transfer_keep_best_every, as the experts keep their best checkpoint)",
-        {"transfer_keep_best_every": 25},
-    ),
-    "ppo-cpu-2M": (
-        "the cpu PPO with twice the cpu budget (2M steps)",
-        {"transfer_steps": 2_000_000},
-    ),
 }
 #: The budget of the SAC candidates: the SAC experts of legs 1,3 and 0,2 reached 3,402 and
 #: 3,366 in 350k steps (docs/locomotion_experts.md); SAC runs at ~93 env steps/s on Ant.
