@@ -244,16 +244,30 @@ def test_a_stopped_runner_stops_its_workers(tmp_path):
         for line in runner.stdout:
             if line.startswith("[stage] train-") and "started" in line:  # a stage of ~10 s
                 break
-        children = Path(f"/proc/{runner.pid}/task/{runner.pid}/children").read_text().split()
-        assert children, "the runner has no worker process"
+
+        def children_of(pid) -> list[str]:
+            return Path(f"/proc/{pid}/task/{pid}/children").read_text().split()
+
+        # The stage's worker is forked by multiprocessing's fork server, a child of the
+        # runner beside its resource tracker.
+        helpers = children_of(runner.pid)
+        workers = [w for h in helpers for w in children_of(h)]
+        assert workers, "the runner has no worker process"
         runner.send_signal(signal.SIGTERM)
         assert runner.wait(timeout=60) != 0
-        deadline = time.monotonic() + 3  # well before the stage would have finished
-        alive = [c for c in children if Path(f"/proc/{c}").exists()]
-        while alive and time.monotonic() < deadline:
-            time.sleep(0.2)
-            alive = [c for c in alive if Path(f"/proc/{c}").exists()]
+
+        def gone_within(pids: list[str], seconds: float) -> list[str]:
+            deadline = time.monotonic() + seconds
+            alive = [p for p in pids if Path(f"/proc/{p}").exists()]
+            while alive and time.monotonic() < deadline:
+                time.sleep(0.2)
+                alive = [p for p in alive if Path(f"/proc/{p}").exists()]
+            return alive
+
+        alive = gone_within(workers, 3)  # well before the stage would have finished
         assert not alive, f"worker processes {alive} outlived the runner"
+        alive = gone_within(helpers, 15)  # the fork server exits with its parent
+        assert not alive, f"the runner's helper processes {alive} outlived it"
     finally:
         if runner.poll() is None:
             os.kill(runner.pid, signal.SIGKILL)

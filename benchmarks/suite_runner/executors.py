@@ -4,13 +4,13 @@ cores, Ray tasks, and the claim files that let two invocations share a results f
 from __future__ import annotations
 
 import json
+import multiprocessing
 import os
 import signal
 import socket
 import sys
 import time
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
-from multiprocessing import get_context
 from pathlib import Path
 
 import numpy as np
@@ -150,6 +150,26 @@ def _on_core(slot: int, core: int, fn, *args):
     return _timed(fn, *args)
 
 
+#: Third-party libraries a stage's process finds imported: they do not change while a
+#: benchmark runs, and importing them (torch, SB3, MuJoCo) took ~3.4 s of CPU per stage.
+#: Not JAX, which must not be imported before a fork; not gym_trairl or the runner, so
+#: that each stage imports the project's code as it is when the stage starts.
+PRELOADED = ("numpy", "scipy.stats", "torch", "gymnasium", "mujoco", "stable_baselines3")
+
+
+def stage_processes(workers: int) -> ProcessPoolExecutor:
+    """``workers`` worker processes, a fresh one per stage (``max_tasks_per_child=1``): a
+    stage runs the project's code as it is when the stage starts, never a mix of modules
+    imported at different times. Where the platform has it, each is forked from a server
+    that imported :data:`PRELOADED` once (multiprocessing's ``forkserver``); else spawned."""
+    if "forkserver" in multiprocessing.get_all_start_methods():
+        context = multiprocessing.get_context("forkserver")
+        context.set_forkserver_preload(list(PRELOADED))
+    else:
+        context = multiprocessing.get_context("spawn")
+    return ProcessPoolExecutor(workers, mp_context=context, max_tasks_per_child=1)
+
+
 def _on_one_thread(fn, *args):
     """A Ray task: one torch thread; Ray's CPU accounting keeps the cores apart."""
     one_core(None)
@@ -215,11 +235,7 @@ def run_stages(
     print(f"[benchmark] {len(todo)} stages to run, {workers} at a time", flush=True)
     own = executor is None
     if own:
-        # A fresh process per stage (max_tasks_per_child=1): a stage runs the code as it is
-        # when the stage starts, never a mix of modules imported at different times.
-        executor = ProcessPoolExecutor(
-            workers, mp_context=get_context("spawn"), max_tasks_per_child=1
-        )
+        executor = stage_processes(workers)
     free_slots = list(range(workers))  # each running local stage holds one slot (a core)
     slot_of: dict = {}
     running: dict = {}
