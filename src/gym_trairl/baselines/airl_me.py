@@ -52,8 +52,8 @@ from gym_trairl.baselines.common import (
     with_learner_log_std,
 )
 from gym_trairl.irl.config import TraIRLConfig
+from gym_trairl.irl.loop import IRLLoop, SourceTask
 from gym_trairl.irl.networks import RewardNet, mlp
-from gym_trairl.irl.trainer import SourceTask, TraIRLTrainer
 from gym_trairl.learners.learner import Learner
 from gym_trairl.rewards import RewardModel
 
@@ -129,11 +129,11 @@ class AIRLMESource:
         )
 
 
-class AIRLMETrainer(TraIRLTrainer):
+class AIRLMETrainer(IRLLoop):
     """Learn a shared state-only reward g with AIRL discriminators in several source tasks.
 
     The loop, the learners (PPO only: the discriminator needs log pi), checkpoints, logs and
-    the source evaluation are :class:`~gym_trairl.irl.TraIRLTrainer`'s; the reward update is
+    the source evaluation are :class:`~gym_trairl.irl.loop.IRLLoop`'s; the reward update is
     AIRL's. The buffer of each source keeps its learner's transitions of the last
     ``config.learner_buffer_iterations`` iterations.
 
@@ -141,7 +141,7 @@ class AIRLMETrainer(TraIRLTrainer):
         sources: the source tasks with their experts' transitions.
         config: the learners and their budget (a TraIRL preset; its reward-learner fields
             are not used, and the learners' initial log std is ``airl``'s).
-        run_dir, seed, resume: as for :class:`~gym_trairl.irl.TraIRLTrainer`.
+        run_dir, seed, resume: as for :class:`~gym_trairl.irl.loop.IRLLoop`.
         airl: the discriminator's settings (default: the paper's).
     """
 

@@ -7,6 +7,7 @@ import math
 import numpy as np
 import torch
 
+from gym_trairl.irl.trainer import VAEUpdates
 from gym_trairl.rewards import RewardModel
 
 
@@ -56,11 +57,11 @@ def ground_reward_model(trainer, net, training: dict, expert_sample: bool = Fals
     return trainer._reward_file(None, net, training, expert_sample)
 
 
-class VAEAbstraction:
+class VAEAbstraction(VAEUpdates):
     """TraIRL's abstraction for a method whose buffers hold transition rows: the encoder
     and decoders of Algorithm 1 (the preset's sizes, ``shared_decoder``, optimizer), trained
     with L_VAE on the sources' expert states and the next states of the learners' rows.
-    Mixed into a :class:`~gym_trairl.irl.TraIRLTrainer` subclass."""
+    Mixed into an :class:`~gym_trairl.irl.loop.IRLLoop` subclass."""
 
     @staticmethod
     def abstraction_config(method: str, config):
@@ -74,7 +75,7 @@ class VAEAbstraction:
         return config.replace(use_encoder_wgan=False)
 
     def _build_abstraction(self) -> None:
-        """The expert states as tensors and the VAE (``TraIRLTrainer._build_vae``)."""
+        """The expert states as tensors and the VAE (``VAEUpdates._build_vae``)."""
         self.expert = [self._tensor(s.expert_states) for s in self.sources]
         self._build_vae()
 

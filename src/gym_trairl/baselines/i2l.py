@@ -70,8 +70,8 @@ from gym_trairl.baselines.common import (
     with_learner_log_std,
 )
 from gym_trairl.irl.config import TraIRLConfig
+from gym_trairl.irl.loop import IRLLoop, SourceTask
 from gym_trairl.irl.networks import RewardNet, mlp
-from gym_trairl.irl.trainer import SourceTask, TraIRLTrainer
 from gym_trairl.learners.learner import Learner
 from gym_trairl.rewards import RewardModel
 
@@ -162,18 +162,18 @@ class PriorityBuffer:
         return len(self.entries)
 
 
-class I2LTrainer(TraIRLTrainer):
+class I2LTrainer(IRLLoop):
     """Learn I2L's state-only reward f(s') from experts in several source tasks.
 
     The loop, the learners (PPO only: the discriminator reads log pi), checkpoints, logs and
-    the source evaluation are :class:`~gym_trairl.irl.TraIRLTrainer`'s; the critics, the
+    the source evaluation are :class:`~gym_trairl.irl.loop.IRLLoop`'s; the critics, the
     priority buffers and the discriminator are I2L's (module docstring).
 
     Args:
         sources: the source tasks with their experts' states.
         config: the learners and their budget (a TraIRL preset); the learners' initial log
             std is ``i2l``'s.
-        run_dir, seed, resume: as for :class:`~gym_trairl.irl.TraIRLTrainer`.
+        run_dir, seed, resume: as for :class:`~gym_trairl.irl.loop.IRLLoop`.
         i2l: I2L's settings (default: the paper's).
     """
 

@@ -40,9 +40,9 @@ import torch
 
 from gym_trairl.baselines.common import ground_reward_model
 from gym_trairl.irl.config import TraIRLConfig
+from gym_trairl.irl.loop import IRLLoop, SourceTask
 from gym_trairl.irl.networks import MinRewardNet
 from gym_trairl.irl.objectives import gradient_penalty
-from gym_trairl.irl.trainer import SourceTask, TraIRLTrainer
 from gym_trairl.rewards import RewardModel
 
 
@@ -69,18 +69,18 @@ class RIMEConfig:
 RIME = RIMEConfig()
 
 
-class RIMETrainer(TraIRLTrainer):
+class RIMETrainer(IRLLoop):
     """Learn RIME's robust state-only reward from experts in several source tasks.
 
     The loop, the learners, checkpoints, logs and the source evaluation are
-    :class:`~gym_trairl.irl.TraIRLTrainer`'s; the reward update and the learners' rewards
+    :class:`~gym_trairl.irl.loop.IRLLoop`'s; the reward update and the learners' rewards
     are RIME's (module docstring).
 
     Args:
         sources: the source tasks with their experts' states.
         config: the learners and their budget (a TraIRL preset; its reward-learner fields
             are not used).
-        run_dir, seed, resume: as for :class:`~gym_trairl.irl.TraIRLTrainer`.
+        run_dir, seed, resume: as for :class:`~gym_trairl.irl.loop.IRLLoop`.
         rime: the discriminators' settings (default: the paper's).
     """
 

@@ -46,9 +46,9 @@ import torch
 from gym_trairl.baselines.airl_me import AIRLMESource
 from gym_trairl.baselines.common import VAEAbstraction, split_transitions, transition_rows
 from gym_trairl.irl.config import TraIRLConfig
+from gym_trairl.irl.loop import IRLLoop
 from gym_trairl.irl.networks import RewardNet, mlp
 from gym_trairl.irl.tasks import make_env
-from gym_trairl.irl.trainer import TraIRLTrainer
 from gym_trairl.learners.learner import Learner
 from gym_trairl.rewards import RewardModel
 
@@ -79,14 +79,14 @@ class SFMConfig:
 SFM = SFMConfig()
 
 
-class SFMTrainer(VAEAbstraction, TraIRLTrainer):
+class SFMTrainer(VAEAbstraction, IRLLoop):
     """Successor feature matching on TraIRL's abstract state; r(s) = w . mu_phi(s) transfers.
 
     Args:
         sources: the source tasks with their experts' transitions.
         config: the learners, their budget and the VAE (a TraIRL preset; its critic and
             reward fields are not used).
-        run_dir, seed, resume: as for :class:`~gym_trairl.irl.TraIRLTrainer`.
+        run_dir, seed, resume: as for :class:`~gym_trairl.irl.loop.IRLLoop`.
         sfm: the successor features' settings.
     """
 
