@@ -358,6 +358,32 @@ def test_the_average_survives_a_resume_and_is_refused_where_it_cannot_apply(tmp_
         RIMETrainer(fake_sources(), config, tmp_path / "rime")
 
 
+def test_source_learners_start_from_their_experts_cloned_actions(tmp_path):
+    """learner_bc_steps: each source learner's policy starts at its expert's actions (a
+    constant per source here), before the first iteration; sources with states alone, a
+    SAC learner and a transfer are refused."""
+    import dataclasses
+
+    sources = [
+        dataclasses.replace(s, expert_state_actions=(s.expert_states, np.full((400, 6), a)))
+        for s, a in zip(fake_sources(), (0.5, -0.5), strict=True)
+    ]
+    config = get_config("smoke", iterations=1, learner_bc_steps=200)
+    trainer = TraIRLTrainer(sources, config, tmp_path / "run", seed=0)
+    for learner, a in zip(trainer.learners, (0.5, -0.5), strict=True):
+        acted = np.stack([learner.act(s) for s in sources[0].expert_states[:50]])
+        assert abs(acted.mean() - a) < 0.05 and np.abs(acted - a).max() < 0.25, acted
+    trainer.train(progress=False)
+    with pytest.raises(ValueError, match="have expert states only"):
+        TraIRLTrainer(fake_sources(), config, tmp_path / "other")
+    with pytest.raises(ValueError, match="learner_bc_steps .* needs learner='PPO'"):
+        get_config("smoke", learner="SAC", learner_bc_steps=1)
+    with pytest.raises(ValueError, match="learner_bc_steps must be >= 0"):
+        get_config("smoke", learner_bc_steps=-1)
+    with pytest.raises(ValueError, match="a transfer's target has none"):
+        transfer(TARGET, None, config, tmp_path / "t", progress=False)
+
+
 def test_an_existing_run_needs_resume(tmp_path):
     config = get_config("smoke", iterations=1)
     TraIRLTrainer(fake_sources(), config, tmp_path / "run").train(progress=False)

@@ -219,3 +219,26 @@ def test_the_lean_vec_envs_step_like_sb3s():
 def test_an_unknown_backend_is_rejected():
     with pytest.raises(ValueError, match=r"learner_backend must be one of \('sb3', 'sbx'\)"):
         get_config("cpu", learner_backend="jax")
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_behaviour_cloning_starts_the_policy_from_the_experts_actions(backend):
+    """clone_behaviour fits the policy's mean to the shipped expert's actions on its own
+    states: the deterministic policy then acts as the expert does there, in both backends,
+    and the numpy snapshot the rollouts use is the cloned policy's."""
+    from gym_trairl.analysis.abstraction import rollout_states
+    from gym_trairl.experts import load_expert
+
+    expert = load_expert(TARGET)
+    states, _ = rollout_states(TARGET, expert, episodes=1, seed=0, max_steps=400)
+    actions = np.stack([expert(s) for s in states])
+    learner = Learner(TARGET, small_config(backend), seed=0, reward_fn=lambda s: s[:, 8])
+    before = np.mean([(learner.act(s) - a) ** 2 for s, a in zip(states, actions, strict=True)])
+    loss = learner.clone_behaviour(states, actions, steps=300)
+    after = np.mean([(learner.act(s) - a) ** 2 for s, a in zip(states, actions, strict=True)])
+    assert after < 0.5 * before and loss < 0.5 * before, (before, after, loss)
+    obs = learner.venv.normalize_obs(states[:8])
+    mean, _ = learner._actor_critic(obs)
+    np.testing.assert_allclose(mean, framework_outputs(learner, obs, actions[:8])[0], atol=1e-4)
+    with pytest.raises(ValueError, match="states .* and actions .* expected"):
+        learner.clone_behaviour(states, actions[:-1], steps=1)

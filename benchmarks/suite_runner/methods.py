@@ -91,7 +91,7 @@ SOURCE_LEARNER_FIELDS = tuple(
 
 
 #: Fields of the source learners' use of the demonstrations, which no transfer has.
-DEMONSTRATION_FIELDS = ("learner_demo_reset",)
+DEMONSTRATION_FIELDS = ("learner_demo_reset", "learner_bc_steps")
 
 
 def transfer_overrides(overrides: dict, transfer_learner: str) -> dict:

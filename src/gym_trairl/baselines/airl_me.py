@@ -125,7 +125,10 @@ class AIRLMESource:
     def as_source_task(self) -> SourceTask:
         """The states-only view the TraIRL trainer's checks and normalization use."""
         return SourceTask(
-            self.env_id, np.concatenate([self.states, self.next_states[-1:]]), self.make_env
+            self.env_id,
+            np.concatenate([self.states, self.next_states[-1:]]),
+            self.make_env,
+            expert_state_actions=(self.states, self.actions),
         )
 
 

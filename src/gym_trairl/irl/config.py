@@ -158,6 +158,8 @@ class TraIRLConfig:
     """episodes of each true-return evaluation (paper: 25)."""
     learner_demo_reset: float = 0.0
     """share of a source learner's episodes that start from expert states."""
+    learner_bc_steps: int = 0
+    """behaviour-cloning steps of each source learner on its expert's actions (0: none)."""
     domain_values: dict = field(default_factory=dict)
     """{domain: {field: value}}: a domain's own values (for_task)."""
 
@@ -215,6 +217,13 @@ class TraIRLConfig:
             raise ValueError(
                 "learner_buffer_iterations and learner_reinit_every must be >= 0, got "
                 f"{self.learner_buffer_iterations} and {self.learner_reinit_every}"
+            )
+        if self.learner_bc_steps < 0:
+            raise ValueError(f"learner_bc_steps must be >= 0, got {self.learner_bc_steps}")
+        if self.learner_bc_steps and self.learner != "PPO":
+            raise ValueError(
+                "learner_bc_steps clones the expert's actions into a PPO policy's mean: it "
+                f"needs learner='PPO', got {self.learner!r}"
             )
         if not 0.0 <= self.learner_demo_reset <= 1.0:
             raise ValueError(

@@ -59,11 +59,15 @@ class SourceTask:
             including each episode's first).
         make_env: a callable returning a new env of the task, for an env that is not
             registered (``None``: ``gym.make(env_id)``).
+        expert_state_actions: ``(states (m, d), actions (m, a))`` of the demonstrations,
+            each action beside the observation it was taken at: what
+            ``learner_bc_steps`` clones (``None``: states only).
     """
 
     env_id: str
     expert_states: np.ndarray
     make_env: Callable[[], gym.Env] | None = None
+    expert_state_actions: tuple[np.ndarray, np.ndarray] | None = None
 
     @property
     def env(self) -> EnvLike:
@@ -72,8 +76,13 @@ class SourceTask:
 
     @classmethod
     def from_demonstrations(cls, env_id: str, dataset_id: str | None = None) -> SourceTask:
-        """Load the task's local Minari demonstrations; their env must be ``env_id``."""
-        from gym_trairl.experts.demonstrations import demonstration_states, load_demonstrations
+        """Load the task's local Minari demonstrations (their states, and their state-action
+        pairs); their env must be ``env_id``."""
+        from gym_trairl.experts.demonstrations import (
+            demonstration_states,
+            demonstration_transitions,
+            load_demonstrations,
+        )
 
         dataset = load_demonstrations(dataset_id or env_id)
         recorded = dataset.spec.env_spec.id if dataset.spec.env_spec is not None else None
@@ -82,7 +91,12 @@ class SourceTask:
                 f"demonstrations {dataset.spec.dataset_id!r} were recorded in {recorded!r}, "
                 f"not in the source task {env_id!r}"
             )
-        return cls(env_id, np.concatenate(demonstration_states(dataset)))
+        states, actions, _, _ = demonstration_transitions(dataset)
+        return cls(
+            env_id,
+            np.concatenate(demonstration_states(dataset)),
+            expert_state_actions=(states, actions),
+        )
 
 
 def check_expert_states(sources: Sequence[SourceTask]) -> None:
@@ -144,6 +158,14 @@ class IRLLoop:
         check_expert_states(sources)
         # The values of the sources' domain (config.domain_values) replace the preset's.
         config = config.for_task(sources[0].env_id)
+        if config.learner_bc_steps:
+            missing = [s.env_id for s in sources if s.expert_state_actions is None]
+            if missing:
+                raise ValueError(
+                    f"learner_bc_steps={config.learner_bc_steps} clones the experts' actions, "
+                    f"but the sources {missing} have expert states only: give each an "
+                    "expert_state_actions (SourceTask.from_demonstrations loads them)"
+                )
         self.sources, self.config, self.seed = list(sources), config, seed
         self.run_dir = Path(run_dir)
         self.obs_dim = dims.pop()
@@ -190,16 +212,21 @@ class IRLLoop:
 
     def _make_learner(self, i: int, generation: int = 0) -> Learner:
         """The learner of source ``i``; ``generation`` counts its re-initialisations
-        (``learner_reinit_every``), each with a seed of its own."""
-        s = self.sources[i]
-        return Learner(
+        (``learner_reinit_every``), each with a seed of its own. The first generation
+        starts from the expert's actions cloned (``learner_bc_steps``); a re-initialised
+        learner starts afresh, as re-initialisation means it to."""
+        s, cfg = self.sources[i], self.config
+        learner = Learner(
             s.env,
-            self.config,
+            cfg,
             seed=1000 * self.seed + i + 100 * generation,
             reward_fn=self.learner_reward(i),
             log_dir=self.run_dir / "learners" / f"source{i}",
-            reset_states=s.expert_states if self.config.learner_demo_reset > 0 else None,
+            reset_states=s.expert_states if cfg.learner_demo_reset > 0 else None,
         )
+        if cfg.learner_bc_steps and generation == 0:
+            learner.clone_behaviour(*s.expert_state_actions, steps=cfg.learner_bc_steps)
+        return learner
 
     def _reinitialize_learner(self) -> None:
         """``learner_reinit_every``: after every this many iterations but in the last ones,

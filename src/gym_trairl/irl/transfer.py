@@ -114,10 +114,11 @@ def transfer(
         (deterministic, numpy: ``gym_trairl.experts.policy.ExpertPolicy.load``).
     """
     config_k = config.for_task(task_name(target))
-    if config_k.learner_demo_reset > 0:
+    if config_k.learner_demo_reset > 0 or config_k.learner_bc_steps > 0:
         raise ValueError(
-            f"learner_demo_reset={config_k.learner_demo_reset} resets a source learner to its "
-            "expert's states; a transfer's target has no demonstrations: set it to 0"
+            f"learner_demo_reset={config_k.learner_demo_reset} and learner_bc_steps="
+            f"{config_k.learner_bc_steps} use a source's expert demonstrations; a transfer's "
+            "target has none: set both to 0"
         )
     if config_k.transfer_candidates == 1:
         return _transfer_one(

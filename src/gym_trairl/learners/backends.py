@@ -165,6 +165,64 @@ class GaussianActorCritic:
         return actions.astype(np.float32), log_prob.astype(np.float32), value.astype(np.float32)
 
 
+#: Minibatch size and Adam learning rate of :func:`clone_behaviour`.
+BC_BATCH_SIZE = 256
+BC_LEARNING_RATE = 1e-3
+
+
+def clone_behaviour(
+    model, observations: np.ndarray, actions: np.ndarray, steps: int, seed: int
+) -> float:
+    """Behaviour cloning: fit a PPO model's action mean (SB3 or SBX) to ``actions`` at the
+    (normalized) ``observations`` with ``steps`` Adam steps on the mean squared error, on
+    minibatches of :data:`BC_BATCH_SIZE` drawn with ``seed``. The log std and the value
+    network are left as they are. Returns the last minibatch's loss."""
+    rng = np.random.default_rng(seed)
+    obs = np.asarray(observations, dtype=np.float32)
+    act = np.asarray(actions, dtype=np.float32)
+    if len(obs) != len(act) or len(obs) == 0:
+        raise ValueError(
+            f"clone_behaviour needs as many observations as actions (at least one), found "
+            f"{len(obs)} and {len(act)}"
+        )
+    batches = (rng.integers(0, len(obs), size=BC_BATCH_SIZE) for _ in range(steps))
+    policy, loss = model.policy, float("nan")
+    if hasattr(policy, "actor_state"):  # SBX
+        import jax
+        import jax.numpy as jnp
+        import optax
+
+        state = policy.actor_state
+        optimizer = optax.adam(BC_LEARNING_RATE)
+
+        @jax.jit
+        def step(params, opt_state, o, a):
+            def mse(p):
+                return jnp.mean((state.apply_fn(p, o).mean() - a) ** 2)
+
+            value, grads = jax.value_and_grad(mse)(params)
+            updates, opt_state = optimizer.update(grads, opt_state, params)
+            return optax.apply_updates(params, updates), opt_state, value
+
+        params, opt_state = state.params, optimizer.init(state.params)
+        for idx in batches:
+            params, opt_state, value = step(params, opt_state, obs[idx], act[idx])
+            loss = float(value)
+        policy.actor_state = state.replace(params=params)
+        return loss
+    params = [*policy.mlp_extractor.policy_net.parameters(), *policy.action_net.parameters()]
+    optimizer = torch.optim.Adam(params, lr=BC_LEARNING_RATE)
+    for idx in batches:
+        features = policy.pi_features_extractor(torch.as_tensor(obs[idx]))
+        mean = policy.action_net(policy.mlp_extractor.forward_actor(features))
+        mse = ((mean - torch.as_tensor(act[idx])) ** 2).mean()
+        optimizer.zero_grad()
+        mse.backward()
+        optimizer.step()
+        loss = float(mse.detach())
+    return loss
+
+
 def torch_initialized_ppo_networks() -> dict:
     """``actor_class`` and ``critic_class`` for SBX's PPO that initialize like torch.
 

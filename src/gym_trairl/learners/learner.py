@@ -632,6 +632,35 @@ class Learner:
         noise = (np.asarray(actions, dtype=np.float64) - mean) / policy.std
         return (-0.5 * noise**2 - policy.log_std - 0.5 * np.log(2 * np.pi)).sum(-1)
 
+    def clone_behaviour(self, states: np.ndarray, actions: np.ndarray, steps: int) -> float:
+        """Start the policy from the expert's: its observation normalization takes in the
+        expert's ``states`` ``(m, d)``, then its action mean is fit to ``actions``
+        ``(m, a)`` (clipped to the action space) at those states by ``steps`` steps of
+        behaviour cloning (:func:`~gym_trairl.learners.backends.clone_behaviour`). PPO
+        only. Returns the last minibatch's mean squared error."""
+        from gym_trairl.learners.backends import clone_behaviour
+
+        if self.config.learner != "PPO":
+            raise ValueError(
+                f"clone_behaviour needs a PPO learner, this one is {self.config.learner}"
+            )
+        states = np.asarray(states, dtype=np.float64)
+        space = self.venv.action_space
+        actions = np.asarray(actions, dtype=np.float64)
+        if states.ndim != 2 or actions.shape != (len(states), *space.shape):
+            raise ValueError(
+                f"clone_behaviour: states (m, {self.venv.observation_space.shape[0]}) and "
+                f"actions (m, {space.shape[0]}) expected, found {states.shape} and "
+                f"{actions.shape}"
+            )
+        self.venv.obs_rms.update(states)
+        observations = self.venv.normalize_obs(states)
+        loss = clone_behaviour(
+            self.model, observations, np.clip(actions, space.low, space.high), steps, self.seed
+        )
+        self._actor_critic = GaussianActorCritic.from_model(self.model)
+        return loss
+
     def act(self, observation: np.ndarray) -> np.ndarray:
         """The deterministic action for a raw observation (normalized as in training)."""
         obs = np.asarray(observation)[None]
