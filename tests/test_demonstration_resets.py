@@ -68,6 +68,6 @@ def test_source_learners_reset_to_their_experts_states_and_a_target_refuses_it(t
     assert len(first) == config.learner_rollout_steps
     with pytest.raises(ValueError, match="only a source learner has"):
         Learner(REAR, config, seed=0, reward_fn=None)
-    with pytest.raises(ValueError, match="a transfer's target has no demonstrations"):
+    with pytest.raises(ValueError, match="a transfer's target has none"):
         transfer(FRONT, None, config, tmp_path / "transfer")
     assert not (tmp_path / "transfer").exists()
