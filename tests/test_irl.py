@@ -384,6 +384,45 @@ def test_source_learners_start_from_their_experts_cloned_actions(tmp_path):
         transfer(TARGET, None, config, tmp_path / "t", progress=False)
 
 
+@pytest.mark.parametrize("output", ["clip", "tanh"])
+def test_a_reward_ensemble_is_one_reward_file_that_averages_its_members(tmp_path, output):
+    """reward_ensemble: the members train side by side from their own initializations; the
+    reward file (one MLP, the members stacked) computes the ensemble's reward, the mean of
+    the members before the output; the source model keeps every member; baselines refuse."""
+    from gym_trairl.irl.networks import RewardEnsemble
+    from gym_trairl.irl.source_model import SourceModel
+
+    config = get_config("smoke", iterations=2, reward_ensemble=3, reward_output=output)
+    trainer = TraIRLTrainer(fake_sources(), config, tmp_path / "run", seed=0)
+    before = [[p.detach().clone() for p in m.parameters()] for m in trainer.reward.members]
+    trainer.train(progress=False)
+    assert isinstance(trainer.reward, RewardEnsemble) and len(trainer.reward.members) == 3
+    moved = [
+        any(not torch.equal(a, b) for a, b in zip(old, m.parameters(), strict=True))
+        for old, m in zip(before, trainer.reward.members, strict=True)
+    ]
+    assert all(moved)  # every member learns
+    z = torch.randn(64, trainer.latent)
+    with torch.no_grad():
+        pre = torch.stack([m.net(z).squeeze(-1) for m in trainer.reward.members]).mean(0)
+        expected = pre.clamp(-10, 10) if output == "clip" else torch.tanh(pre)
+        np.testing.assert_allclose(trainer.reward(z).numpy(), expected.numpy(), atol=1e-6)
+    model = RewardModel.load(tmp_path / "run" / "reward.safetensors")
+    assert model.config["reward"]["ensemble"] == 3
+    states = fake_sources()[0].expert_states[:64]
+    with torch.no_grad():
+        z = trainer.encoder(trainer._tensor(states))[0]
+        np.testing.assert_allclose(model(states), trainer.reward(z).numpy(), atol=1e-4)
+    source = SourceModel.load(tmp_path / "run" / "source_model.safetensors")
+    assert isinstance(source.reward, RewardEnsemble)
+    with pytest.raises(ValueError, match="reward_ensemble must be >= 1"):
+        get_config("smoke", reward_ensemble=0)
+    from gym_trairl.baselines.rime import RIMETrainer
+
+    with pytest.raises(ValueError, match="reward_ensemble averages TraIRL's reward nets"):
+        RIMETrainer(fake_sources(), get_config("smoke", reward_ensemble=2), tmp_path / "r")
+
+
 def test_an_existing_run_needs_resume(tmp_path):
     config = get_config("smoke", iterations=1)
     TraIRLTrainer(fake_sources(), config, tmp_path / "run").train(progress=False)

@@ -149,7 +149,6 @@ class AIRLMETrainer(IRLLoop):
     """
 
     PROGRESS_KEYS = ("expert_accuracy",)
-    WRITES_SOURCE_MODEL = False
 
     def __init__(
         self,

@@ -178,7 +178,6 @@ class I2LTrainer(IRLLoop):
     """
 
     PROGRESS_KEYS = ("buffer_score",)
-    WRITES_SOURCE_MODEL = False
 
     def __init__(
         self,

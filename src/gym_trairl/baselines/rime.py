@@ -85,7 +85,6 @@ class RIMETrainer(IRLLoop):
     """
 
     PROGRESS_KEYS = ("expert_accuracy",)
-    WRITES_SOURCE_MODEL = False
 
     def __init__(
         self,

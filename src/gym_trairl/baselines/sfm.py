@@ -91,7 +91,6 @@ class SFMTrainer(VAEAbstraction, IRLLoop):
     """
 
     PROGRESS_KEYS = ("sf_gap",)
-    WRITES_SOURCE_MODEL = False
 
     def __init__(
         self,

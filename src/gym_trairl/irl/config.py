@@ -48,6 +48,8 @@ class TraIRLConfig:
     """the reward R(z)'s layers."""
     reward_output: str = "tanh"
     """the reward's output: "tanh" (paper), "clip" (to ±reward_clip) or "identity"."""
+    reward_ensemble: int = 1
+    """reward nets trained side by side and averaged into the one reward (1: paper)."""
     reward_clip: float = 10.0
     """the bound of the clipped reward."""
     critic_spectral_norm: bool = False
@@ -218,6 +220,8 @@ class TraIRLConfig:
                 "learner_buffer_iterations and learner_reinit_every must be >= 0, got "
                 f"{self.learner_buffer_iterations} and {self.learner_reinit_every}"
             )
+        if self.reward_ensemble < 1:
+            raise ValueError(f"reward_ensemble must be >= 1, got {self.reward_ensemble}")
         if self.learner_bc_steps < 0:
             raise ValueError(f"learner_bc_steps must be >= 0, got {self.learner_bc_steps}")
         if self.learner_bc_steps and self.learner != "PPO":

@@ -262,12 +262,18 @@ class IRLLoop:
     # -- what a reward learner defines ---------------------------------------------------------
     def _check_config(self, config: TraIRLConfig) -> None:
         """Refuse, before anything is built, a config this method cannot run: by default
-        ``reward_average_iterations``, which averages TraIRL's own networks."""
+        ``reward_average_iterations`` and ``reward_ensemble``, which shape TraIRL's own
+        reward network."""
         if config.reward_average_iterations:
             raise ValueError(
                 f"reward_average_iterations averages TraIRL's encoder and reward; "
                 f"{type(self).__name__} exports networks of its own, so it must be 0, got "
                 f"{config.reward_average_iterations}"
+            )
+        if config.reward_ensemble != 1:
+            raise ValueError(
+                f"reward_ensemble averages TraIRL's reward nets; {type(self).__name__} "
+                f"exports networks of its own, so it must be 1, got {config.reward_ensemble}"
             )
 
     def _build(self) -> None:

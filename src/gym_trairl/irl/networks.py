@@ -4,6 +4,7 @@ The encoder and the decoders (the abstraction) are in :mod:`gym_trairl.irl.abstr
 
 * :class:`Critic` D_omega(z): the WGAN critic, a Tanh MLP to a scalar.
 * :class:`RewardNet` R_theta(z): a Tanh MLP to a scalar with a Tanh output (or a clip).
+* :class:`RewardEnsemble`: several RewardNets averaged (``reward_ensemble``).
 * :class:`MinRewardNet`: the minimum of several Tanh MLP heads (RIME's robust reward).
 
 :func:`mlp` is the one MLP builder. :func:`to_reward_model` turns a trained encoder and
@@ -81,6 +82,51 @@ class RewardNet(nn.Module):
         return r
 
 
+class RewardEnsemble(nn.Module):
+    """Several :class:`RewardNet` of one shape trained side by side (``reward_ensemble``):
+    each member learns from the same samples from its own initialization, and the reward
+    is their mean, taken before the shared output (Tanh or clip), so that it is one MLP
+    again (:func:`to_reward_model` stacks the members block-diagonally and averages their
+    last layers). Where no member's output is clipped the two means agree."""
+
+    def __init__(self, members: Sequence[RewardNet]):
+        super().__init__()
+        members = list(members)
+        if not members:
+            raise ValueError("a RewardEnsemble needs at least one member")
+        shapes = {(m.hidden_sizes, m.output, m.clip) for m in members}
+        if len(shapes) != 1:
+            raise ValueError(f"the members of a RewardEnsemble must share one shape, got {shapes}")
+        self.members = nn.ModuleList(members)
+        self.hidden_sizes, self.output, self.clip = (
+            members[0].hidden_sizes,
+            members[0].output,
+            members[0].clip,
+        )
+
+    def forward(self, z: torch.Tensor) -> torch.Tensor:
+        r = torch.stack([m.net(z).squeeze(-1) for m in self.members]).mean(0)
+        if self.output == "tanh":
+            return torch.tanh(r)
+        if self.output == "clip":
+            return r.clamp(-self.clip, self.clip)
+        return r
+
+
+def reward_net_for(config, latent_size: int) -> RewardNet | RewardEnsemble:
+    """TraIRL's R_theta for ``config``: one :class:`RewardNet`, or a
+    :class:`RewardEnsemble` of ``config.reward_ensemble`` of them."""
+
+    def one() -> RewardNet:
+        return RewardNet(
+            latent_size, config.reward_hidden, config.reward_output, config.reward_clip
+        )
+
+    if config.reward_ensemble == 1:
+        return one()
+    return RewardEnsemble([one() for _ in range(config.reward_ensemble)])
+
+
 class MinRewardNet(nn.Module):
     """The minimum of several Tanh MLP heads on one input, then a softplus (or identity).
 
@@ -140,7 +186,7 @@ def _np(t: torch.Tensor) -> np.ndarray:
 
 def to_reward_model(
     encoder: Encoder | None,
-    reward: RewardNet | MinRewardNet,
+    reward: RewardNet | RewardEnsemble | MinRewardNet,
     obs_mean: np.ndarray | None = None,
     obs_std: np.ndarray | None = None,
     source_env_ids: Sequence[str] = (),
@@ -185,6 +231,17 @@ def to_reward_model(
         heads = len(reward.heads)
         hidden_sizes = [heads * size for size in reward.hidden_sizes]
         reward_config = {"heads": heads, "combine": "min", "output": reward.output}
+    elif isinstance(reward, RewardEnsemble):
+        k = len(reward.members)
+        stacked = _stacked_layers([m.net for m in reward.members])
+        w, b = stacked[-1]  # (k, k * h) block-diagonal: the members' outputs; their mean
+        stacked[-1] = (w.sum(0, keepdims=True) / k, np.asarray([b.mean()], dtype=np.float32))
+        hidden_sizes = [k * size for size in reward.hidden_sizes]
+        reward_config = {
+            "output": reward.output,
+            "clip": reward.clip if reward.output == "clip" else None,
+            "ensemble": k,
+        }
     else:
         stacked = [(_np(x.weight), _np(x.bias)) for x in _linears(reward.net)]
         hidden_sizes = list(reward.hidden_sizes)

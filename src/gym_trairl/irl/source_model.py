@@ -28,7 +28,7 @@ import torch
 
 from gym_trairl.irl.abstraction import Decoder, Encoder
 from gym_trairl.irl.config import TraIRLConfig, latent_size_for
-from gym_trairl.irl.networks import Critic, RewardNet
+from gym_trairl.irl.networks import Critic, RewardEnsemble, RewardNet, reward_net_for
 from gym_trairl.rewards.safetensors_io import read_safetensors, write_safetensors
 
 SOURCE_MODEL_FORMAT = "gym_trairl.source_model"
@@ -43,7 +43,7 @@ class SourceModel:
     encoder: Encoder
     decoders: list[Decoder]
     critic: Critic
-    reward: RewardNet
+    reward: RewardNet | RewardEnsemble
     obs_mean: np.ndarray
     obs_std: np.ndarray
     config: TraIRLConfig
@@ -71,7 +71,7 @@ class SourceModel:
             Encoder(d, latent, config.encoder_hidden),
             [Decoder(latent, d, config.decoder_hidden) for _ in range(n_decoders)],
             Critic(latent, config.critic_hidden, config.critic_spectral_norm),
-            RewardNet(latent, config.reward_hidden, config.reward_output, config.reward_clip),
+            reward_net_for(config, latent),
         )
 
     @classmethod

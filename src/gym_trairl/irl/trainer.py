@@ -25,7 +25,7 @@ import torch
 from gym_trairl.irl.abstraction import Decoder, Encoder, sample_latent, vae_loss
 from gym_trairl.irl.config import TraIRLConfig, latent_size_for
 from gym_trairl.irl.loop import LOG_FIELDS, IRLLoop, SourceTask, check_expert_states
-from gym_trairl.irl.networks import Critic, RewardNet
+from gym_trairl.irl.networks import Critic, RewardEnsemble, reward_net_for
 from gym_trairl.irl.objectives import critic_value, gradient_penalty, reward_covariance_loss
 from gym_trairl.rewards import RewardModel
 
@@ -151,7 +151,8 @@ class TraIRLTrainer(VAEUpdates, IRLLoop):
     averaged_count = 0
 
     def _check_config(self, config: TraIRLConfig) -> None:
-        """``reward_average_iterations`` holds for TraIRL's own export alone."""
+        """``reward_average_iterations`` and ``reward_ensemble`` hold for TraIRL's own export
+        alone."""
         if type(self).export is not TraIRLTrainer.export:
             super()._check_config(config)
 
@@ -166,7 +167,7 @@ class TraIRLTrainer(VAEUpdates, IRLLoop):
             latent = self.latent = self.obs_dim
             self.encoder, self.decoders, self.vae_opt = None, None, None
         self.critic = Critic(latent, cfg.critic_hidden, cfg.critic_spectral_norm)
-        self.reward = RewardNet(latent, cfg.reward_hidden, cfg.reward_output, cfg.reward_clip)
+        self.reward = reward_net_for(cfg, latent)
         self.critic_opt = torch.optim.Adam(
             self.critic.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay
         )
@@ -181,7 +182,7 @@ class TraIRLTrainer(VAEUpdates, IRLLoop):
 
     #: Whether a finished run also writes ``source_model.safetensors`` (the encoder with its
     #: log-std head, decoders, critic and reward: what cross-domain transfer reuses);
-    #: TraIRL's own runs with a VAE do, the baselines do not.
+    #: TraIRL's own runs with a VAE do (the baselines, on IRLLoop, write none).
     WRITES_SOURCE_MODEL = True
 
     # -- Algorithm 1, line 9 -------------------------------------------------------------------
@@ -234,12 +235,15 @@ class TraIRLTrainer(VAEUpdates, IRLLoop):
                 )
                 z = self._encode(states, sample=False)
                 mixed.append((z, self.critic(z)))
+        # An ensemble's members each follow L_F's gradient on the same samples.
+        members = self.reward.members if isinstance(self.reward, RewardEnsemble) else [self.reward]
         for _ in range(cfg.reward_steps):
             loss = sum(
                 reward_covariance_loss(
-                    self.reward, d, z, cfg.standardize_critic, cfg.reward_variance_penalty
+                    member, d, z, cfg.standardize_critic, cfg.reward_variance_penalty
                 )
                 for z, d in mixed
+                for member in members
             )
             self.reward_opt.zero_grad()
             (cfg.reward_weight * loss).backward()
