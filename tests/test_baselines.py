@@ -90,6 +90,45 @@ def test_airl_me_discriminator_reaches_its_optimum_on_two_fixed_transition_sets(
     np.testing.assert_allclose(f.numpy(), [np.log(3), -np.log(3)], atol=0.2)
 
 
+def test_airl_me_gradient_penalty_flattens_the_discriminator_at_the_experts(tmp_path):
+    """airl_gradient_penalty (R1): on expert and learner transitions a small step apart, the
+    discriminator trained with the penalty has a smaller input gradient at the experts'
+    transitions and a smaller gap between the two than the one trained without it."""
+    from dataclasses import replace
+
+    from gym_trairl.baselines import trainer_for
+
+    def trained(penalty: float):
+        airl = AIRLMEConfig(
+            batch_size=256, discriminator_steps=150, lr=3e-3, weight_decay=0.0,
+            gradient_penalty=penalty,
+        )  # fmt: skip
+        trainer = AIRLMETrainer(
+            [fake_transitions(REAR)], get_config("smoke"), tmp_path / f"r{penalty}", airl=airl
+        )
+        rng = np.random.default_rng(0)
+        s_e, s_l = rng.normal(0.1, 0.1, (400, 17)), rng.normal(-0.1, 0.1, (400, 17))
+        zeros = (np.zeros((400, 6)), np.zeros(400))
+        trainer.expert_transitions = [trainer._transition_tensor((s_e, zeros[0], s_e, zeros[1]))]
+        learner = trainer._transition_tensor((s_l, zeros[0], s_l, zeros[1]))
+        trainer.learner_states[0].append(learner)
+        trainer.learners[0].log_prob = lambda states, actions: np.zeros(len(states))
+        trainer.update_reward([learner])
+        rows = trainer.expert_transitions[0][:200]
+        s, _, s2, done = trainer._split(rows)
+        args = (trainer._tensor(s.numpy()), trainer._tensor(s2.numpy()), done.float())
+        norm = float(trainer._input_gradient_norm(0, *args, half=200))
+        with torch.no_grad():
+            gap = float(trainer.g(args[0]).mean() - trainer.g(trainer._tensor(s_l)).mean())
+        return norm, gap
+
+    (free_norm, free_gap), (held_norm, held_gap) = trained(0.0), trained(10.0)
+    assert held_norm < 0.5 * free_norm and abs(held_gap) < abs(free_gap)
+    with pytest.raises(ValueError, match="has no AIRL-ME discriminator"):
+        trainer_for("rime", [REAR], get_config("smoke"), tmp_path / "x", airl_gradient_penalty=1)
+    assert replace(AIRLMEConfig(), gradient_penalty=1.0).gradient_penalty == 1.0
+
+
 def test_airl_me_resumes_where_it_stopped(tmp_path):
     sources = [fake_transitions(REAR), fake_transitions(FRONT, seed=1)]
     config = get_config("smoke", iterations=2)

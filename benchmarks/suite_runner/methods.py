@@ -176,6 +176,7 @@ TRAINER_OPTIONS = (
     "relabel",
     "baseline_log_std_init",  # AIRL-ME's and I2L's own learners (baselines.trainer_for)
     "airl_discriminator_steps",  # AIRL-ME's discriminator updates per iteration
+    "airl_gradient_penalty",  # AIRL-ME's discriminator gradient penalty (R1)
 )
 
 

@@ -65,7 +65,8 @@ def trainer_for(
     ``"zero-shot"`` the same without a demonstration, ``relabel`` its goal criterion.
     ``"airl-me"`` and ``"i2l"`` take ``baseline_log_std_init``: the initial log std of
     their own learners, instead of their default (:class:`AIRLMEConfig`, :class:`I2LConfig`);
-    ``"airl-me"`` also ``airl_discriminator_steps`` (its discriminator updates per iteration).
+    ``"airl-me"`` also ``airl_discriminator_steps`` (its discriminator updates per iteration)
+    and ``airl_gradient_penalty`` (``AIRLMEConfig.gradient_penalty``).
 
     Raises:
         ValueError: an unknown name, or not one dataset ID per source.
@@ -127,6 +128,13 @@ def trainer_for(
                 f"reward learner {name!r} has no AIRL-ME discriminator"
             )
         own["discriminator_steps"] = int(options.pop("airl_discriminator_steps"))
+    if "airl_gradient_penalty" in options:
+        if name != "airl-me":
+            raise ValueError(
+                "airl_gradient_penalty weighs AIRL-ME's discriminator gradient penalty; "
+                f"reward learner {name!r} has no AIRL-ME discriminator"
+            )
+        own["gradient_penalty"] = float(options.pop("airl_gradient_penalty"))
     if "baseline_log_std_init" in options:
         if name not in ("airl-me", "i2l"):
             raise ValueError(

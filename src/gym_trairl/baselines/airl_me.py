@@ -71,6 +71,11 @@ class AIRLMEConfig:
         gamma: the discount in the shaping term.
         learner_log_std_init: the initial log std of the source learners' PPO policy
             (``None``: the preset's; see the module docstring).
+        gradient_penalty: weight of a zero-centred penalty on the gradient of the
+            discriminator's logit with respect to its inputs ``(s, s')`` at the expert's
+            transitions (R1, Mescheder et al. 2018), which keeps the discriminator from
+            separating expert and learner with a step where the expert is. 0: none, as
+            the paper's table.
     """
 
     reward_hidden: tuple[int, ...] = (64, 64, 64)
@@ -81,6 +86,7 @@ class AIRLMEConfig:
     discriminator_steps: int = 10
     gamma: float = 0.99
     learner_log_std_init: float | None = 0.0
+    gradient_penalty: float = 0.0
 
 
 #: The paper's AIRL-ME settings.
@@ -230,6 +236,9 @@ class AIRLMETrainer(IRLLoop):
                 logits = self._logits(i, s[step], s2[step], done[step], logp[step])
                 task_loss = torch.nn.functional.binary_cross_entropy_with_logits(logits, labels)
                 loss = loss + task_loss
+                if airl.gradient_penalty:
+                    penalty = self._input_gradient_norm(i, s[step], s2[step], done[step], half)
+                    loss = loss + airl.gradient_penalty * penalty
                 if step == steps - 1:
                     correct = (logits > 0).float() == labels
                     stats[f"discriminator_loss/source{i}"] = task_loss.item()
@@ -250,6 +259,15 @@ class AIRLMETrainer(IRLLoop):
         expert = self._tensor(self.transitions[i].next_states[: self.airl.batch_size])
         learner = self._tensor(self._split(latest)[2].numpy())
         return float(self.g(expert).mean()), float(self.g(learner).mean())
+
+    def _input_gradient_norm(self, i, s, s2, done, half: int) -> torch.Tensor:
+        """E over the batch's ``half`` expert rows of ||grad_(s, s') logit||^2 (the
+        gradient_penalty's term; log pi does not depend on the discriminator)."""
+        s = s[:half].detach().requires_grad_(True)
+        s2 = s2[:half].detach().requires_grad_(True)
+        f = self._logits(i, s, s2, done[:half], torch.zeros(half))
+        grads = torch.autograd.grad(f.sum(), (s, s2), create_graph=True)
+        return sum(g.pow(2).sum(-1) for g in grads).mean()
 
     def _logits(self, i, s, s2, done, logp) -> torch.Tensor:
         """f_i(s, s') - log pi(a | s): the logit of D_i."""
