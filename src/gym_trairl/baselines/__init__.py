@@ -44,6 +44,22 @@ REWARD_LEARNERS = (
 )
 
 
+#: ``trainer_for`` options of AIRL-ME's discriminator: ``{option: (AIRLMEConfig field,
+#: type, what it sets)}``.
+AIRL_OPTIONS = {
+    "airl_discriminator_steps": (
+        "discriminator_steps",
+        int,
+        "sets AIRL-ME's discriminator updates per iteration",
+    ),
+    "airl_gradient_penalty": (
+        "gradient_penalty",
+        float,
+        "weighs AIRL-ME's discriminator gradient penalty",
+    ),
+}
+
+
 def trainer_for(
     name: str,
     env_ids,
@@ -121,20 +137,13 @@ def trainer_for(
             **options,
         )
     own = {}
-    if "airl_discriminator_steps" in options:
-        if name != "airl-me":
-            raise ValueError(
-                "airl_discriminator_steps sets AIRL-ME's discriminator updates per iteration; "
-                f"reward learner {name!r} has no AIRL-ME discriminator"
-            )
-        own["discriminator_steps"] = int(options.pop("airl_discriminator_steps"))
-    if "airl_gradient_penalty" in options:
-        if name != "airl-me":
-            raise ValueError(
-                "airl_gradient_penalty weighs AIRL-ME's discriminator gradient penalty; "
-                f"reward learner {name!r} has no AIRL-ME discriminator"
-            )
-        own["gradient_penalty"] = float(options.pop("airl_gradient_penalty"))
+    for option, (field, kind, what) in AIRL_OPTIONS.items():
+        if option in options:
+            if name != "airl-me":
+                raise ValueError(
+                    f"{option} {what}; reward learner {name!r} has no AIRL-ME discriminator"
+                )
+            own[field] = kind(options.pop(option))
     if "baseline_log_std_init" in options:
         if name not in ("airl-me", "i2l"):
             raise ValueError(

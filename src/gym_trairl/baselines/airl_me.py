@@ -116,16 +116,10 @@ class AIRLMESource:
         """The task's local Minari demonstrations; their env must be ``env_id``."""
         from gym_trairl.experts.demonstrations import (
             demonstration_transitions,
-            load_demonstrations,
+            load_source_demonstrations,
         )
 
-        dataset = load_demonstrations(dataset_id or env_id)
-        recorded = dataset.spec.env_spec.id if dataset.spec.env_spec is not None else None
-        if recorded != env_id:
-            raise ValueError(
-                f"demonstrations {dataset.spec.dataset_id!r} were recorded in {recorded!r}, "
-                f"not in the source task {env_id!r}"
-            )
+        dataset = load_source_demonstrations(env_id, dataset_id)
         return cls(env_id, *demonstration_transitions(dataset))
 
     def as_source_task(self) -> SourceTask:

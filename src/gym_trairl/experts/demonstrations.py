@@ -170,6 +170,19 @@ def load_demonstrations(env_id_or_dataset_id: str):
     return dataset
 
 
+def load_source_demonstrations(env_id: str, dataset_id: str | None = None):
+    """A source task's local demonstrations (``dataset_id``, default the task's own), which
+    must have been recorded in ``env_id``."""
+    dataset = load_demonstrations(dataset_id or env_id)
+    recorded = dataset.spec.env_spec.id if dataset.spec.env_spec is not None else None
+    if recorded != env_id:
+        raise ValueError(
+            f"demonstrations {dataset.spec.dataset_id!r} were recorded in {recorded!r}, "
+            f"not in the source task {env_id!r}"
+        )
+    return dataset
+
+
 def demonstration_states(dataset) -> list[np.ndarray]:
     """The state-only trajectories of a dataset: one ``(T + 1, d)`` array per episode."""
     return [np.asarray(episode.observations) for episode in dataset.iterate_episodes()]

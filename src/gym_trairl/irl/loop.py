@@ -81,16 +81,10 @@ class SourceTask:
         from gym_trairl.experts.demonstrations import (
             demonstration_states,
             demonstration_transitions,
-            load_demonstrations,
+            load_source_demonstrations,
         )
 
-        dataset = load_demonstrations(dataset_id or env_id)
-        recorded = dataset.spec.env_spec.id if dataset.spec.env_spec is not None else None
-        if recorded != env_id:
-            raise ValueError(
-                f"demonstrations {dataset.spec.dataset_id!r} were recorded in {recorded!r}, "
-                f"not in the source task {env_id!r}"
-            )
+        dataset = load_source_demonstrations(env_id, dataset_id)
         states, actions, _, _ = demonstration_transitions(dataset)
         return cls(
             env_id,
