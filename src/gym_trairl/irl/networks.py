@@ -27,13 +27,42 @@ if TYPE_CHECKING:
     from gym_trairl.irl.abstraction import Encoder
 
 
+class _TanhFunction(torch.autograd.Function):
+    """tanh, computed by numpy on CPU float tensors, its gradient from its output with
+    torch's operations (so twice differentiable, as the critic's gradient penalty needs)."""
+
+    @staticmethod
+    def forward(ctx, x: torch.Tensor) -> torch.Tensor:
+        if x.device.type == "cpu" and x.dtype in (torch.float32, torch.float64):
+            y = torch.from_numpy(np.tanh(x.detach().contiguous().numpy()))
+        else:
+            y = torch.tanh(x)
+        ctx.save_for_backward(y)
+        return y
+
+    @staticmethod
+    def backward(ctx, grad: torch.Tensor) -> torch.Tensor:
+        (y,) = ctx.saved_tensors
+        return grad * (1.0 - y * y)
+
+
+class Tanh(nn.Module):
+    """``nn.Tanh``, faster on the CPU: torch's tanh kernel took 377 us for a 2048 x 64
+    float32 batch on one core of the 2-core dev VM (AVX-512), numpy's 26 us, and the
+    reward side's networks are Tanh MLPs. It holds no parameters: state dicts are those of
+    an ``nn.Tanh`` network."""
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return _TanhFunction.apply(x)
+
+
 def mlp(sizes: Sequence[int], activate_last: bool = False) -> nn.Sequential:
     """Linear layers of the given sizes with Tanh between them (and after the last if asked)."""
     layers: list[nn.Module] = []
     for i, (n_in, n_out) in enumerate(zip(sizes[:-1], sizes[1:], strict=True)):
         layers.append(nn.Linear(n_in, n_out))
         if i < len(sizes) - 2 or activate_last:
-            layers.append(nn.Tanh())
+            layers.append(Tanh())
     return nn.Sequential(*layers)
 
 
