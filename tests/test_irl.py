@@ -291,31 +291,31 @@ def test_expert_anchored_background_states_move_expert_states_out_of_their_range
 
 @pytest.mark.parametrize("share", [0.0, 0.5])
 def test_background_states_reach_the_vae_critic_and_reward(tmp_path, monkeypatch, share):
-    import gym_trairl.irl.trainer as trainer_module
-
     config = get_config("smoke", iterations=1, background_share=share, background_scale=50.0)
     trainer = TraIRLTrainer(fake_sources(), config, tmp_path / "run", seed=0)
-    seen = {"vae": [], "critic": [], "reward": []}
-    vae_loss = trainer_module.vae_loss
-
-    def spy_vae(encoder, decoder, states, kl_weight):
-        seen["vae"].append(states[len(states) // 2 :].abs().max().item())  # learner half
-        return vae_loss(encoder, decoder, states, kl_weight)
-
-    def spy_encode(states, sample):
-        seen["critic" if sample else "reward"].append(states.abs().max().item())
-        return states if trainer.encoder is None else trainer.encoder(states)[0]
-
-    monkeypatch.setattr(trainer_module, "vae_loss", spy_vae)
-    monkeypatch.setattr(trainer, "_encode", spy_encode)
     # Learner states well inside +-3 expert stds; background coordinates reach +-50.
     latest = [torch.zeros(512, 17) for _ in trainer.sources]
     for buf, states in zip(trainer.learner_states, latest, strict=True):
         buf.append(states)
-    trainer.update_reward(latest)
-    for phase, values in seen.items():
-        assert values, phase
-        assert (max(values) > 10.0) == (share > 0), (phase, max(values))
+    buffers = [torch.cat(list(b)) for b in trainer.learner_states]
+    seen: list[float] = []
+    forward = trainer.encoder.forward
+
+    def spy(states):
+        seen.append(states.abs().max().item())
+        return forward(states)
+
+    monkeypatch.setattr(trainer.encoder, "forward", spy)
+    updates = {
+        "vae": lambda: trainer._update_vae(buffers, 1),
+        "critic": lambda: trainer._update_critic(buffers, 1),
+        "reward": lambda: trainer._update_reward(latest),
+    }
+    for phase, update in updates.items():
+        seen.clear()
+        update()
+        assert seen, phase
+        assert (max(seen) > 10.0) == (share > 0), (phase, max(seen))
 
 
 def test_the_reward_file_averages_the_last_iterations_parameters(tmp_path):

@@ -22,7 +22,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from gym_trairl.irl.abstraction import Decoder, Encoder, sample_latent, vae_loss
+from gym_trairl.irl.abstraction import Decoder, Encoder, kl_to_standard_normal, sample_latent
 from gym_trairl.irl.config import TraIRLConfig, latent_size_for
 from gym_trairl.irl.loop import LOG_FIELDS, IRLLoop, SourceTask, check_expert_states
 from gym_trairl.irl.networks import Critic, RewardEnsemble, reward_net_for
@@ -99,36 +99,45 @@ class VAEUpdates:
 
     def _update_vae(self, buffers: list[torch.Tensor], steps: int) -> dict:
         """Encoder and decoders: L_VAE over expert and learner states of every task, plus
-        L_WGAN through the (fixed) critic, which pushes expert and learner apart in z."""
-        cfg, n = self.config, self.config.batch_size
-        if self.encoder is None or steps == 0 or not (cfg.use_vae_loss or cfg.use_encoder_wgan):
+        L_WGAN through the (fixed) critic, which pushes expert and learner apart in z.
+
+        Every task's batch goes through the encoder (and a shared decoder) as one batch:
+        the sum of the tasks' per-task means is that of one mean per task of the rows."""
+        cfg, h = self.config, self.config.batch_size // 2
+        wgan = cfg.use_encoder_wgan and cfg.encoder_wgan_weight != 0
+        if self.encoder is None or steps == 0 or not (cfg.use_vae_loss or wgan):
             return {}
         k = len(self.sources)
+        shared = all(d is self.decoders[0] for d in self.decoders)
         for _ in range(steps):
-            loss = torch.zeros(())
-            recon_total = kl_total = 0.0
+            # Background states go through the VAE too, so the encoder represents them
+            # apart from the expert's instead of mapping them next to it.
+            batches = []
             for i in range(k):
-                # Background states go through the VAE too, so the encoder represents them
-                # apart from the expert's instead of mapping them next to it.
-                e = self._sample(self.expert[i], n // 2)
-                lrn = self._with_background(self._sample(buffers[i], n // 2), i)
-                states = torch.cat([e, lrn])
-                task_loss, recon, kl, z = vae_loss(
-                    self.encoder, self.decoders[i], states, cfg.kl_weight
+                batches.append(self._sample(self.expert[i], h))
+                batches.append(self._with_background(self._sample(buffers[i], h), i))
+            states = torch.cat(batches)  # per task: h expert rows, then h learner rows
+            mean, log_std = self.encoder(states)
+            z = sample_latent(mean, log_std)
+            if shared:
+                decoded = self.decoders[0](z)
+            else:
+                decoded = torch.cat(
+                    [self.decoders[i](part) for i, part in enumerate(z.split(2 * h))]
                 )
-                if cfg.use_vae_loss:
-                    loss = loss + cfg.vae_weight * task_loss
-                if cfg.use_encoder_wgan:
-                    # min over phi of E_L[D] - E_E[D] (Eq. L_WGAN).
-                    loss = loss - cfg.encoder_wgan_weight * critic_value(
-                        self.critic, z[: n // 2], z[n // 2 :]
-                    )
-                recon_total += recon.item()
-                kl_total += kl.item()
+            recon = 0.5 * (decoded - states).pow(2).sum(-1).view(k, 2 * h).mean(1)
+            kl = kl_to_standard_normal(mean, log_std).view(k, 2 * h).mean(1)
+            loss = torch.zeros(())
+            if cfg.use_vae_loss:
+                loss = loss + cfg.vae_weight * (recon + cfg.kl_weight * kl).sum()
+            if wgan:
+                # min over phi of E_L[D] - E_E[D] (Eq. L_WGAN), per task.
+                d = self.critic(z).view(k, 2 * h)
+                loss = loss - cfg.encoder_wgan_weight * (d[:, :h].mean(1) - d[:, h:].mean(1)).sum()
             self.vae_opt.zero_grad()
             loss.backward()
             self.vae_opt.step()
-        return {"vae_reconstruction": recon_total / k, "vae_kl": kl_total / k}
+        return {"vae_reconstruction": float(recon.mean()), "vae_kl": float(kl.mean())}
 
 
 class TraIRLTrainer(VAEUpdates, IRLLoop):
@@ -203,22 +212,37 @@ class TraIRLTrainer(VAEUpdates, IRLLoop):
         stats.update(self._diagnostics(latest))
         return stats
 
+    #: Critic steps whose abstract states are encoded in one batch (the encoder is fixed
+    #: while the critic learns).
+    CRITIC_CHUNK = 10
+
     def _update_critic(self, buffers: list[torch.Tensor], steps: int) -> None:
-        """Critic: maximize E_E[D] - E_L[D] under the gradient penalty (Eq. L_WGAN)."""
-        cfg, n = self.config, self.config.batch_size
-        for _ in range(steps):
-            loss = torch.zeros(())
-            for i in range(len(self.sources)):
-                with torch.no_grad():
-                    ze = self._encode(self._sample(self.expert[i], n), sample=True)
-                    zl = self._encode(
-                        self._with_background(self._sample(buffers[i], n), i), sample=True
-                    )
-                loss = loss - cfg.wgan_weight * critic_value(self.critic, ze, zl)
-                loss = loss + cfg.gradient_penalty * gradient_penalty(self.critic, ze, zl)
-            self.critic_opt.zero_grad()
-            loss.backward()
-            self.critic_opt.step()
+        """Critic: maximize E_E[D] - E_L[D] under the gradient penalty (Eq. L_WGAN), summed
+        over the tasks.
+
+        Each step's tasks are one batch: with ``batch_size`` rows per task, the sum of the
+        tasks' means is ``k`` times the mean of their rows, and the penalty's interpolates
+        pair expert and learner states of the same task."""
+        cfg, n, k = self.config, self.config.batch_size, len(self.sources)
+        done = 0
+        while done < steps:
+            m = min(self.CRITIC_CHUNK, steps - done)
+            with torch.no_grad():
+                rows = []
+                for _ in range(m):
+                    rows += [self._sample(self.expert[i], n) for i in range(k)]
+                    rows += [
+                        self._with_background(self._sample(buffers[i], n), i) for i in range(k)
+                    ]
+                z = self._encode(torch.cat(rows), sample=True).view(m, 2, k * n, -1)
+            for step in range(m):
+                ze, zl = z[step, 0], z[step, 1]
+                loss = -cfg.wgan_weight * k * critic_value(self.critic, ze, zl)
+                loss = loss + cfg.gradient_penalty * k * gradient_penalty(self.critic, ze, zl)
+                self.critic_opt.zero_grad()
+                loss.backward()
+                self.critic_opt.step()
+            done += m
 
     def _update_reward(self, latest: list[torch.Tensor]) -> None:
         """Reward, encoder frozen: Theorem 1 on rho-hat = (rho_L + rho_E) / 2, with the
@@ -283,7 +307,8 @@ class TraIRLTrainer(VAEUpdates, IRLLoop):
         finished run also writes keeps the last iteration's networks, which its decoders
         and critic belong with.)
         """
-        steps = [lrn.env_steps for lrn in getattr(self, "learners", [])]
+        learners = getattr(self, "learners", None)
+        steps = learners.call("env_steps") if learners is not None else []
         encoder, reward, training = self.encoder, self.reward, {"env_steps_per_source": steps}
         if expert_sample and self.averaged is not None:
             encoder, reward = self._averaged_modules()
