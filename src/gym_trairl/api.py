@@ -65,6 +65,8 @@ def train(
     seed: int = 0,
     resume: bool = False,
     progress: bool = True,
+    workers: int | None = 1,
+    ray_address: str | None = None,
     **overrides,
 ):
     """Learn a transferable reward from expert demonstrations in several source tasks.
@@ -80,6 +82,12 @@ def train(
         seed: seed of networks, sampling and learners.
         resume: continue the run in ``run_dir``.
         progress: show a progress bar.
+        workers: processes for the source learners, each on a core of its own (1: in this
+            process; None: one per usable core, capped at the number of sources). The same
+            seed gives the same reward with any number. Env factories must then be
+            picklable (module-level functions).
+        ray_address: run the learners as Ray actors (``"local"``, ``"auto"`` or
+            ``HOST:PORT``; the ``distributed`` extra).
         **overrides: any :class:`~gym_trairl.irl.TraIRLConfig` field
             (``iterations=200``, ``latent_size=8``, ...).
 
@@ -106,15 +114,28 @@ def train(
         for name, task, demo in zip(names, tasks, demonstrations, strict=True)
     ]
     config = get_config(preset, **overrides)
-    trainer = TraIRLTrainer(source_tasks, config, run_dir, seed=seed, resume=resume)
-    return trainer.train(progress=progress)
+    trainer = TraIRLTrainer(
+        source_tasks,
+        config,
+        run_dir,
+        seed=seed,
+        resume=resume,
+        workers=workers,
+        ray_address=ray_address,
+    )
+    try:
+        return trainer.train(progress=progress)
+    finally:
+        trainer.close()
 
 
 def _factory(task: EnvLike):
     if isinstance(task, str):
+        import functools
+
         import gymnasium as gym
 
-        return lambda: gym.make(task)
+        return functools.partial(gym.make, task)  # picklable, for learners in workers
     return task
 
 

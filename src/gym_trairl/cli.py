@@ -2,7 +2,8 @@
 
 trairl expert train|eval|collect|ship|plot|table ...
 trairl train SOURCE_ID [SOURCE_ID ...] [--method trairl|f-irl|airl-me|airl-abstraction|
-             sfm-abstraction|rime|i2l] --preset cpu --run-dir DIR [--resume]
+             sfm-abstraction|rime|i2l] --preset cpu --run-dir DIR [--resume] [--workers N]
+             [--ray-address ADDR]
 trairl transfer TARGET_ID (--reward FILE | --oracle) --preset cpu --run-dir DIR [--set F=V]
                 [--resume]
 trairl one-shot TARGET_ID --source-model FILE --preset cpu --run-dir DIR [--cycle-weight 1]
@@ -145,8 +146,13 @@ def _train(args) -> int:
         seed=args.seed,
         resume=args.resume,
         dataset_ids=demos,
+        workers=None if args.workers == 0 else args.workers,
+        ray_address=args.ray_address,
     )
-    model = trainer.train(progress=not args.no_progress, stop_after=args.stop_after)
+    try:
+        model = trainer.train(progress=not args.no_progress, stop_after=args.stop_after)
+    finally:
+        trainer.close()
     if trainer.iteration >= trainer.config.iterations:
         print(f"reward file: {trainer.run_dir / 'reward.safetensors'} ({model})")
     else:
@@ -349,6 +355,20 @@ def build_parser() -> argparse.ArgumentParser:
     )
     train.add_argument("--seed", type=int, default=0, help="seed of networks and learners (0)")
     train.add_argument("--resume", action="store_true", help="continue the run's checkpoint")
+    train.add_argument(
+        "--workers",
+        type=int,
+        default=0,
+        help="processes for the source learners, one core each (default 0: the usable "
+        "cores, capped at the number of sources; 1: all in this process); the same seed "
+        "gives the same reward file with any number",
+    )
+    train.add_argument(
+        "--ray-address",
+        default=None,
+        help="run the learners as --workers Ray actors: 'local', 'auto' or HOST:PORT of a "
+        "cluster (pip install 'gym_trairl[distributed]')",
+    )
     train.add_argument(
         "--iterations", type=int, default=None, help="override the preset's iterations"
     )

@@ -68,6 +68,8 @@ def trainer_for(
     seed: int = 0,
     resume: bool = False,
     dataset_ids=None,
+    workers: int | None = 1,
+    ray_address: str | None = None,
     **options,
 ):
     """The trainer of reward learner ``name`` on the local demonstrations of ``env_ids``.
@@ -82,7 +84,8 @@ def trainer_for(
     ``"airl-me"`` and ``"i2l"`` take ``baseline_log_std_init``: the initial log std of
     their own learners, instead of their default (:class:`AIRLMEConfig`, :class:`I2LConfig`);
     ``"airl-me"`` also ``airl_discriminator_steps`` (its discriminator updates per iteration)
-    and ``airl_gradient_penalty`` (``AIRLMEConfig.gradient_penalty``).
+    and ``airl_gradient_penalty`` (``AIRLMEConfig.gradient_penalty``). ``workers`` and
+    ``ray_address`` place the learners (:class:`~gym_trairl.irl.loop.IRLLoop`).
 
     Raises:
         ValueError: an unknown name, or not one dataset ID per source.
@@ -98,6 +101,7 @@ def trainer_for(
             f"one dataset ID per source ({len(env_ids)}) expected, got {len(datasets)}"
         )
     pairs = list(zip(env_ids, datasets, strict=True))
+    loop = {"seed": seed, "resume": resume, "workers": workers, "ray_address": ray_address}
     if name == "zero-shot":
         from gym_trairl.irl.cross_domain import OneShotTrainer, zero_shot_task
 
@@ -112,8 +116,7 @@ def trainer_for(
             options.pop("source_model"),
             config,
             run_dir,
-            seed=seed,
-            resume=resume,
+            **loop,
             **options,
         )
     if name == "one-shot":
@@ -132,8 +135,7 @@ def trainer_for(
             options.pop("source_model"),
             config,
             run_dir,
-            seed=seed,
-            resume=resume,
+            **loop,
             **options,
         )
     own = {}
@@ -159,19 +161,17 @@ def trainer_for(
         sources = [AIRLMESource.from_demonstrations(e, d) for e, d in pairs]
         if name == "airl-me":
             airl = replace(AIRL_ME, **own)
-            return AIRLMETrainer(sources, config, run_dir, seed=seed, resume=resume, airl=airl)
+            return AIRLMETrainer(sources, config, run_dir, airl=airl, **loop)
         cls = {"airl-abstraction": AIRLAbstractionTrainer, "sfm-abstraction": SFMTrainer}[name]
-        return cls(sources, config, run_dir, seed=seed, resume=resume)
+        return cls(sources, config, run_dir, **loop)
     sources = [SourceTask.from_demonstrations(e, d) for e, d in pairs]
     if name == "rime":
-        return RIMETrainer(sources, config, run_dir, seed=seed, resume=resume)
+        return RIMETrainer(sources, config, run_dir, **loop)
     if name == "i2l":
-        return I2LTrainer(
-            sources, config, run_dir, seed=seed, resume=resume, i2l=replace(I2L, **own)
-        )
+        return I2LTrainer(sources, config, run_dir, i2l=replace(I2L, **own), **loop)
     if name == "f-irl":
         config = config.replace(abstraction="none")
-    return TraIRLTrainer(sources, config, run_dir, seed=seed, resume=resume)
+    return TraIRLTrainer(sources, config, run_dir, **loop)
 
 
 __all__ = [

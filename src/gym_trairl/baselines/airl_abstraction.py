@@ -60,10 +60,13 @@ class AIRLAbstractionTrainer(VAEAbstraction, AIRLMETrainer):
         seed: int = 0,
         resume: bool = False,
         airl: AIRLMEConfig = AIRL_ME_BACKBONE,
+        **loop_options,
     ):
         # AIRL-ME is the ground-state variant.
         config = self.abstraction_config("AIRL with abstraction", config)
-        super().__init__(sources, config, run_dir, seed=seed, resume=resume, airl=airl)
+        super().__init__(
+            sources, config, run_dir, seed=seed, resume=resume, airl=airl, **loop_options
+        )
 
     # -- construction ------------------------------------------------------------------------
     def _build(self) -> None:

@@ -54,7 +54,7 @@ from gym_trairl.baselines.common import (
 from gym_trairl.irl.config import TraIRLConfig
 from gym_trairl.irl.loop import IRLLoop, SourceTask
 from gym_trairl.irl.networks import RewardNet, mlp
-from gym_trairl.learners.learner import Learner
+from gym_trairl.learners.learner import Rollout
 from gym_trairl.rewards import RewardModel
 
 
@@ -144,7 +144,8 @@ class AIRLMETrainer(IRLLoop):
         sources: the source tasks with their experts' transitions.
         config: the learners and their budget (a TraIRL preset; its reward-learner fields
             are not used, and the learners' initial log std is ``airl``'s).
-        run_dir, seed, resume: as for :class:`~gym_trairl.irl.loop.IRLLoop`.
+        run_dir, seed, resume, **loop_options: as for :class:`~gym_trairl.irl.loop.IRLLoop`
+            (``workers``, ``ray_address``).
         airl: the discriminator's settings (default: the paper's).
     """
 
@@ -158,6 +159,7 @@ class AIRLMETrainer(IRLLoop):
         seed: int = 0,
         resume: bool = False,
         airl: AIRLMEConfig = AIRL_ME,
+        **loop_options,
     ):
         require_ppo("AIRL-ME", config)
         config = with_learner_log_std("AIRL-ME", config, airl.learner_log_std_init)
@@ -171,7 +173,9 @@ class AIRLMETrainer(IRLLoop):
                 )
         self.airl = airl
         self.transitions = list(sources)
-        super().__init__([s.as_source_task() for s in sources], config, run_dir, seed, resume)
+        super().__init__(
+            [s.as_source_task() for s in sources], config, run_dir, seed, resume, **loop_options
+        )
 
     # -- construction ------------------------------------------------------------------------
     def _build(self) -> None:
@@ -193,8 +197,8 @@ class AIRLMETrainer(IRLLoop):
             return transition_rows(s.states, s.actions, s.next_states, s.terminated)
         return transition_rows(*s)
 
-    def _collected(self, learner: Learner, states: np.ndarray) -> torch.Tensor:
-        return self._transition_tensor(learner.last_transitions)
+    def _collected(self, rollout: Rollout) -> torch.Tensor:
+        return self._transition_tensor(rollout.transitions)
 
     def _split(self, rows: torch.Tensor):
         return split_transitions(rows, self.obs_dim)

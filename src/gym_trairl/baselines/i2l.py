@@ -72,7 +72,7 @@ from gym_trairl.baselines.common import (
 from gym_trairl.irl.config import TraIRLConfig
 from gym_trairl.irl.loop import IRLLoop, SourceTask
 from gym_trairl.irl.networks import RewardNet, mlp
-from gym_trairl.learners.learner import Learner
+from gym_trairl.learners.learner import Rollout
 from gym_trairl.rewards import RewardModel
 
 
@@ -173,7 +173,8 @@ class I2LTrainer(IRLLoop):
         sources: the source tasks with their experts' states.
         config: the learners and their budget (a TraIRL preset); the learners' initial log
             std is ``i2l``'s.
-        run_dir, seed, resume: as for :class:`~gym_trairl.irl.loop.IRLLoop`.
+        run_dir, seed, resume, **loop_options: as for :class:`~gym_trairl.irl.loop.IRLLoop`
+            (``workers``, ``ray_address``).
         i2l: I2L's settings (default: the paper's).
     """
 
@@ -187,6 +188,7 @@ class I2LTrainer(IRLLoop):
         seed: int = 0,
         resume: bool = False,
         i2l: I2LConfig = I2L,
+        **loop_options,
     ):
         require_ppo("I2L", config)
         if sources:
@@ -196,7 +198,7 @@ class I2LTrainer(IRLLoop):
         self.steps_scale = i2l.steps_scale(
             config.for_task(sources[0].env_id).iterations if sources else 1
         )
-        super().__init__(sources, config, run_dir, seed, resume)
+        super().__init__(sources, config, run_dir, seed, resume, **loop_options)
 
     # -- construction ------------------------------------------------------------------------
     def _build(self) -> None:
@@ -217,10 +219,11 @@ class I2LTrainer(IRLLoop):
         self.learners = self._make_learners()
 
     # -- data --------------------------------------------------------------------------------
-    def _collected(self, learner: Learner, states: np.ndarray) -> torch.Tensor:
+    def _collected(self, rollout: Rollout) -> torch.Tensor:
         """One row per transition: raw ``[s, a, s', episode ended]``."""
-        s, a, s2, _ = learner.last_transitions
-        return transition_rows(s, a, s2, learner.last_episode_ends)
+        return transition_rows(
+            rollout.states, rollout.actions, rollout.next_states, rollout.episode_ends
+        )
 
     def _split(self, rows: torch.Tensor):
         return split_transitions(rows, self.obs_dim)

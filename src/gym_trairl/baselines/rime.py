@@ -80,7 +80,8 @@ class RIMETrainer(IRLLoop):
         sources: the source tasks with their experts' states.
         config: the learners and their budget (a TraIRL preset; its reward-learner fields
             are not used).
-        run_dir, seed, resume: as for :class:`~gym_trairl.irl.loop.IRLLoop`.
+        run_dir, seed, resume, **loop_options: as for :class:`~gym_trairl.irl.loop.IRLLoop`
+            (``workers``, ``ray_address``).
         rime: the discriminators' settings (default: the paper's).
     """
 
@@ -94,6 +95,7 @@ class RIMETrainer(IRLLoop):
         seed: int = 0,
         resume: bool = False,
         rime: RIMEConfig = RIME,
+        **loop_options,
     ):
         if rime.batch_size < 1 or rime.discriminator_steps < 1:
             raise ValueError(
@@ -101,7 +103,7 @@ class RIMETrainer(IRLLoop):
                 f"{rime.batch_size} and {rime.discriminator_steps}"
             )
         self.rime = rime
-        super().__init__(sources, config, run_dir, seed, resume)
+        super().__init__(sources, config, run_dir, seed, resume, **loop_options)
 
     # -- construction ------------------------------------------------------------------------
     def _build(self) -> None:

@@ -49,7 +49,7 @@ from gym_trairl.irl.config import TraIRLConfig
 from gym_trairl.irl.loop import IRLLoop
 from gym_trairl.irl.networks import RewardNet, mlp
 from gym_trairl.irl.tasks import make_env
-from gym_trairl.learners.learner import Learner
+from gym_trairl.learners.learner import Rollout
 from gym_trairl.rewards import RewardModel
 
 
@@ -86,7 +86,8 @@ class SFMTrainer(VAEAbstraction, IRLLoop):
         sources: the source tasks with their experts' transitions.
         config: the learners, their budget and the VAE (a TraIRL preset; its critic and
             reward fields are not used).
-        run_dir, seed, resume: as for :class:`~gym_trairl.irl.loop.IRLLoop`.
+        run_dir, seed, resume, **loop_options: as for :class:`~gym_trairl.irl.loop.IRLLoop`
+            (``workers``, ``ray_address``).
         sfm: the successor features' settings.
     """
 
@@ -100,13 +101,16 @@ class SFMTrainer(VAEAbstraction, IRLLoop):
         seed: int = 0,
         resume: bool = False,
         sfm: SFMConfig = SFM,
+        **loop_options,
     ):
         config = self.abstraction_config("SFM here", config)
         if sfm.batch_size < 1 or sfm.steps < 0 or sfm.initial_states < 1:
             raise ValueError(f"SFM settings should be positive, found {sfm}")
         self.sfm = sfm
         self.transitions = list(sources)
-        super().__init__([s.as_source_task() for s in sources], config, run_dir, seed, resume)
+        super().__init__(
+            [s.as_source_task() for s in sources], config, run_dir, seed, resume, **loop_options
+        )
 
     # -- construction ------------------------------------------------------------------------
     def _build(self) -> None:
@@ -148,8 +152,8 @@ class SFMTrainer(VAEAbstraction, IRLLoop):
         finally:
             env.close()
 
-    def _collected(self, learner: Learner, states: np.ndarray) -> torch.Tensor:
-        return transition_rows(*learner.last_transitions)
+    def _collected(self, rollout: Rollout) -> torch.Tensor:
+        return transition_rows(*rollout.transitions)
 
     # -- the reward update -------------------------------------------------------------------
     def _td_loss(self, psi, target, rows: torch.Tensor) -> torch.Tensor:

@@ -66,7 +66,7 @@ class OneShotTrainer(TraIRLTrainer):
         config: the target learner's settings, the VAE's sizes and steps (``vae_steps``,
             ``warmup_steps``, ``kl_weight``, ``vae_weight``, ``lr``), ``iterations``; its
             ``latent_size`` is the source model's.
-        run_dir, seed, resume: as for :class:`~gym_trairl.irl.TraIRLTrainer`.
+        run_dir, seed, resume, **loop_options: as for :class:`~gym_trairl.irl.TraIRLTrainer`.
         cycle_weight: lambda_Cycle (0: without the cycle loss).
         wgan_weight: lambda_WGAN of the encoder's critic term.
         relabel: zero-shot: ``{observation index: expert-level value}``, the goal
@@ -89,6 +89,7 @@ class OneShotTrainer(TraIRLTrainer):
         cycle_weight: float = 1.0,
         wgan_weight: float = 1.0,
         relabel: Mapping[int, float] | None = None,
+        **loop_options,
     ):
         self.source = source if isinstance(source, SourceModel) else SourceModel.load(source)
         d = np.asarray(target.expert_states).shape[-1]
@@ -110,7 +111,7 @@ class OneShotTrainer(TraIRLTrainer):
         config = config.for_task(target.env_id).replace(
             latent_size=self.source.latent_size, domain_values={}
         )
-        super().__init__([target], config, run_dir, seed, resume)
+        super().__init__([target], config, run_dir, seed, resume, **loop_options)
 
     # -- construction ------------------------------------------------------------------------
     def _build(self) -> None:

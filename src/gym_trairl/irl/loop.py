@@ -8,6 +8,10 @@ learner subclasses it and defines its networks (``_build``), its reward update
 (``update_reward``, line 9), its reward file (``export``) and its checkpointed state
 (``_torch_state``); :class:`~gym_trairl.irl.trainer.TraIRLTrainer` is TraIRL's.
 
+The learners run in the training's process, in worker processes or as Ray actors
+(``workers``, ``ray_address``; :mod:`gym_trairl.learners.workers`); the same seed gives the
+same reward file in each.
+
 The loop only ever reads the demonstrations of its source tasks: it has no notion of a
 target task, so no target demonstration can reach it.
 """
@@ -34,7 +38,8 @@ from gym_trairl.atomic_files import write_bytes_atomic, write_json_atomic
 from gym_trairl.irl.config import TraIRLConfig
 from gym_trairl.irl.networks import to_reward_model
 from gym_trairl.irl.tasks import EnvLike, make_env
-from gym_trairl.learners.learner import Learner
+from gym_trairl.learners.learner import Rollout
+from gym_trairl.learners.workers import LearnerGroup, LearnerSpec, learner_group
 from gym_trairl.rewards import RewardModel
 
 #: Columns of the per-iteration log, in order (CSV header and TensorBoard tags).
@@ -127,6 +132,13 @@ class IRLLoop:
         seed: seed of networks, sampling and learners.
         resume: continue the checkpoint in ``run_dir``; without it an existing run is an
             error, so no run is overwritten by accident.
+        workers: worker processes for the source learners (1: all in this process; None:
+            one per core this process may use, capped at the number of sources). Each is
+            pinned to a core; the reward update stays in this process. The same seed gives
+            the same reward file with any number.
+        ray_address: run the learners as ``workers`` Ray actors instead: ``"local"`` for a
+            new local Ray instance, ``"auto"`` or ``HOST:PORT`` for a cluster (the
+            ``distributed`` extra).
     """
 
     def __init__(
@@ -136,6 +148,8 @@ class IRLLoop:
         run_dir: str | os.PathLike,
         seed: int = 0,
         resume: bool = False,
+        workers: int | None = 1,
+        ray_address: str | None = None,
     ):
         if not sources:
             raise ValueError("TraIRL needs at least one source task")
@@ -170,6 +184,20 @@ class IRLLoop:
                 "continue it, or choose another run folder"
             )
         self._check_config(config)
+        if workers is not None and (
+            isinstance(workers, bool) or not isinstance(workers, int) or workers < 1
+        ):
+            raise ValueError(f"workers should be an int >= 1 or None, found {workers!r}")
+        if workers is None or workers > 1 or ray_address is not None:
+            unpicklable = [s.env_id for s in sources if not _picklable(s.env)]
+            if unpicklable:
+                raise ValueError(
+                    f"learners in worker processes make their envs there, but the env "
+                    f"factories of {unpicklable} cannot be pickled (a lambda or a local "
+                    "function): register the env, pass a module-level function, or use "
+                    "workers=1"
+                )
+        self.workers, self.ray_address = workers, ray_address
         torch.manual_seed(seed)
         self.rng = np.random.default_rng(seed)
         self.iteration = 0
@@ -200,27 +228,31 @@ class IRLLoop:
             deque(maxlen=cfg.learner_buffer_iterations or None) for _ in self.sources
         ]
 
-    def _make_learners(self) -> list[Learner]:
-        """One learner per source, on the current reward (line 10 of Algorithm 1)."""
-        return [self._make_learner(i) for i in range(len(self.sources))]
+    def _make_learners(self) -> LearnerGroup:
+        """One learner per source, on the current reward (line 10 of Algorithm 1), where
+        ``workers`` and ``ray_address`` put them."""
+        specs = [self._learner_spec(i) for i in range(len(self.sources))]
+        return learner_group(specs, self.workers, self.ray_address)
 
-    def _make_learner(self, i: int, generation: int = 0) -> Learner:
-        """The learner of source ``i``; ``generation`` counts its re-initialisations
-        (``learner_reinit_every``), each with a seed of its own. The first generation
-        starts from the expert's actions cloned (``learner_bc_steps``); a re-initialised
-        learner starts afresh, as re-initialisation means it to."""
+    def _learner_spec(self, i: int, generation: int = 0) -> LearnerSpec:
+        """What builds the learner of source ``i``; ``generation`` counts its
+        re-initialisations (``learner_reinit_every``), each with a seed of its own. The first
+        generation starts from the expert's actions cloned (``learner_bc_steps``); a
+        re-initialised learner starts afresh, as re-initialisation means it to."""
         s, cfg = self.sources[i], self.config
-        learner = Learner(
-            s.env,
-            cfg,
+        clone = None
+        if cfg.learner_bc_steps and generation == 0:
+            clone = (*s.expert_state_actions, cfg.learner_bc_steps)
+        return LearnerSpec(
+            source=s.env_id,
+            env=s.env,
+            config=cfg,
             seed=1000 * self.seed + i + 100 * generation,
             reward_fn=self.learner_reward(i),
             log_dir=self.run_dir / "learners" / f"source{i}",
             reset_states=s.expert_states if cfg.learner_demo_reset > 0 else None,
+            clone=clone,
         )
-        if cfg.learner_bc_steps and generation == 0:
-            learner.clone_behaviour(*s.expert_state_actions, steps=cfg.learner_bc_steps)
-        return learner
 
     def _reinitialize_learner(self) -> None:
         """``learner_reinit_every``: after every this many iterations but in the last ones,
@@ -230,8 +262,7 @@ class IRLLoop:
             return
         turn = self.iteration // every - 1  # 0 for the first re-initialisation of the run
         i = turn % len(self.sources)
-        self.learners[i].close()
-        self.learners[i] = self._make_learner(i, generation=turn // len(self.sources) + 1)
+        self.learners.replace(i, self._learner_spec(i, generation=turn // len(self.sources) + 1))
 
     def learner_reward(self, i: int) -> RewardModel:
         """The reward the learner of source ``i`` trains on: the exported reward (TraIRL's
@@ -242,9 +273,9 @@ class IRLLoop:
     #: Per-source diagnostics shown on the progress bar.
     PROGRESS_KEYS: tuple[str, ...] = ()
 
-    def _collected(self, learner: Learner, states: np.ndarray) -> torch.Tensor:
-        """What the buffer keeps of one rollout: its normalized states."""
-        return self._tensor(states)
+    def _collected(self, rollout: Rollout) -> torch.Tensor:
+        """What the buffer keeps of one rollout: the normalized states it reached."""
+        return self._tensor(rollout.next_states)
 
     def _tensor(self, states: np.ndarray) -> torch.Tensor:
         """Normalized states as a float32 tensor."""
@@ -337,35 +368,39 @@ class IRLLoop:
         cfg = self.config
         end = cfg.iterations if stop_after is None else min(cfg.iterations, stop_after)
         log = _IterationLog(self, progress)
-        while self.iteration < end:
-            started = time.monotonic()
-            states = self.collect_states()  # lines 4-7: state-only trajectories
-            collected = time.monotonic()
-            stats = self.update_reward(states)  # line 9
-            stats.update(self.hand_reward_to_learners())
-            irl_done = time.monotonic()
-            for learner in self.learners:  # line 10: the last rollout, on the updated reward
-                learner.update()
-            self._count_time(started, collected, irl_done, time.monotonic())
-            self.iteration += 1
-            self.end_iteration()
-            self._reinitialize_learner()
-            log.write(self._log_row(stats))
-            self.save_checkpoint()
-        log.close()
+        try:
+            while self.iteration < end:
+                started = time.monotonic()
+                states = self.collect_states()  # lines 4-7: state-only trajectories
+                collected = time.monotonic()
+                stats = self.update_reward(states)  # line 9
+                stats.update(self.hand_reward_to_learners())
+                irl_done = time.monotonic()
+                self.learners.call("update")  # line 10: the last rollout, on the new reward
+                self._count_time(started, collected, irl_done, time.monotonic())
+                self.iteration += 1
+                self.end_iteration()
+                self._reinitialize_learner()
+                log.write(self._log_row(stats))
+                self.save_checkpoint()
+        except BaseException:
+            self.close()  # a stopped run stops its workers; it resumes from its checkpoint
+            raise
+        finally:
+            log.close()
         return self._finish()
+
+    def close(self) -> None:
+        """Close the learners' envs and stop their worker processes or actors."""
+        if getattr(self, "learners", None) is not None:
+            self.learners.close()
 
     def collect_states(self) -> list[torch.Tensor]:
         """One iteration's learner states per source, kept in the state buffers. PPO trains
         after each of its rollouts but the last (line 10, on the current reward)."""
         latest = []
-        for i, learner in enumerate(self.learners):
-            rollouts = []
-            for j in range(learner.rollouts_per_iteration):
-                if j:
-                    learner.update()
-                rollouts.append(self._collected(learner, learner.collect_rollout()))
-            samples = torch.cat(rollouts)
+        for i, rollouts in enumerate(self.learners.call("collect_iteration")):
+            samples = torch.cat([self._collected(r) for r in rollouts])
             self.learner_states[i].append(samples)
             latest.append(samples)
         return latest
@@ -374,14 +409,15 @@ class IRLLoop:
         """Export the updated reward and give it to every learner; the learners' termination
         offsets or penalties, for the log."""
         self.reward_model = self.export(expert_sample=False)
-        stats = {}
-        for i, learner in enumerate(self.learners):
-            learner.set_reward(self.learner_reward(i))
-            if self.config.learner_termination == "offset":
-                stats[f"alive_offset/source{i}"] = learner.alive_offset
-            elif self.config.learner_termination == "penalty":
-                stats[f"termination_penalty/source{i}"] = learner.termination_penalty
-        return stats
+        self.learners.call(
+            "set_reward", [(self.learner_reward(i),) for i in range(len(self.sources))]
+        )
+        name = {"offset": "alive_offset", "penalty": "termination_penalty"}.get(
+            self.config.learner_termination
+        )
+        if name is None:
+            return {}
+        return {f"{name}/source{i}": v for i, v in enumerate(self.learners.call(name))}
 
     def _count_time(self, started: float, collected: float, irl_done: float, finished: float):
         # Relabelling happens inside update(); it is cheap and counted with the learner.
@@ -392,14 +428,14 @@ class IRLLoop:
     def _log_row(self, stats: dict) -> dict:
         row = {
             "iteration": self.iteration,
-            "env_steps": sum(lrn.env_steps for lrn in self.learners),
+            "env_steps": sum(self.learners.call("env_steps")),
             "wall_time_s": round(self.wall_time, 2),
             "irl_time_s": round(self.irl_time, 2),
             "learner_time_s": round(self.learner_time, 2),
             **{k: round(v, 6) for k, v in stats.items()},
         }
-        for i, learner in enumerate(self.learners):
-            returns = learner.recent_true_returns()[-5:]
+        for i, returns in enumerate(self.learners.call("recent_true_returns")):
+            returns = returns[-5:]
             row[f"true_return/source{i}"] = round(float(np.mean(returns)), 2) if returns else ""
         self.history.append(row)
         return row
@@ -420,17 +456,9 @@ class IRLLoop:
         For monitoring and the benchmark's source columns only; written to
         ``run_dir/source_evaluation.json``.
         """
-        from gym_trairl.evaluation import evaluate
-
-        results = {}
-        for s, learner in zip(self.sources, self.learners, strict=True):
-            env = make_env(s.env)
-            try:
-                results[s.env_id] = evaluate(
-                    env, learner.act, episodes=self.config.eval_episodes, seed=self.seed
-                ).to_dict()
-            finally:
-                env.close()
+        n, episodes = len(self.sources), self.config.eval_episodes
+        evaluations = self.learners.call("evaluate", [(episodes, self.seed)] * n)
+        results = {s.env_id: e for s, e in zip(self.sources, evaluations, strict=True)}
         write_json_atomic(self.run_dir / "source_evaluation.json", results)
         return results
 
@@ -451,8 +479,7 @@ class IRLLoop:
         buffer = io.BytesIO()
         torch.save(self._torch_state(), buffer)
         (tmp / "trainer.pt").write_bytes(buffer.getvalue())
-        for i, learner in enumerate(self.learners):
-            learner.save(tmp / f"learner{i}")
+        self.learners.save([tmp / f"learner{i}" for i in range(len(self.sources))])
         np.savez(
             tmp / "buffers.npz",
             obs_mean=self.obs_mean,
@@ -528,9 +555,19 @@ class IRLLoop:
         self.wall_time, self.irl_time = meta["wall_time"], meta["irl_time"]
         self.learner_time = meta["learner_time"]
         self.reward_model = self.export(expert_sample=False)
-        for i, learner in enumerate(self.learners):
-            learner.load(folder / f"learner{i}")
-            learner.set_reward(self.learner_reward(i))
+        n = len(self.sources)
+        self.learners.load([folder / f"learner{i}" for i in range(n)])
+        self.learners.call("set_reward", [(self.learner_reward(i),) for i in range(n)])
+
+
+def _picklable(obj) -> bool:
+    import pickle
+
+    try:
+        pickle.dumps(obj)
+    except Exception:
+        return False
+    return True
 
 
 class _IterationLog:

@@ -19,6 +19,7 @@ from __future__ import annotations
 import os
 from collections import deque
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 
 import gymnasium as gym
@@ -38,6 +39,30 @@ from gym_trairl.learners.backends import (
 )
 
 RewardFn = Callable[[np.ndarray], np.ndarray]
+
+
+@dataclass(frozen=True)
+class Rollout:
+    """One rollout's transitions, as a reward learner reads them (raw observations).
+
+    Attributes:
+        states: ``(n, d)`` the states the transitions started from.
+        actions: ``(n, a)`` the actions the env received.
+        next_states: ``(n, d)`` the states reached (what a state-only reward learner keeps).
+        terminated: ``(n,)`` whether each transition terminated its episode.
+        episode_ends: ``(n,)`` whether each ended its episode (terminated or truncated).
+    """
+
+    states: np.ndarray
+    actions: np.ndarray
+    next_states: np.ndarray
+    terminated: np.ndarray
+    episode_ends: np.ndarray
+
+    @property
+    def transitions(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """``(states, actions, next_states, terminated)``."""
+        return self.states, self.actions, self.next_states, self.terminated
 
 
 class StateRecorder(gym.Wrapper):
@@ -479,6 +504,18 @@ class Learner:
             states.append(self.collect_rollout())
         return np.concatenate(states)
 
+    def collect_iteration(self) -> list[Rollout]:
+        """:meth:`collect`'s rollouts, each as a :class:`Rollout`: what a reward learner
+        reads of one iteration, in one call (which a learner in a worker process answers
+        with one message)."""
+        rollouts = []
+        for j in range(self.rollouts_per_iteration):
+            if j:
+                self.update()
+            self.collect_rollout()
+            rollouts.append(Rollout(*self.last_transitions, self.last_episode_ends))
+        return rollouts
+
     def _collect_ppo_rollout(self) -> None:
         """Fill PPO's rollout buffer with ``rollout_steps`` steps of the current policy.
 
@@ -647,7 +684,8 @@ class Learner:
         states = np.asarray(states, dtype=np.float64)
         space = self.venv.action_space
         actions = np.asarray(actions, dtype=np.float64)
-        if states.ndim != 2 or actions.shape != (len(states), *space.shape):
+        width = self.venv.observation_space.shape
+        if states.shape[1:] != width or actions.shape != (len(states), *space.shape):
             raise ValueError(
                 f"clone_behaviour: states (m, {self.venv.observation_space.shape[0]}) and "
                 f"actions (m, {space.shape[0]}) expected, found {states.shape} and "
@@ -660,6 +698,18 @@ class Learner:
         )
         self._actor_critic = GaussianActorCritic.from_model(self.model)
         return loss
+
+    def evaluate(self, episodes: int, seed: int) -> dict:
+        """The deterministic policy (:meth:`act`) on the task's true reward: ``episodes``
+        episodes of a fresh env of the task, seeded from ``seed``
+        (:func:`gym_trairl.evaluation.evaluate`'s summary as a dict)."""
+        from gym_trairl.evaluation import evaluate
+
+        env = make_env(self._env)
+        try:
+            return evaluate(env, self.act, episodes=episodes, seed=seed).to_dict()
+        finally:
+            env.close()
 
     def act(self, observation: np.ndarray) -> np.ndarray:
         """The deterministic action for a raw observation (normalized as in training)."""
