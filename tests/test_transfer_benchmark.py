@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import json
+import os
 import sys
 from pathlib import Path
 
@@ -24,7 +25,7 @@ def smoke_run(tmp_path_factory):
     runner = load_runner()
     root = tmp_path_factory.mktemp("bench")
     argv = ["smoke", "--seeds", "1", "--workers", "2", "--work-dir", str(root / "work")]
-    argv += ["--results-dir", str(root / "results")]
+    argv += ["--results-dir", str(root / "results"), "--learner-workers", "1"]
     data = runner.main(argv)
     return runner, root, argv, data
 
@@ -207,6 +208,7 @@ def test_ray_runs_the_smoke_suite_to_the_same_table(smoke_run, tmp_path):
         # covers every method.
         argv = ["smoke", "--seeds", "1", "--workers", "2", "--work-dir", str(tmp_path / "work")]
         argv += ["--results-dir", str(tmp_path / "results"), "--ray-address", "local"]
+        argv += ["--learner-workers", "1"]
         on_ray = runner.main([*argv, "--methods", "TraIRL", "RIME"])
     finally:
         ray.shutdown()
@@ -427,6 +429,55 @@ def test_two_invocations_beside_each_other_never_run_one_stage_twice(tmp_path, m
     helper.join()
     assert ran == ["c", "b"] and b.done() and a.done()
     assert not list(tmp_path.glob("*.claim"))
+
+
+def test_a_training_holds_a_core_per_learner_worker(tmp_path):
+    """With 2 cores, a 2-worker training runs alone; two 1-core stages run side by side."""
+    import threading
+    import time
+    from concurrent.futures import ThreadPoolExecutor
+
+    runner = load_runner()
+    spans, lock = {}, threading.Lock()
+
+    def fn(name):
+        started = time.monotonic()
+        time.sleep(0.2)
+        with lock:
+            spans[name] = (started, time.monotonic())
+        return {"result": {}}
+
+    class Executor:  # RayExecutor's interface: submit(fn, *args, cores=...)
+        def __init__(self):
+            self.pool, self.cores = ThreadPoolExecutor(2), {}
+
+        def submit(self, fn, *args, cores=1):
+            self.cores[args[1]] = cores
+            return self.pool.submit(fn, *args)
+
+    train = runner.Stage("train-a-seed0", tmp_path, fn, ("train",))
+    train.cores = 2
+    stages = [train, *(runner.Stage(f"transfer-{x}-seed0", tmp_path, fn, (x,)) for x in "bc")]
+    executor = Executor()
+    runner.run_stages(stages, workers=2, meta={}, executor=executor)
+    executor.pool.shutdown()
+    assert executor.cores == {"train": 2, "b": 1, "c": 1}
+    t1, (b0, b1), (c0, c1) = spans["train"][1], spans["b"], spans["c"]
+    assert t1 <= min(b0, c0)  # nothing beside the training
+    assert b0 < c1 and c0 < b1  # the two one-core stages side by side
+
+
+def test_a_local_stage_is_pinned_to_its_cores_and_runs_that_many_learner_workers():
+    runner = load_runner()
+    executors = runner.executors
+    with executors.stage_processes(1) as pool:
+        output, _ = pool.submit(executors._on_cores, 0, [0, 1], _affinity_and_workers).result()
+    assert output["result"] == {"cores": min(2, len(os.sched_getaffinity(0))), "workers": "2"}
+
+
+def _affinity_and_workers():
+    cores, workers = len(os.sched_getaffinity(0)), os.environ["TRAIRL_LEARNER_WORKERS"]
+    return {"result": {"cores": cores, "workers": workers}}
 
 
 def test_an_invocation_whose_last_stage_another_one_runs_returns_once_it_is_done(
@@ -748,6 +799,7 @@ def test_transfer_candidates_run_as_stages_and_the_table_keeps_each_ones_best(tm
     runner = load_runner()
     argv = ["smoke-weakened", "--seeds", "1", "--workers", "2", "--methods", "TraIRL"]
     argv += ["--work-dir", str(tmp_path / "work"), "--results-dir", str(tmp_path / "results")]
+    argv += ["--learner-workers", "1"]
     # 1,024 steps: every candidate finishes a 1,000-step episode to be ranked by.
     argv += ["--set", "transfer_candidates=2", "--set", "transfer_steps=1024", "--tag", "k2"]
     data = runner.main(argv)

@@ -26,6 +26,7 @@ from .methods import (
 )
 from .plan import check_oracles, check_trainings, method_stage_names, plan, table_scope
 from .report import curves, markdown
+from .stages import stage_train
 from .suites import SUITES
 from .summary import source_report, summarize
 
@@ -52,6 +53,14 @@ def main(argv: list[str] | None = None, executor=None) -> dict:
         default=0,
         help="pin the workers to cores K, K+1, ... (two invocations side by side: give the "
         "second --first-core 1 and each --workers 1)",
+    )
+    parser.add_argument(
+        "--learner-workers",
+        type=int,
+        default=None,
+        help="worker processes for a training stage's source learners, one core each, "
+        "counted against --workers (default: --workers, capped at the suite's sources); the "
+        "same seed gives the same reward file with any number",
     )
     parser.add_argument("--set", action="append", metavar="FIELD=VALUE", dest="overrides")
     parser.add_argument("--tag", default=None, help="names the result folder of a --set recipe")
@@ -148,6 +157,12 @@ def main(argv: list[str] | None = None, executor=None) -> dict:
     if not any("demonstrations" in s.needs for s in stages):
         # Nothing here reads them (--shared-only): leave them to the invocation beside this one.
         stages = [s for s in stages if s.name != "demonstrations"]
+    if args.learner_workers is not None and args.learner_workers < 1:
+        parser.error(f"--learner-workers must be >= 1, found {args.learner_workers}")
+    learner_workers = min(args.learner_workers or args.workers, len(suite.sources), args.workers)
+    for stage in stages:
+        if stage.fn is stage_train:
+            stage.cores = learner_workers
     check_oracles(stages, transfer_config)
     check_trainings(stages)
     meta = machine()

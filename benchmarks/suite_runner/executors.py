@@ -27,6 +27,9 @@ class Stage:
     ):
         self.name, self.folder, self.fn, self.args = name, folder, fn, args
         self.needs, self.budget = tuple(needs), budget
+        #: Cores the stage holds while it runs: a training's learner workers
+        #: (``--learner-workers``), 1 for any other stage.
+        self.cores = 1
         # ``present()``: whether what the stage left in the work dir (not committed, e.g.
         # the demonstration datasets) is still there; a stage whose record exists but whose
         # work-dir output is gone (a fresh machine) runs again.
@@ -141,10 +144,16 @@ def _timed(fn, *args):
     return {**output, "ran_at": ran_at}, time.monotonic() - started
 
 
-def _on_core(slot: int, core: int, fn, *args):
-    """A local stage in its own process: pinned to ``core`` with one torch thread, its
-    progress bar on line ``slot`` (refreshed at most twice a minute), timed."""
-    one_core(core)
+def _on_cores(slot: int, cores: list[int], fn, *args):
+    """A local stage in its own process: pinned to ``cores`` (modulo the cores there are)
+    with one torch thread, its progress bar on line ``slot`` (refreshed at most twice a
+    minute), timed. A training runs its learners in one worker process per core
+    (``TRAIRL_LEARNER_WORKERS``), each pinned to one of them."""
+    if hasattr(os, "sched_setaffinity"):
+        usable = sorted(os.sched_getaffinity(0))
+        os.sched_setaffinity(0, {usable[c % len(usable)] for c in cores})
+    one_core(None)
+    os.environ["TRAIRL_LEARNER_WORKERS"] = str(len(cores))
     os.environ.setdefault("TQDM_POSITION", str(slot))
     os.environ.setdefault("TQDM_MININTERVAL", "30")
     return _timed(fn, *args)
@@ -170,9 +179,11 @@ def stage_processes(workers: int) -> ProcessPoolExecutor:
     return ProcessPoolExecutor(workers, mp_context=context, max_tasks_per_child=1)
 
 
-def _on_one_thread(fn, *args):
-    """A Ray task: one torch thread; Ray's CPU accounting keeps the cores apart."""
+def _on_one_thread(cores: int, fn, *args):
+    """A Ray task of ``cores`` CPUs: one torch thread; a training runs its learners in
+    that many worker processes. Ray's CPU accounting keeps the cores apart."""
     one_core(None)
+    os.environ["TRAIRL_LEARNER_WORKERS"] = str(cores)
     return fn(*args)
 
 
@@ -200,8 +211,8 @@ class RayExecutor:
             ray.cloudpickle.register_pickle_by_value(sys.modules[name])
         self._remote = ray.remote(num_cpus=1)(_on_one_thread)
 
-    def submit(self, fn, *args):
-        return self._remote.remote(fn, *args).future()
+    def submit(self, fn, *args, cores: int = 1):
+        return self._remote.options(num_cpus=cores).remote(cores, fn, *args).future()
 
     def shutdown(self, cancel_futures: bool = False) -> None:
         """Leave the cluster running: it is not ours to stop."""
@@ -236,7 +247,7 @@ def run_stages(
     own = executor is None
     if own:
         executor = stage_processes(workers)
-    free_slots = list(range(workers))  # each running local stage holds one slot (a core)
+    free_slots = list(range(workers))  # a running local stage holds a slot per core
     slot_of: dict = {}
     running: dict = {}
     if own:
@@ -258,8 +269,9 @@ def run_stages(
                     elsewhere.discard(name)  # its owner stopped: this invocation may run it
                     todo[name] = by_name[name]
             for name, stage in list(todo.items()):
-                if len(running) >= workers:
-                    break
+                cores = min(stage.cores, workers)
+                if sum(min(by_name[n].cores, workers) for n in running.values()) + cores > workers:
+                    break  # in planned order: a training waits for its cores to be free
                 busy = running.values()
                 if all(n not in todo and n not in busy and n not in elsewhere for n in stage.needs):
                     if stage.done():  # finished meanwhile by an invocation beside this one
@@ -277,11 +289,14 @@ def run_stages(
                         continue
                     args = tuple(a() if callable(a) else a for a in stage.args)
                     if own:
-                        slot = free_slots.pop(0)
-                        future = executor.submit(_on_core, slot, first_core + slot, stage.fn, *args)
-                        slot_of[future] = slot
+                        slots = [free_slots.pop(0) for _ in range(cores)]
+                        future = executor.submit(
+                            _on_cores, slots[0], [first_core + k for k in slots], stage.fn, *args
+                        )
+                        slot_of[future] = slots
                     else:
-                        future = executor.submit(_timed, stage.fn, *args)
+                        extra = {"cores": cores} if cores > 1 else {}  # RayExecutor's
+                        future = executor.submit(_timed, stage.fn, *args, **extra)
                     running[future] = name
                     del todo[name]
                     seen = durations.get(_kind(name))
@@ -301,7 +316,7 @@ def run_stages(
             for future in finished:
                 name = running.pop(future)
                 if future in slot_of:
-                    free_slots.append(slot_of.pop(future))
+                    free_slots += slot_of.pop(future)
                 stage = by_name[name]
                 try:
                     output, elapsed = future.result()

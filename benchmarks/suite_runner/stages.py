@@ -75,18 +75,27 @@ def stage_train(work: str, run: str, suite: Suite, preset: str, overrides: dict,
         options["wgan_weight"] = options.pop("adaptation_wgan_weight")
     config = preset_config(preset, overrides)
     resume = (run_dir / "checkpoint" / "latest.json").exists()
-    trainer = _trainer(trainer_name, suite.sources, config, run_dir, seed, resume, **options)
-    trainer.train(progress=_progress())
+    # The learners in one worker process per core the stage holds (--learner-workers); the
+    # same seed gives the same reward with any number.
+    workers = int(os.environ.get("TRAIRL_LEARNER_WORKERS", "1"))
+    trainer = _trainer(
+        trainer_name, suite.sources, config, run_dir, seed, resume, workers=workers, **options
+    )
+    try:
+        trainer.train(progress=_progress())
+    finally:
+        trainer.close()
     evaluation = json.loads((run_dir / "source_evaluation.json").read_text())
     last = trainer.history[-1]
     result = {
         "sources": evaluation,
         "final_w1": [last.get(f"w1/source{i}") for i in range(len(suite.sources))],
         "iterations": trainer.iteration,
-        "env_steps_per_source": [lrn.env_steps for lrn in trainer.learners],
+        "env_steps_per_source": trainer.learners.call("env_steps"),
         "irl_time_s": round(trainer.irl_time, 1),
         "learner_time_s": round(trainer.learner_time, 1),
         "wall_time_s": round(trainer.wall_time, 1),
+        "learner_workers": workers,
     }
     files = {
         "reward.safetensors": (run_dir / "reward.safetensors").read_bytes(),
