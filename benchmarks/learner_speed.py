@@ -18,6 +18,17 @@ Two parts, in one run on one machine:
 
     python benchmarks/learner_speed.py [--seeds 3] [--workers 2] [--work-dir DIR]
 
+3. **Trainings with their learners in worker processes** (``--trainings``, a part of its
+   own): a HalfCheetah and an Ant ``cpu`` training (TraIRL, seed 0, the test suites'
+   sources and 50 demonstrations each), each with its learners in the training's process
+   and in 2 worker processes, one after another, alone on the machine. The bars: the
+   2-worker training takes at most 0.6 of the sequential one's wall time, with the same
+   reward file; the reward side (``irl_time_s``) takes at most 10 % of the sequential
+   HalfCheetah training's wall time. Writes ``benchmarks/results/learner_workers.{json,md}``;
+   a rerun resumes unfinished trainings and reuses finished ones.
+
+    python benchmarks/learner_speed.py --trainings [--work-dir DIR]
+
 Every process runs on a core of its own with one torch thread (two runs share two cores). The
 transfers checkpoint under the work dir (default ``runs/benchmarks/learner_speed``) and a
 rerun resumes them. Writes ``benchmarks/results/learner_speed.{json,md}``.
@@ -27,6 +38,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
@@ -115,6 +127,135 @@ def transfer_run(work: str, backend: str, seed: int) -> dict:
     return {"backend": backend, "seed": seed, **record}
 
 
+#: The trainings of part 3: the test suites whose sources they train on.
+TRAINING_SUITES = {"HalfCheetah": "halfcheetah", "Ant": "ant"}
+#: Learner placements of part 3: worker processes (1: in the training's process).
+TRAINING_WORKERS = (1, 2)
+
+
+def training_run(work: str, domain: str, workers: int) -> dict:
+    """One ``cpu`` TraIRL training of ``domain`` (seed 0) with its learners in ``workers``
+    processes; resumes a checkpointed run. Runs in a fresh process that may use every core,
+    with one torch thread (the reward side's updates ran faster on one than on two)."""
+    import hashlib
+
+    import torch
+
+    torch.set_num_threads(1)
+    os.environ["MINARI_DATASETS_PATH"] = str(Path(work) / "datasets")
+    from suite_runner.suites import SUITES
+
+    from gym_trairl.baselines import trainer_for
+    from gym_trairl.experts.demonstrations import collect_demonstrations, dataset_id_for
+    from gym_trairl.irl import get_config
+
+    suite = SUITES[TRAINING_SUITES[domain]]
+    for env_id in suite.sources:
+        if not (Path(work) / "datasets" / dataset_id_for(env_id)).is_dir():
+            collect_demonstrations(env_id, episodes=suite.demonstrations, seed=0, overwrite=True)
+    run = Path(work) / "trainings" / domain / f"workers{workers}"
+    resume = (run / "checkpoint" / "latest.json").exists()
+    started = time.monotonic()
+    trainer = trainer_for(
+        "trairl", suite.sources, get_config("cpu"), run, seed=0, resume=resume, workers=workers
+    )
+    try:
+        trainer.train(progress=False)
+    finally:
+        trainer.close()
+    reward = (run / "reward.safetensors").read_bytes()
+    from safetensors.numpy import load
+
+    tensors = load(reward)
+    digest = hashlib.sha256()
+    for key in sorted(tensors):
+        digest.update(key.encode() + tensors[key].tobytes())
+    return {
+        "domain": domain,
+        "workers": workers,
+        "sources": list(suite.sources),
+        "iterations": trainer.iteration,
+        "wall_time_s": round(trainer.wall_time, 1),
+        "irl_time_s": round(trainer.irl_time, 1),
+        "learner_time_s": round(trainer.learner_time, 1),
+        "irl_share": round(trainer.irl_time / trainer.wall_time, 4),
+        "process_s": round(time.monotonic() - started, 1),
+        "resumed": resume,
+        "reward_tensors_sha256": digest.hexdigest(),
+    }
+
+
+def trainings(args) -> None:
+    """Part 3: each training in a fresh process, one at a time; finished ones are kept."""
+    cache = Path(args.work_dir) / "trainings.json"
+    done = json.loads(cache.read_text()) if cache.exists() else []
+    context = get_context("spawn")
+    for domain in TRAINING_SUITES:
+        for workers in TRAINING_WORKERS:
+            if any((r["domain"], r["workers"]) == (domain, workers) for r in done):
+                continue
+            with ProcessPoolExecutor(max_workers=1, mp_context=context) as one:
+                row = one.submit(training_run, args.work_dir, domain, workers).result()
+            done.append(row)
+            cache.parent.mkdir(parents=True, exist_ok=True)
+            write_json_atomic(cache, done)
+            print(
+                f"[training] {domain} {workers} worker(s): {row['wall_time_s']:,.0f} s, "
+                f"reward side {row['irl_share']:.1%}",
+                flush=True,
+            )
+    write_trainings(done)
+
+
+def write_trainings(rows: list[dict]) -> None:
+    by = {(r["domain"], r["workers"]): r for r in rows}
+    data = {"trainings": rows, "machine": machine(), "bar": {}}
+    lines = [
+        "# Trainings with their learners in worker processes",
+        "",
+        "`python benchmarks/learner_speed.py --trainings`: TraIRL, preset `cpu`, seed 0, each "
+        "training alone on the machine, its learners in the training's process (1) or in 2 "
+        "worker processes pinned to a core each; the reward side (encoder, critic and reward "
+        "updates) in the training's process, one torch thread.",
+        "",
+        "| domain | learner workers | wall time (s) | reward side (s) | reward side share | "
+        "learners (s) | wall / sequential | same reward file |",
+        "|---|---:|---:|---:|---:|---:|---:|---|",
+    ]
+    for domain in TRAINING_SUITES:
+        base = by.get((domain, 1))
+        for workers in TRAINING_WORKERS:
+            r = by.get((domain, workers))
+            if r is None:
+                continue
+            ratio = r["wall_time_s"] / base["wall_time_s"] if base else None
+            same = base is not None and r["reward_tensors_sha256"] == base["reward_tensors_sha256"]
+            lines.append(
+                f"| {domain} | {workers} | {r['wall_time_s']:,.0f} | {r['irl_time_s']:,.1f} | "
+                f"{r['irl_share']:.1%} | {r['learner_time_s']:,.0f} | "
+                + (f"{ratio:.2f}" if ratio is not None else "")
+                + f" | {'yes' if same else 'no'} |"
+            )
+            if workers > 1 and base is not None:
+                data["bar"][f"{domain}_wall_at_most_0.6"] = ratio <= 0.6
+                data["bar"][f"{domain}_same_reward_file"] = same
+        if base is not None and domain == "HalfCheetah":
+            data["bar"]["HalfCheetah_reward_side_at_most_10_percent"] = base["irl_share"] <= 0.10
+    lines += [
+        "",
+        "Bar: " + ", ".join(f"{k}: {'yes' if v else '**no**'}" for k, v in data["bar"].items()),
+        "",
+        "Wall time is the sum of the iterations' (`IRLLoop.wall_time`), without building the "
+        "learners (starting the workers took a few seconds more, `process_s` in the JSON). "
+        "Same reward file: the tensors of `reward.safetensors` are equal bit for bit.",
+        "",
+        machine_line(data["machine"]),
+        "",
+    ]
+    write_results("learner_workers", data, "\n".join(lines))
+    print("\n".join(lines))
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--seeds", type=int, default=3)
@@ -127,7 +268,15 @@ def main() -> None:
         "--sac-iterations", type=int, default=3, help="timed SAC rounds (256 steps each)"
     )
     parser.add_argument("--skip-returns", action="store_true", help="throughput only")
+    parser.add_argument(
+        "--trainings",
+        action="store_true",
+        help="part 3 alone: trainings with their learners in 1 and 2 worker processes",
+    )
     args = parser.parse_args()
+    if args.trainings:
+        trainings(args)
+        return
     context = get_context("spawn")
 
     # Each case's result is kept in the work dir: a rerun measures only what is missing.
