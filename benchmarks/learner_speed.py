@@ -136,12 +136,10 @@ TRAINING_WORKERS = (1, 2)
 def training_run(work: str, domain: str, workers: int) -> dict:
     """One ``cpu`` TraIRL training of ``domain`` (seed 0) with its learners in ``workers``
     processes; resumes a checkpointed run. Runs in a fresh process that may use every core,
-    with one torch thread (the reward side's updates ran faster on one than on two)."""
+    with torch's default threads (one per core) for the reward side; the learners run on
+    one thread each, in the process or in their workers."""
     import hashlib
 
-    import torch
-
-    torch.set_num_threads(1)
     os.environ["MINARI_DATASETS_PATH"] = str(Path(work) / "datasets")
     from suite_runner.suites import SUITES
 
@@ -216,7 +214,7 @@ def write_trainings(rows: list[dict]) -> None:
         "`python benchmarks/learner_speed.py --trainings`: TraIRL, preset `cpu`, seed 0, each "
         "training alone on the machine, its learners in the training's process (1) or in 2 "
         "worker processes pinned to a core each; the reward side (encoder, critic and reward "
-        "updates) in the training's process, one torch thread.",
+        "updates) in the training's process, a torch thread per core.",
         "",
         "| domain | learner workers | wall time (s) | reward side (s) | reward side share | "
         "learners (s) | wall / sequential | same reward file |",

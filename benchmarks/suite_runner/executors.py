@@ -146,13 +146,17 @@ def _timed(fn, *args):
 
 def _on_cores(slot: int, cores: list[int], fn, *args):
     """A local stage in its own process: pinned to ``cores`` (modulo the cores there are)
-    with one torch thread, its progress bar on line ``slot`` (refreshed at most twice a
+    with a torch thread per core, its progress bar on line ``slot`` (refreshed at most twice a
     minute), timed. A training runs its learners in one worker process per core
     (``TRAIRL_LEARNER_WORKERS``), each pinned to one of them."""
     if hasattr(os, "sched_setaffinity"):
         usable = sorted(os.sched_getaffinity(0))
         os.sched_setaffinity(0, {usable[c % len(usable)] for c in cores})
     one_core(None)
+    if len(cores) > 1:  # the reward side's updates use the cores the learners wait on
+        import torch
+
+        torch.set_num_threads(len(cores))
     os.environ["TRAIRL_LEARNER_WORKERS"] = str(len(cores))
     os.environ.setdefault("TQDM_POSITION", str(slot))
     os.environ.setdefault("TQDM_MININTERVAL", "30")

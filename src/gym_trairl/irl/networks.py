@@ -43,7 +43,7 @@ class _TanhFunction(torch.autograd.Function):
     @staticmethod
     def backward(ctx, grad: torch.Tensor) -> torch.Tensor:
         (y,) = ctx.saved_tensors
-        return grad * (1.0 - y * y)
+        return torch.addcmul(grad, grad, y * y, value=-1.0)  # grad (1 - y^2), in 2 passes
 
 
 class Tanh(nn.Module):
@@ -54,6 +54,11 @@ class Tanh(nn.Module):
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return _TanhFunction.apply(x)
+
+
+def adam(params, lr: float, weight_decay: float = 0.0) -> torch.optim.Adam:
+    """Adam with its fused CPU kernel: one pass over each parameter instead of several."""
+    return torch.optim.Adam(params, lr=lr, weight_decay=weight_decay, fused=True)
 
 
 def mlp(sizes: Sequence[int], activate_last: bool = False) -> nn.Sequential:

@@ -25,7 +25,7 @@ import torch
 from gym_trairl.irl.abstraction import Decoder, Encoder, kl_to_standard_normal, sample_latent
 from gym_trairl.irl.config import TraIRLConfig, latent_size_for
 from gym_trairl.irl.loop import LOG_FIELDS, IRLLoop, SourceTask, check_expert_states
-from gym_trairl.irl.networks import Critic, RewardEnsemble, reward_net_for
+from gym_trairl.irl.networks import Critic, RewardEnsemble, adam, reward_net_for
 from gym_trairl.irl.objectives import critic_value, gradient_penalty, reward_covariance_loss
 from gym_trairl.rewards import RewardModel
 
@@ -51,7 +51,7 @@ class VAEUpdates:
                 [Decoder(latent, d, cfg.decoder_hidden) for _ in self.sources]
             )
         params = [*self.encoder.parameters(), *self.decoders.parameters()]
-        self.vae_opt = torch.optim.Adam(params, lr=cfg.lr, weight_decay=cfg.weight_decay)
+        self.vae_opt = adam(params, lr=cfg.lr, weight_decay=cfg.weight_decay)
 
     def _with_background(self, states: torch.Tensor, task: int) -> torch.Tensor:
         """Replace ``background_share`` of these learner states of source ``task`` by
@@ -137,7 +137,10 @@ class VAEUpdates:
             self.vae_opt.zero_grad()
             loss.backward()
             self.vae_opt.step()
-        return {"vae_reconstruction": float(recon.mean()), "vae_kl": float(kl.mean())}
+        return {
+            "vae_reconstruction": float(recon.detach().mean()),
+            "vae_kl": float(kl.detach().mean()),
+        }
 
 
 class TraIRLTrainer(VAEUpdates, IRLLoop):
@@ -177,10 +180,8 @@ class TraIRLTrainer(VAEUpdates, IRLLoop):
             self.encoder, self.decoders, self.vae_opt = None, None, None
         self.critic = Critic(latent, cfg.critic_hidden, cfg.critic_spectral_norm)
         self.reward = reward_net_for(cfg, latent)
-        self.critic_opt = torch.optim.Adam(
-            self.critic.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay
-        )
-        self.reward_opt = torch.optim.Adam(
+        self.critic_opt = adam(self.critic.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+        self.reward_opt = adam(
             self.reward.parameters(), lr=cfg.reward_lr, weight_decay=cfg.weight_decay
         )
         self.reward_model = self.export(expert_sample=False)

@@ -384,7 +384,7 @@ class _WorkerGroup(LearnerGroup):
         if not self._started:
             hint = (
                 " A script that starts workers must guard its code with "
-                "`if __name__ == \"__main__\":` (the workers are spawned and import it)."
+                '`if __name__ == "__main__":` (the workers are spawned and import it).'
             )
         return LearnerWorkerDied(
             f"the learner of {', '.join(mine)} stopped: its worker {how}. The run's last "
