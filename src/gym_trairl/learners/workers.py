@@ -15,8 +15,9 @@ iteration the loop sends every learner the reward's parameters (a pickled
 * :class:`RayLearners` (``ray_address``): the workers as Ray actors of one CPU each, on a
   local Ray instance or an existing cluster (the ``distributed`` extra).
 
-Worker processes are spawned, so a script that starts them must guard its code with
-``if __name__ == "__main__":``, as with any ``multiprocessing`` spawn (``trairl train`` does).
+A worker process imports the script that started it (multiprocessing's ``forkserver`` or
+``spawn``), so a script that starts workers must guard its code with
+``if __name__ == "__main__":`` (``trairl train`` does).
 
 **The same seed gives the same reward file** whichever is used: each learner draws from
 random number generators of its own (Python's, numpy's global and torch's, seeded from its
@@ -37,7 +38,7 @@ import random
 import signal
 import tempfile
 import traceback
-from contextlib import contextmanager, suppress
+from contextlib import suppress
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -397,8 +398,10 @@ def _serve(connection, core: int | None) -> None:
     if core is not None and hasattr(os, "sched_setaffinity"):
         os.sched_setaffinity(0, {core})
     import torch
+    from threadpoolctl import threadpool_limits
 
     torch.set_num_threads(1)
+    threadpool_limits(1)  # numpy's BLAS and OpenMP: one thread on the one core
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the training's process stops its workers
     host = LearnerHost()
     while True:
@@ -420,29 +423,30 @@ def _serve(connection, core: int | None) -> None:
     host.close()
 
 
-@contextmanager
-def _one_thread_environment():
-    saved = {k: os.environ.get(k) for k in _THREAD_VARIABLES}
-    os.environ.update(dict.fromkeys(_THREAD_VARIABLES, "1"))
-    try:
-        yield
-    finally:
-        for key, value in saved.items():
-            if value is None:
-                os.environ.pop(key, None)
-            else:
-                os.environ[key] = value
+#: What the server that forks the worker processes imports once (multiprocessing's
+#: ``forkserver``): each worker then starts in a fraction of a second instead of importing
+#: them (~2.5 s of CPU). Not JAX, which must not be imported before a fork.
+PRELOADED = ("numpy", "torch", "gymnasium", "mujoco", "stable_baselines3")
 
 
-_THREAD_VARIABLES = ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS")
+def _context():
+    import multiprocessing
+
+    if "forkserver" not in multiprocessing.get_all_start_methods():
+        return multiprocessing.get_context("spawn")
+    context = multiprocessing.get_context("forkserver")
+    context.set_forkserver_preload(list(PRELOADED))
+    return context
+
 
 #: Seconds between looks at whether a silent worker is still alive.
 _POLL_S = 0.5
 
 
 class ProcessLearners(_WorkerGroup):
-    """The learners in ``workers`` spawned worker processes, worker ``k`` pinned to the
-    ``k``-th core the training may use (modulo their number)."""
+    """The learners in ``workers`` worker processes (forked from a server that imported
+    :data:`PRELOADED`, or spawned where there is none), worker ``k`` pinned to the ``k``-th
+    core the training may use (modulo their number)."""
 
     def __init__(self, specs: list[LearnerSpec], workers: int):
         self._processes: list = []
@@ -450,9 +454,7 @@ class ProcessLearners(_WorkerGroup):
         super().__init__(specs, workers)
 
     def _start(self, n: int) -> None:
-        import multiprocessing
-
-        context = multiprocessing.get_context("spawn")
+        context = _context()
         cores = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else None
         for k in range(n):
             ours, theirs = context.Pipe()
@@ -460,8 +462,7 @@ class ProcessLearners(_WorkerGroup):
             process = context.Process(
                 target=_serve, args=(theirs, core), daemon=True, name=f"learners-{k}"
             )
-            with _one_thread_environment():  # read by the BLAS and OpenMP as they load
-                process.start()
+            process.start()
             theirs.close()
             self._processes.append(process)
             self._connections.append(ours)
