@@ -11,9 +11,11 @@ $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 
+# --no-compile: no .pyc written at install (torch alone has thousands of modules); Python
+# compiles what it imports.
 $(VENV)/.installed: $(BIN)/python pyproject.toml setup.py src/gym_trairl/rewards/_reward_kernel.c
-	$(BIN)/python -m pip install --quiet $(TORCH)
-	$(BIN)/python -m pip install --quiet -e ".[train,jax,distributed,render,test]"
+	$(BIN)/python -m pip install --quiet --no-compile $(TORCH)
+	$(BIN)/python -m pip install --quiet --no-compile -e ".[train,jax,distributed,render,test]"
 	touch $@
 
 venv: $(VENV)/.installed

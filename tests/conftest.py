@@ -25,13 +25,24 @@ def pytest_collection_modifyitems(config, items):
     worker, and they and the tests marked slow start first, so that the other workers fill
     in around them instead of waiting at the end."""
     for item in items:
-        if "smoke_run" in item.fixturenames:
+        # The Ray tests share one local Ray instance (local_ray), on the smoke run's worker.
+        if "smoke_run" in item.fixturenames or "local_ray" in item.fixturenames:
             item.add_marker(pytest.mark.xdist_group("smoke-run"))
     items.sort(
         key=lambda item: (
             0 if "smoke_run" in item.fixturenames or item.get_closest_marker("slow") else 1
         )
     )
+
+
+@pytest.fixture(scope="session")
+def local_ray():
+    """A local Ray instance of two CPUs, started once for the tests that need one."""
+    ray = pytest.importorskip("ray")
+    if not ray.is_initialized():
+        ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    yield ray
+    ray.shutdown()
 
 
 def load_script(name: str):

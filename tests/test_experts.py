@@ -395,20 +395,6 @@ def test_sbx_sac_experts_export_and_resume(tmp_path):
 
     from gym_trairl.experts.policy import export_sb3_policy
 
-    # The networks of the override below: JAX compiles each shape once.
-    model = SAC(
-        "MlpPolicy",
-        gym.make(CHEETAH),
-        learning_starts=10,
-        seed=0,
-        policy_kwargs={"net_arch": [32, 32]},
-    )
-    model.learn(40)
-    policy = export_sb3_policy(model)
-    obs = np.random.default_rng(1).normal(size=(16, 17))
-    expected, _ = model.predict(obs, deterministic=True)
-    np.testing.assert_allclose(policy(obs), expected, atol=1e-5)
-    assert policy.metadata["backend"] == "sbx"
     # Through the expert pipeline: an override of the cpu-sac preset, checkpointed, resumed.
     run_dir = tmp_path / "run"
     overrides = {"backend": "sbx", "learning_starts": 64, "net_arch": (32, 32)}
@@ -416,7 +402,13 @@ def test_sbx_sac_experts_export_and_resume(tmp_path):
         CHEETAH, "cpu-sac", total_timesteps=128, run_dir=run_dir, checkpoint_every=64,
         progress=False, hyperparameters=overrides,
     )  # fmt: skip
-    assert type(SAC.load(run_dir / "checkpoint" / "model.zip")).__module__.startswith("sbx")
+    model = SAC.load(run_dir / "checkpoint" / "model.zip")
+    assert type(model).__module__.startswith("sbx")
+    policy = export_sb3_policy(model)
+    obs = np.random.default_rng(1).normal(size=(16, 17))
+    expected, _ = model.predict(obs, deterministic=True)
+    np.testing.assert_allclose(policy(obs), expected, atol=1e-5)
+    assert policy.metadata["backend"] == "sbx"
     _, _, state = train_expert(
         CHEETAH, "cpu-sac", total_timesteps=192, run_dir=run_dir, resume=True, progress=False
     )

@@ -477,6 +477,8 @@ def test_a_killed_run_resumes_and_completes(tmp_path, monkeypatch):
         "--run-dir",
         str(run),
         "--no-progress",
+        "--workers",  # a killed learner worker: tests/test_learner_workers.py
+        "1",
     ]
     env = {**os.environ, "MINARI_DATASETS_PATH": str(datasets)}
     proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)

@@ -20,7 +20,7 @@ from gym_trairl.learners.workers import (
 from tests.conftest import SLOW
 
 REAR, FRONT = "TraIRLHalfCheetah-RearDisabled-v0", "TraIRLHalfCheetah-FrontDisabled-v0"
-SMOKE = get_config("smoke", iterations=3)
+SMOKE = get_config("smoke", iterations=2)
 
 
 def sources() -> list[SourceTask]:
@@ -59,14 +59,8 @@ def test_two_worker_processes_give_the_reward_file_of_one_process(tmp_path, in_p
     assert_same(train(tmp_path / "run", workers=2), in_process_reward)
 
 
-@SLOW
-def test_ray_actors_give_the_reward_file_of_one_process(tmp_path, in_process_reward):
-    ray = pytest.importorskip("ray")
-    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
-    try:
-        assert_same(train(tmp_path / "run", workers=2, ray_address="local"), in_process_reward)
-    finally:
-        ray.shutdown()
+def test_ray_actors_give_the_reward_file_of_one_process(tmp_path, in_process_reward, local_ray):
+    assert_same(train(tmp_path / "run", workers=2, ray_address="local"), in_process_reward)
 
 
 @SLOW

@@ -24,8 +24,8 @@ def load_runner():
 def smoke_run(tmp_path_factory):
     runner = load_runner()
     root = tmp_path_factory.mktemp("bench")
-    argv = ["smoke", "--seeds", "1", "--workers", "2", "--work-dir", str(root / "work")]
-    argv += ["--results-dir", str(root / "results"), "--learner-workers", "1"]
+    argv = ["smoke", "--seeds", "1", "--workers", "2", "--learner-workers", "1"]
+    argv += ["--work-dir", str(root / "work"), "--results-dir", str(root / "results")]
     data = runner.main(argv)
     return runner, root, argv, data
 
@@ -199,19 +199,24 @@ def test_an_oracle_serves_every_termination_that_shifts_only_a_learned_reward():
     assert runner.oracle_settings({**base, "learner_termination": "ignore"}) != env
 
 
-def test_ray_runs_the_smoke_suite_to_the_same_table(smoke_run, tmp_path):
-    ray = pytest.importorskip("ray")
+def test_ray_runs_the_smoke_suite_to_the_same_table(smoke_run, tmp_path, local_ray):
+    import shutil
+
     runner, root, argv, data = smoke_run
-    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
-    try:
-        # Two methods (a TraIRL trainer and a baseline's) test the executor; the local run
-        # covers every method.
-        argv = ["smoke", "--seeds", "1", "--workers", "2", "--work-dir", str(tmp_path / "work")]
-        argv += ["--results-dir", str(tmp_path / "results"), "--ray-address", "local"]
-        argv += ["--learner-workers", "1"]
-        on_ray = runner.main([*argv, "--methods", "TraIRL", "RIME"])
-    finally:
-        ray.shutdown()
+    # The shared stages (demonstrations, oracle, random actions, experts) are the local
+    # run's: two methods' trainings and transfers (a TraIRL trainer's and a baseline's) test
+    # the executor; the local run covers every method.
+    datasets = Path("smoke-smoke") / "datasets"
+    shutil.copytree(root / "work" / datasets, tmp_path / "work" / datasets)
+    stages = tmp_path / "results" / "smoke-smoke" / "stages"
+    stages.mkdir(parents=True)
+    for path in (root / "results" / "smoke-smoke" / "stages").iterdir():
+        if not path.name.startswith(("train-", "transfer-trairl", "transfer-rime", "retrain")):
+            shutil.copy(path, stages / path.name)
+    argv = ["smoke", "--seeds", "1", "--workers", "2", "--work-dir", str(tmp_path / "work")]
+    argv += ["--results-dir", str(tmp_path / "results"), "--ray-address", "local"]
+    argv += ["--learner-workers", "1"]
+    on_ray = runner.main([*argv, "--methods", "TraIRL", "RIME"])
     assert set(on_ray["rows"]) == {"TraIRL", "RIME", "Oracle", "Random", "Expert (shipped)"}
 
     def without_pearson(row: dict) -> tuple[dict, list[float]]:

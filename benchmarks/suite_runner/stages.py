@@ -83,6 +83,7 @@ def stage_train(work: str, run: str, suite: Suite, preset: str, overrides: dict,
     )
     try:
         trainer.train(progress=_progress())
+        env_steps = trainer.learners.call("env_steps")
     finally:
         trainer.close()
     evaluation = json.loads((run_dir / "source_evaluation.json").read_text())
@@ -91,7 +92,7 @@ def stage_train(work: str, run: str, suite: Suite, preset: str, overrides: dict,
         "sources": evaluation,
         "final_w1": [last.get(f"w1/source{i}") for i in range(len(suite.sources))],
         "iterations": trainer.iteration,
-        "env_steps_per_source": trainer.learners.call("env_steps"),
+        "env_steps_per_source": env_steps,
         "irl_time_s": round(trainer.irl_time, 1),
         "learner_time_s": round(trainer.learner_time, 1),
         "wall_time_s": round(trainer.wall_time, 1),
