@@ -11,11 +11,13 @@ $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 
-# --no-compile: no .pyc written at install (torch alone has thousands of modules); Python
-# compiles what it imports.
+# The packages' bytecode is compiled once, on every core (pip compiles file by file; with
+# PYTHONDONTWRITEBYTECODE set, as on the CI machine, nothing else writes it and every test
+# process would compile torch again). A file compileall cannot compile only goes uncached.
 $(VENV)/.installed: $(BIN)/python pyproject.toml setup.py src/gym_trairl/rewards/_reward_kernel.c
 	$(BIN)/python -m pip install --quiet --no-compile $(TORCH)
 	$(BIN)/python -m pip install --quiet --no-compile -e ".[train,jax,distributed,render,test]"
+	$(BIN)/python -m compileall -q -j 0 "$$($(BIN)/python -c 'import sysconfig; print(sysconfig.get_paths()["purelib"])')" > /dev/null || true
 	touch $@
 
 venv: $(VENV)/.installed
