@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import importlib.util
 import os
+import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -12,6 +13,14 @@ import pytest
 # Offscreen rendering (the render tests), set before anything imports mujoco; `make test`
 # sets the same.
 os.environ.setdefault("MUJOCO_GL", "egl")
+# JAX's compilation cache on disk, for every test process and the processes they start: a
+# network shape compiled once (seconds) is loaded from it afterwards, here and in the next
+# run. Keyed by the program, JAX's version and its flags.
+os.environ.setdefault(
+    "JAX_COMPILATION_CACHE_DIR",
+    os.path.join(tempfile.gettempdir(), f"gym_trairl-tests-jax-cache-{os.getuid()}"),
+)
+os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0")
 
 
 #: Tests that take tens of seconds: they start first under pytest-xdist (``make test``).
