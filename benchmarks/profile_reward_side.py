@@ -4,8 +4,8 @@ updates of one ``cpu`` iteration on HalfCheetah, per torch thread count.
 The learner buffers hold random states (the updates cost the same whatever the states);
 each case runs in a fresh process alone on the machine, after a warm-up iteration. Per
 case: the first iteration (``warmup_steps`` of VAE and critic updates), the mean of the
-later iterations by update, and the operators that took the most time in one later
-iteration (torch's profiler).
+later iterations by update, the operators that took the most time in one later iteration
+(torch's profiler), and torch's and numpy's tanh on a batch of the decoder's width.
 
     python benchmarks/profile_reward_side.py [--threads 1 2] [--iterations 10]
 
@@ -64,6 +64,15 @@ def profile(threads: int, iterations: int) -> dict:
         trainer.iteration += 1
         return times
 
+    x = torch.randn(2048, 64)
+    tanh_us = {}
+    for name, fn in (("torch", torch.tanh), ("numpy", lambda t: np.tanh(t.numpy()))):
+        fn(x)
+        started = time.perf_counter()
+        for _ in range(200):
+            fn(x)
+        tanh_us[name] = round((time.perf_counter() - started) / 200 * 1e6, 1)
+
     first = iteration()
     later = [iteration() for _ in range(iterations)]
     with torch_profile() as prof:
@@ -71,6 +80,7 @@ def profile(threads: int, iterations: int) -> dict:
     ops = sorted(prof.key_averages(), key=lambda e: e.self_cpu_time_total, reverse=True)
     return {
         "threads": threads,
+        "tanh_2048x64_us": tanh_us,
         "first_iteration_s": {k: round(v, 3) for k, v in first.items()},
         "later_iteration_ms": {
             k: round(1000 * float(np.mean([t[k] for t in later])), 1) for k in later[0]
@@ -124,6 +134,16 @@ def main() -> None:
             f"{later['reward']:.0f} | {later['diagnostics']:.0f} | {later['export']:.1f} | "
             f"{total:.0f} | {whole:.0f} |"
         )
+    lines += [
+        "",
+        "tanh of a 2048 x 64 float32 batch (us): "
+        + ", ".join(
+            f"{r['threads']} thread(s): torch {r['tanh_2048x64_us']['torch']:.0f}, numpy "
+            f"{r['tanh_2048x64_us']['numpy']:.0f}"
+            for r in rows
+        )
+        + " (the reward side's networks compute it with numpy, `gym_trairl.irl.networks.Tanh`).",
+    ]
     for r in rows:
         lines += [
             "",

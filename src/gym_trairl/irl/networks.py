@@ -47,10 +47,10 @@ class _TanhFunction(torch.autograd.Function):
 
 
 class Tanh(nn.Module):
-    """``nn.Tanh``, faster on the CPU: torch's tanh kernel took 377 us for a 2048 x 64
-    float32 batch on one core of the 2-core dev VM (AVX-512), numpy's 26 us, and the
-    reward side's networks are Tanh MLPs. It holds no parameters: state dicts are those of
-    an ``nn.Tanh`` network."""
+    """``nn.Tanh``, faster on the CPU: on the dev VM's CPU torch's tanh kernel took over ten
+    times numpy's on the reward side's batches (``benchmarks/profile_reward_side.py``
+    measures both), and those networks are Tanh MLPs. It holds no parameters: state dicts
+    are those of an ``nn.Tanh`` network."""
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return _TanhFunction.apply(x)
