@@ -132,6 +132,17 @@ def test_a_remote_learner_answers_calls_and_reads_and_its_errors_keep_their_type
         group.close()
 
 
+def test_an_error_in_one_worker_leaves_the_others_answers_in_order():
+    group = ProcessLearners([spec(1), spec(2, FRONT)], workers=2)
+    try:
+        bad = np.zeros((4, 3))
+        with pytest.raises(ValueError, match="clone_behaviour: states"):
+            group.call("clone_behaviour", [(np.zeros((4, 17)), np.zeros((4, 6)), 1), (bad, bad, 1)])
+        assert group.call("env_steps") == [0, 0]  # no stale answer left behind
+    finally:
+        group.close()
+
+
 def test_the_default_is_the_usable_cores_capped_at_the_sources():
     assert default_workers(1) == 1
     assert 1 <= default_workers(64) <= len(os.sched_getaffinity(0))

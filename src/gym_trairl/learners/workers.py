@@ -338,9 +338,19 @@ class _WorkerGroup(LearnerGroup):
             h: self._send(h, (kind, self._payload(kind, batch))) for h, batch in batches.items()
         }
         out: dict[int, Any] = {}
+        failed = None  # a learner's error, raised once every host has answered
         for h, batch in batches.items():
-            for (i, _), result in zip(batch, self._receive(h, tickets[h]), strict=True):
+            try:
+                results = self._receive(h, tickets[h])
+            except LearnerWorkerDied:
+                raise
+            except Exception as error:
+                failed = failed or error
+                continue
+            for (i, _), result in zip(batch, results, strict=True):
                 out[i] = result
+        if failed is not None:
+            raise failed
         return [out[i] for i in sorted(out)]
 
     @staticmethod
