@@ -337,6 +337,11 @@ ASSISTIVE_CPU = {
     "transfer_steps": 600_000,
 }
 
+#: ``cpu``'s Ant learner: the cpu PPO with gamma 0.99, chosen over the preset's 0.98 on the
+#: validation target TraIRLAnt-Legs01Disabled-v0 (docs/training_notes.md, "Ant: the
+#: learner, on a validation target's true reward").
+ANT_CPU_PPO = {**CPU_PPO, "gamma": 0.99}
+
 PAPER = TraIRLConfig(
     name="paper",
     learner="SAC",
@@ -366,8 +371,9 @@ CPU_DEVIATIONS: dict[str, str] = {
     f"({NOTES}#the-deviations)",
     "shared_decoder": f"one decoder: per-task ones dropped what is constant within a task "
     f"({NOTES}#validation-targets-with-all-six-actuators)",
-    "domain_values": f"Ant's budget and termination handling ({NOTES}#ant-termination), the "
-    f"assistive VAE and budget ({NOTES}#assistive-the-vaes-size-and-what-transfers)",
+    "domain_values": f"Ant's budget and termination handling ({NOTES}#ant-termination) and its "
+    f"learner's gamma 0.99 ({NOTES}#ant-the-learner-on-a-validation-targets-true-reward), "
+    f"the assistive VAE and budget ({NOTES}#assistive-the-vaes-size-and-what-transfers)",
     "warmup_steps": f"500: a young critic's W1 had a random sign ({NOTES}#the-deviations)",
 }
 
@@ -388,7 +394,12 @@ CPU = PAPER.replace(
     warmup_steps=500,
     shared_decoder=True,
     domain_values={
-        "Ant": {"iterations": 250, "transfer_steps": 1_000_000, "learner_termination": "offset"},
+        "Ant": {
+            "iterations": 250,
+            "transfer_steps": 1_000_000,
+            "learner_termination": "offset",
+            "learner_kwargs": ANT_CPU_PPO,
+        },
         "Assistive": ASSISTIVE_CPU,
     },
 )
