@@ -84,8 +84,16 @@ def vae_loss(encoder, decoder, states: torch.Tensor, kl_weight: float):
     The decoder is a unit-variance Gaussian, so -log q is half the squared error (up to a
     constant). Returns ``(loss, reconstruction, kl, z)``, ``z`` the reparameterized sample.
     """
+    reconstruction, kl, z = vae_terms(encoder, decoder, states)
+    reconstruction, kl = reconstruction.mean(), kl.mean()
+    return reconstruction + kl_weight * kl, reconstruction, kl, z
+
+
+def vae_terms(encoder, decoder, states: torch.Tensor):
+    """L_VAE's two terms per state: ``(reconstruction (n,), kl (n,), z (n, latent))``, the
+    reconstruction half the squared error of ``decoder(z)`` (any callable of the
+    reparameterized sample ``z``) and the KL to the prior."""
     mean, log_std = encoder(states)
     z = sample_latent(mean, log_std)
-    reconstruction = 0.5 * (decoder(z) - states).pow(2).sum(-1).mean()
-    kl = kl_to_standard_normal(mean, log_std).mean()
-    return reconstruction + kl_weight * kl, reconstruction, kl, z
+    reconstruction = 0.5 * (decoder(z) - states).pow(2).sum(-1)
+    return reconstruction, kl_to_standard_normal(mean, log_std), z

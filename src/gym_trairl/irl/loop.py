@@ -39,7 +39,7 @@ from gym_trairl.irl.config import TraIRLConfig
 from gym_trairl.irl.networks import to_reward_model
 from gym_trairl.irl.tasks import EnvLike, make_env
 from gym_trairl.learners.learner import Rollout
-from gym_trairl.learners.workers import LearnerGroup, LearnerSpec, learner_group
+from gym_trairl.learners.workers import LearnerGroup, LearnerSpec, check_workers, learner_group
 from gym_trairl.rewards import RewardModel
 
 #: Columns of the per-iteration log, in order (CSV header and TensorBoard tags).
@@ -184,10 +184,7 @@ class IRLLoop:
                 "continue it, or choose another run folder"
             )
         self._check_config(config)
-        if workers is not None and (
-            isinstance(workers, bool) or not isinstance(workers, int) or workers < 1
-        ):
-            raise ValueError(f"workers should be an int >= 1 or None, found {workers!r}")
+        check_workers(workers)
         if workers is None or workers > 1 or ray_address is not None:
             unpicklable = [s.env_id for s in sources if not _picklable(s.env)]
             if unpicklable:
@@ -409,15 +406,18 @@ class IRLLoop:
         """Export the updated reward and give it to every learner; the learners' termination
         offsets or penalties, for the log."""
         self.reward_model = self.export(expert_sample=False)
-        self.learners.call(
-            "set_reward", [(self.learner_reward(i),) for i in range(len(self.sources))]
-        )
+        self._set_learner_rewards()
         name = {"offset": "alive_offset", "penalty": "termination_penalty"}.get(
             self.config.learner_termination
         )
         if name is None:
             return {}
         return {f"{name}/source{i}": v for i, v in enumerate(self.learners.call(name))}
+
+    def _set_learner_rewards(self) -> None:
+        self.learners.call(
+            "set_reward", [(self.learner_reward(i),) for i in range(len(self.sources))]
+        )
 
     def _count_time(self, started: float, collected: float, irl_done: float, finished: float):
         # Relabelling happens inside update(); it is cheap and counted with the learner.
@@ -557,7 +557,7 @@ class IRLLoop:
         self.reward_model = self.export(expert_sample=False)
         n = len(self.sources)
         self.learners.load([folder / f"learner{i}" for i in range(n)])
-        self.learners.call("set_reward", [(self.learner_reward(i),) for i in range(n)])
+        self._set_learner_rewards()
 
 
 def _picklable(obj) -> bool:

@@ -22,7 +22,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from gym_trairl.irl.abstraction import Decoder, Encoder, kl_to_standard_normal, sample_latent
+from gym_trairl.irl.abstraction import Decoder, Encoder, sample_latent, vae_terms
 from gym_trairl.irl.config import TraIRLConfig, latent_size_for
 from gym_trairl.irl.loop import LOG_FIELDS, IRLLoop, SourceTask, check_expert_states
 from gym_trairl.irl.networks import Critic, RewardEnsemble, adam, reward_net_for
@@ -108,7 +108,14 @@ class VAEUpdates:
         if self.encoder is None or steps == 0 or not (cfg.use_vae_loss or wgan):
             return {}
         k = len(self.sources)
-        shared = all(d is self.decoders[0] for d in self.decoders)
+        decoders = self.decoders
+        if all(d is decoders[0] for d in decoders):  # one shared decoder: one batch
+            decoder = decoders[0]
+        else:
+
+            def decoder(z):
+                return torch.cat([decoders[i](part) for i, part in enumerate(z.split(2 * h))])
+
         for _ in range(steps):
             # Background states go through the VAE too, so the encoder represents them
             # apart from the expert's instead of mapping them next to it.
@@ -117,16 +124,8 @@ class VAEUpdates:
                 batches.append(self._sample(self.expert[i], h))
                 batches.append(self._with_background(self._sample(buffers[i], h), i))
             states = torch.cat(batches)  # per task: h expert rows, then h learner rows
-            mean, log_std = self.encoder(states)
-            z = sample_latent(mean, log_std)
-            if shared:
-                decoded = self.decoders[0](z)
-            else:
-                decoded = torch.cat(
-                    [self.decoders[i](part) for i, part in enumerate(z.split(2 * h))]
-                )
-            recon = 0.5 * (decoded - states).pow(2).sum(-1).view(k, 2 * h).mean(1)
-            kl = kl_to_standard_normal(mean, log_std).view(k, 2 * h).mean(1)
+            recon, kl, z = vae_terms(self.encoder, decoder, states)
+            recon, kl = recon.view(k, 2 * h).mean(1), kl.view(k, 2 * h).mean(1)
             loss = torch.zeros(())
             if cfg.use_vae_loss:
                 loss = loss + cfg.vae_weight * (recon + cfg.kl_weight * kl).sum()

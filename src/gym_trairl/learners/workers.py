@@ -589,6 +589,14 @@ class RayLearners(_WorkerGroup):
         self._actors = []
 
 
+def check_workers(workers) -> None:
+    """Refuse a ``workers`` that is neither None nor an int >= 1."""
+    if workers is not None and (
+        isinstance(workers, bool) or not isinstance(workers, int) or workers < 1
+    ):
+        raise ValueError(f"workers should be an int >= 1 or None, found {workers!r}")
+
+
 def default_workers(sources: int) -> int:
     """The cores this process may use, capped at the number of sources."""
     cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
@@ -602,10 +610,9 @@ def learner_group(
     processes, or as that many Ray actors when ``ray_address`` is given (``"local"``: a new
     local Ray instance; ``"auto"`` or ``HOST:PORT``: an existing cluster). ``None``
     workers: :func:`default_workers`."""
+    check_workers(workers)
     if workers is None:
         workers = default_workers(len(specs))
-    if not isinstance(workers, int) or isinstance(workers, bool) or workers < 1:
-        raise ValueError(f"workers should be an int >= 1 (or None), found {workers!r}")
     if ray_address is not None:
         return RayLearners(specs, workers, None if ray_address == "local" else ray_address)
     if workers == 1:
