@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 import torch
@@ -405,9 +407,14 @@ def test_a_baselines_own_learner_log_std_is_an_option_of_the_baselines_that_have
     if method == "airl-me":
         other = trainer_for(method, [REAR], config, tmp_path / "s", airl_discriminator_steps=2)
         assert other.airl.discriminator_steps == 2
+        with pytest.raises(ValueError, match="has neither"):
+            trainer_for(method, [REAR], config, tmp_path / "t", i2l_authors_iterations=None)
     else:
         with pytest.raises(ValueError, match="no AIRL-ME discriminator"):
             trainer_for(method, [REAR], config, tmp_path / "s", airl_discriminator_steps=2)
+        assert trainer.steps_scale == math.ceil(2441 / config.iterations)
+        unscaled = trainer_for(method, [REAR], config, tmp_path / "t", i2l_authors_iterations=None)
+        assert unscaled.i2l.authors_iterations is None and unscaled.steps_scale == 1
 
 
 # -- I2L ---------------------------------------------------------------------------------------

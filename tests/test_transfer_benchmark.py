@@ -436,6 +436,43 @@ def test_two_invocations_beside_each_other_never_run_one_stage_twice(tmp_path, m
     assert not list(tmp_path.glob("*.claim"))
 
 
+def test_the_stages_that_others_need_start_first(tmp_path):
+    """A training planned after a stage nothing needs (an oracle) still starts before it, so
+    its transfers are not left waiting at the end; each group keeps its planned order."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    runner = load_runner()
+    ran = []
+
+    def fn(name):
+        ran.append(name)
+        return {"result": {}}
+
+    oracle = runner.Stage("transfer-oracle-x-seed0", tmp_path, fn, ("oracle",))
+    a = runner.Stage("train-a-seed0", tmp_path, fn, ("a",))
+    to_a = runner.Stage("transfer-a-x-seed0", tmp_path, fn, ("to a",), needs=(a.name,))
+    b = runner.Stage("train-b-seed0", tmp_path, fn, ("b",))
+    to_b = runner.Stage("transfer-b-x-seed0", tmp_path, fn, ("to b",), needs=(b.name,))
+    with ThreadPoolExecutor(1) as pool:
+        runner.run_stages([oracle, a, to_a, b, to_b], workers=1, meta={}, executor=pool)
+    assert ran == ["a", "b", "oracle", "to a", "to b"]
+
+
+def test_a_suites_method_options_reach_its_trainings_and_those_that_reuse_them(tmp_path):
+    runner = load_runner()
+    for suite in ("smoke", "smoke-weakened"):
+        _, _, stages = runner.plan(
+            suite, "smoke", 1, ("TraIRL", "I2L"), {}, None, tmp_path / "w", tmp_path / "r"
+        )
+        by = {s.name: s for s in stages}
+        assert by["train-i2l-seed0"].args[4] == {"trainer": "i2l", "i2l_authors_iterations": None}
+        assert "i2l_authors_iterations" not in by["train-trairl-seed0"].args[4]
+    _, _, stages = runner.plan(
+        "halfcheetah", "cpu", 1, ("I2L",), {}, None, tmp_path / "w", tmp_path / "r"
+    )
+    assert next(s for s in stages if s.name == "train-i2l-seed0").args[4] == {"trainer": "i2l"}
+
+
 def test_a_training_holds_a_core_per_learner_worker(tmp_path):
     """With 2 cores, a 2-worker training runs alone; two 1-core stages run side by side."""
     import threading

@@ -241,8 +241,13 @@ def run_stages(
 
     A stage another live invocation has claimed (:meth:`Stage.claim`) is left to it: this
     one runs what does not need it meanwhile and returns once its record is there too (or
-    runs it itself if that invocation stops first)."""
-    todo = {s.name: s for s in stages if not s.done()}
+    runs it itself if that invocation stops first). The stages that others need (the
+    demonstrations, the trainings) start first, each group in planned order: the transfers
+    of a method wait for its training, so a slow training started late would hold up the
+    whole invocation."""
+    needed = {n for s in stages for n in s.needs}
+    # sorted() keeps the planned order within each group.
+    todo = {s.name: s for s in sorted(stages, key=lambda s: s.name not in needed) if not s.done()}
     if not todo:
         return
     by_name = {s.name: s for s in stages}

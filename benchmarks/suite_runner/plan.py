@@ -250,7 +250,8 @@ def plan(
     )
     # A row with TraIRL's recipe reads TraIRL's stages (planned once).
     for method in dict.fromkeys("TraIRL" if m in SAME_AS_TRAIRL else m for m in methods):
-        m_over = {**METHODS[method], **overrides}
+        own_options = SUITES[suite.train_suite or suite_name].method_options.get(method, {})
+        m_over = {**METHODS[method], **own_options, **overrides}
         if m_over.get("trainer") in ("one-shot", "zero-shot") and suite.source_model_suite is None:
             raise SystemExit(f"{method!r} needs a cross-domain suite (source_model_suite)")
         row = preset_config(preset, config_fields(m_over)).for_task(suite.sources[0])  # its budget

@@ -43,6 +43,9 @@ class Suite:
             target serve this one. The oracle trains on the target's true reward alone, so
             its stages of one target, seed and learner are the same in every suite; they
             are trained (and resumed) once, in that suite's folders.
+        method_options: ``{method: {field: value}}``: a method's fields in this suite, on
+            top of :data:`METHODS` (the test suites' I2L without its updates scaled to the
+            authors' 5M-step runs: a 4-iteration training would make 611x the table's).
     """
 
     description: str
@@ -57,6 +60,7 @@ class Suite:
     source_model_suite: str | None = None
     goal_features: dict = field(default_factory=dict)
     oracle_suites: dict = field(default_factory=dict)
+    method_options: dict = field(default_factory=dict)
 
 
 ANT12, ANT03, ANT13, ANT02, ANT01, ANT123 = (
@@ -301,6 +305,7 @@ SUITES: dict[str, Suite] = {
         (NONE,),
         demonstrations=2,
         preset="smoke",
+        method_options={"I2L": {"i2l_authors_iterations": None}},
     ),
     "smoke-one-shot": Suite(
         "seconds, for the tests: one- and zero-shot transfer of the smoke suite's reward",

@@ -84,7 +84,9 @@ def trainer_for(
     ``"airl-me"`` and ``"i2l"`` take ``baseline_log_std_init``: the initial log std of
     their own learners, instead of their default (:class:`AIRLMEConfig`, :class:`I2LConfig`);
     ``"airl-me"`` also ``airl_discriminator_steps`` (its discriminator updates per iteration)
-    and ``airl_gradient_penalty`` (``AIRLMEConfig.gradient_penalty``). ``workers`` and
+    and ``airl_gradient_penalty`` (``AIRLMEConfig.gradient_penalty``); ``"i2l"`` also
+    ``i2l_authors_iterations`` (:attr:`I2LConfig.authors_iterations`; ``None``: the table's
+    update counts, unscaled). ``workers`` and
     ``ray_address`` place the learners (:class:`~gym_trairl.irl.loop.IRLLoop`).
 
     Raises:
@@ -155,6 +157,14 @@ def trainer_for(
         own["learner_log_std_init"] = float(options.pop("baseline_log_std_init"))
         if name == "i2l":
             own["ant_learner_log_std_init"] = own["learner_log_std_init"]
+    if "i2l_authors_iterations" in options:
+        if name != "i2l":
+            raise ValueError(
+                "i2l_authors_iterations scales I2L's critic and discriminator updates; reward "
+                f"learner {name!r} has neither"
+            )
+        value = options.pop("i2l_authors_iterations")
+        own["authors_iterations"] = None if value is None else int(value)
     if options:
         raise ValueError(f"reward learner {name!r} takes no options, found {sorted(options)}")
     if name in ("airl-me", "airl-abstraction", "sfm-abstraction"):
