@@ -3,7 +3,7 @@ validation target (the oracle of a transfer, with no learned reward) and the ret
 wall times are recorded side by side.
 
     python benchmarks/learner_choice.py [--target TraIRLAnt-Legs01Disabled-v0]
-        [--candidates NAME ...] [--seeds 1] [--core K] [--work-dir DIR]
+        [--candidates NAME ...] [--seeds 1] [--first-seed 0] [--core K] [--work-dir DIR]
 
 A learner is chosen here, on a task that is no test target of any table (a test target
 is refused), before any learned reward is involved: a learner that cannot reach the
@@ -28,7 +28,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from common import RESULTS_DIR, machine, machine_line, one_core, write_results  # noqa: E402
 
 from gym_trairl.atomic_files import write_json_atomic  # noqa: E402
-from gym_trairl.irl.config import CPU_PPO  # noqa: E402
+from gym_trairl.irl.config import ANT_CPU_PPO, CPU_PPO  # noqa: E402
 
 #: rl-baselines3-zoo's tuned Ant-v3 PPO entry (commented out in its ``ppo.yml``, tuned for
 #: 1e7 steps), with SB3's default policy (64x64 Tanh, orthogonal initialization, log std 0).
@@ -65,7 +65,10 @@ SB3_DEFAULT_POLICY = {
 
 #: Candidate learners: (what it is, ``cpu`` preset fields it overrides).
 CANDIDATES: dict[str, tuple[str, dict]] = {
-    "ppo-cpu": ("the cpu preset's PPO: rl-zoo's HalfCheetah values", {}),
+    "ppo-cpu": (
+        "the cpu preset's PPO: rl-zoo's HalfCheetah values",
+        {"learner_kwargs": CPU_PPO},
+    ),
     "ppo-sb3-defaults": (
         "SB3's PPO defaults (rl-zoo's Ant-v3 entry): n_steps 2048, lr 3e-4, 64x64 Tanh",
         {
@@ -87,6 +90,22 @@ CANDIDATES: dict[str, tuple[str, dict]] = {
         {"learner_kwargs": {**CPU_PPO, "gamma": 0.99}},
     ),
 }
+#: Iterations between the ratings of a keep-best candidate (``transfer_keep_best_every``:
+#: 25 iterations of 2,048 steps, about 51k steps; each rating costs 5 episodes).
+KEEP_BEST_EVERY = 25
+CANDIDATES["ppo-ant-cpu-best"] = (
+    f"the cpu preset's Ant PPO (gamma 0.99), keeping its best policy rated every "
+    f"{KEEP_BEST_EVERY} iterations on its own (the true) reward",
+    {"learner_kwargs": ANT_CPU_PPO, "transfer_keep_best_every": KEEP_BEST_EVERY},
+)
+CANDIDATES["ppo-ant-cpu-2M-best"] = (
+    "the same with twice the budget, 2M steps",
+    {
+        "learner_kwargs": ANT_CPU_PPO,
+        "transfer_keep_best_every": KEEP_BEST_EVERY,
+        "transfer_steps": 2_000_000,
+    },
+)
 #: The budget of the SAC candidates: the SAC experts of legs 1,3 and 0,2 reached 3,402 and
 #: 3,366 in 350k steps (docs/locomotion_experts.md); SAC runs at ~93 env steps/s on Ant.
 SAC_STEPS = 300_000
@@ -136,6 +155,9 @@ def run_candidate(target: str, name: str, seed: int, work: Path) -> dict:
         "wall_time_s": record["wall_time_s"],
         "this_invocation_s": round(time.perf_counter() - start, 1),
         "evaluation": record["evaluation"],
+        # A keep-best candidate's ratings (iteration, return on its own reward) and the
+        # iteration of the policy it kept.
+        **({"kept_policy": record["kept_policy"]} if "kept_policy" in record else {}),
         "machine": machine(),
     }
     write_json_atomic(path, out)
@@ -195,7 +217,13 @@ def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--target", default=DEFAULT_TARGET)
     parser.add_argument("--candidates", nargs="+", choices=sorted(CANDIDATES), default=None)
-    parser.add_argument("--seeds", type=int, default=1)
+    parser.add_argument("--seeds", type=int, default=1, help="seeds 0 .. N-1")
+    parser.add_argument(
+        "--first-seed",
+        type=int,
+        default=0,
+        help="start at this seed (another invocation runs the ones before it)",
+    )
     parser.add_argument("--core", type=int, default=None, help="pin to this core")
     parser.add_argument("--work-dir", default="runs/benchmarks/learner_choice")
     args = parser.parse_args(argv)
@@ -206,9 +234,11 @@ def main(argv: list[str] | None = None) -> None:
         )
     if args.seeds < 1:
         parser.error(f"--seeds should be at least 1, got {args.seeds}")
+    if not 0 <= args.first_seed < args.seeds:
+        parser.error(f"--first-seed should be in [0, --seeds), got {args.first_seed}")
     one_core(args.core)
     for name in args.candidates or list(CANDIDATES):
-        for seed in range(args.seeds):
+        for seed in range(args.first_seed, args.seeds):
             r = run_candidate(args.target, name, seed, Path(args.work_dir))
             print(
                 f"{name} seed {seed}: {r['evaluation']['mean']:,.0f} "

@@ -27,16 +27,20 @@ def choice(tmp_path, monkeypatch):
 def test_every_candidate_builds_its_learner_with_its_settings(name):
     _, overrides = load_benchmark("learner_choice").CANDIDATES[name]
     config = get_config("cpu", learner_backend="sb3", **overrides)
-    learner = Learner(ANT01, config, seed=0, reward_fn=None)
+    on_ant = config.for_task(ANT01)
+    for field, value in overrides.items():  # over the preset's Ant values, too
+        assert getattr(on_ant, field) == (tuple(value) if isinstance(value, list) else value)
+    learner = Learner(ANT01, on_ant, seed=0, reward_fn=None)
     try:
         model = learner.model
-        expected = dict(config.learner_kwargs)
+        expected = dict(on_ant.learner_kwargs)
         assert type(model).__name__ == config.learner
         if config.learner == "SAC":
             assert model.learning_starts == expected["learning_starts"]
             assert config.for_task(ANT01).transfer_steps == overrides["transfer_steps"]
             return
         assert model.learning_rate == expected["learning_rate"]
+        assert model.gamma == expected["gamma"]
         assert model.n_steps == (config.learner_rollout_steps or config.learner_steps_per_iteration)
         assert model.policy.log_std.detach().mean().item() == pytest.approx(
             config.learner_log_std_init
