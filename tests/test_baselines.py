@@ -119,7 +119,7 @@ def test_airl_me_gradient_penalty_flattens_the_discriminator_at_the_experts(tmp_
         rows = trainer.expert_transitions[0][:200]
         s, _, s2, done = trainer._split(rows)
         args = (trainer._tensor(s.numpy()), trainer._tensor(s2.numpy()), done.float())
-        norm = float(trainer._input_gradient_norm(0, *args, half=200))
+        norm = float(trainer._input_gradient_norm(0, *args).mean().detach())
         with torch.no_grad():
             gap = float(trainer.g(args[0]).mean() - trainer.g(trainer._tensor(s_l)).mean())
         return norm, gap
@@ -129,6 +129,42 @@ def test_airl_me_gradient_penalty_flattens_the_discriminator_at_the_experts(tmp_
     with pytest.raises(ValueError, match="has no AIRL-ME discriminator"):
         trainer_for("rime", [REAR], get_config("smoke"), tmp_path / "x", airl_gradient_penalty=1)
     assert replace(AIRLMEConfig(), gradient_penalty=1.0).gradient_penalty == 1.0
+
+
+def test_airl_me_penalty_at_interpolates_bounds_the_slope_between_learner_and_expert(tmp_path):
+    """airl_penalty_at="interpolates" (WGAN-GP's one-centred penalty, as DAC): between two
+    well-separated sets the discriminator's input gradient stays near norm 1, where the one
+    trained without the penalty grows far steeper."""
+    from gym_trairl.baselines import trainer_for
+
+    rng = np.random.default_rng(0)
+    s_e, s_l = rng.normal(0.5, 0.1, (400, 17)), rng.normal(-0.5, 0.1, (400, 17))
+    zeros = (np.zeros((400, 6)), np.zeros(400))
+
+    def slope(penalty: float) -> float:
+        airl = AIRLMEConfig(
+            batch_size=256, discriminator_steps=150, lr=3e-3, weight_decay=0.0,
+            gradient_penalty=penalty, gradient_penalty_at="interpolates",
+        )  # fmt: skip
+        trainer = AIRLMETrainer(
+            [fake_transitions(REAR)], get_config("smoke"), tmp_path / f"i{penalty}", airl=airl
+        )
+        trainer.expert_transitions = [trainer._transition_tensor((s_e, zeros[0], s_e, zeros[1]))]
+        learner = trainer._transition_tensor((s_l, zeros[0], s_l, zeros[1]))
+        trainer.learner_states[0].append(learner)
+        trainer.learners[0].log_prob = lambda states, actions: np.zeros(len(states))
+        trainer.update_reward([learner])
+        mix = trainer._tensor(0.5 * s_e[:200] + 0.5 * s_l[:200])
+        return float(
+            trainer._input_gradient_norm(0, mix, mix, torch.zeros(200)).sqrt().mean().detach()
+        )
+
+    free, held = slope(0.0), slope(10.0)
+    assert 0.5 < held < 1.5 and free > 2 * held
+    with pytest.raises(ValueError, match="gradient_penalty_at should be one of"):
+        AIRLMEConfig(gradient_penalty_at="learner")
+    with pytest.raises(ValueError, match="has no AIRL-ME discriminator"):
+        trainer_for("i2l", [REAR], get_config("smoke"), tmp_path / "x", airl_penalty_at="expert")
 
 
 def test_airl_me_resumes_where_it_stopped(tmp_path):

@@ -177,6 +177,7 @@ TRAINER_OPTIONS = (
     "baseline_log_std_init",  # AIRL-ME's and I2L's own learners (baselines.trainer_for)
     "airl_discriminator_steps",  # AIRL-ME's discriminator updates per iteration
     "airl_gradient_penalty",  # AIRL-ME's discriminator gradient penalty (R1)
+    "airl_penalty_at",  # where: "expert" (R1) or "interpolates" (WGAN-GP, as DAC)
     "i2l_authors_iterations",  # I2L's update counts scaled to the authors' (I2LConfig)
 )
 

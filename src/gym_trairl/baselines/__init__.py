@@ -57,6 +57,11 @@ AIRL_OPTIONS = {
         float,
         "weighs AIRL-ME's discriminator gradient penalty",
     ),
+    "airl_penalty_at": (
+        "gradient_penalty_at",
+        str,
+        "places AIRL-ME's discriminator gradient penalty",
+    ),
 }
 
 
@@ -84,7 +89,8 @@ def trainer_for(
     ``"airl-me"`` and ``"i2l"`` take ``baseline_log_std_init``: the initial log std of
     their own learners, instead of their default (:class:`AIRLMEConfig`, :class:`I2LConfig`);
     ``"airl-me"`` also ``airl_discriminator_steps`` (its discriminator updates per iteration)
-    and ``airl_gradient_penalty`` (``AIRLMEConfig.gradient_penalty``); ``"i2l"`` also
+    ``airl_gradient_penalty`` and ``airl_penalty_at`` (``AIRLMEConfig.gradient_penalty``
+    and ``gradient_penalty_at``); ``"i2l"`` also
     ``i2l_authors_iterations`` (:attr:`I2LConfig.authors_iterations`; ``None``: the table's
     update counts, unscaled). ``workers`` and
     ``ray_address`` place the learners (:class:`~gym_trairl.irl.loop.IRLLoop`).

@@ -71,11 +71,16 @@ class AIRLMEConfig:
         gamma: the discount in the shaping term.
         learner_log_std_init: the initial log std of the source learners' PPO policy
             (``None``: the preset's; see the module docstring).
-        gradient_penalty: weight of a zero-centred penalty on the gradient of the
-            discriminator's logit with respect to its inputs ``(s, s')`` at the expert's
-            transitions (R1, Mescheder et al. 2018), which keeps the discriminator from
-            separating expert and learner with a step where the expert is. 0: none, as
-            the paper's table.
+        gradient_penalty: weight of a penalty on the gradient of the discriminator's
+            logit ``f`` with respect to its inputs ``(s, s')``; 0: none, as the paper's
+            table. Where, by ``gradient_penalty_at``.
+        gradient_penalty_at: ``"expert"``: zero-centred, at the expert's transitions (R1,
+            Mescheder et al. 2018), which keeps the discriminator from separating expert
+            and learner with a step where the expert is; ``"interpolates"``: one-centred,
+            ``(||grad f|| - 1)^2`` at random points between an expert's and a learner's
+            transition (WGAN-GP's penalty, which Kostrikov et al. 2019, "Discriminator-
+            Actor-Critic", put on the GAIL discriminator), so that ``g`` climbs at a bounded
+            slope from where the learner is to where the expert is instead of a plateau.
     """
 
     reward_hidden: tuple[int, ...] = (64, 64, 64)
@@ -87,7 +92,20 @@ class AIRLMEConfig:
     gamma: float = 0.99
     learner_log_std_init: float | None = 0.0
     gradient_penalty: float = 0.0
+    gradient_penalty_at: str = "expert"
 
+    def __post_init__(self):
+        if self.gradient_penalty_at not in PENALTY_POINTS:
+            raise ValueError(
+                f"gradient_penalty_at should be one of {PENALTY_POINTS}, got "
+                f"{self.gradient_penalty_at!r}"
+            )
+        if not self.gradient_penalty >= 0:
+            raise ValueError(f"gradient_penalty should be >= 0, got {self.gradient_penalty}")
+
+
+#: Where AIRLMEConfig.gradient_penalty is taken.
+PENALTY_POINTS = ("expert", "interpolates")
 
 #: The paper's AIRL-ME settings.
 AIRL_ME = AIRLMEConfig()
@@ -235,7 +253,7 @@ class AIRLMETrainer(IRLLoop):
                 task_loss = torch.nn.functional.binary_cross_entropy_with_logits(logits, labels)
                 loss = loss + task_loss
                 if airl.gradient_penalty:
-                    penalty = self._input_gradient_norm(i, s[step], s2[step], done[step], half)
+                    penalty = self._gradient_penalty(i, s[step], s2[step], done[step], half)
                     loss = loss + airl.gradient_penalty * penalty
                 if step == steps - 1:
                     correct = (logits > 0).float() == labels
@@ -258,14 +276,26 @@ class AIRLMETrainer(IRLLoop):
         learner = self._tensor(self._split(latest)[2].numpy())
         return float(self.g(expert).mean()), float(self.g(learner).mean())
 
-    def _input_gradient_norm(self, i, s, s2, done, half: int) -> torch.Tensor:
-        """E over the batch's ``half`` expert rows of ||grad_(s, s') logit||^2 (the
-        gradient_penalty's term; log pi does not depend on the discriminator)."""
-        s = s[:half].detach().requires_grad_(True)
-        s2 = s2[:half].detach().requires_grad_(True)
-        f = self._logits(i, s, s2, done[:half], torch.zeros(half))
+    def _gradient_penalty(self, i, s, s2, done, half: int) -> torch.Tensor:
+        """The ``gradient_penalty``'s term on a batch whose first ``half`` rows are the
+        expert's and the rest the learner's (``gradient_penalty_at``)."""
+        if self.airl.gradient_penalty_at == "expert":
+            return self._input_gradient_norm(i, s[:half], s2[:half], done[:half]).mean()
+        # One mixing weight per pair, shared by s and s' so that the pair stays a transition;
+        # done is the expert's (HalfCheetah's are all 0; on a mix it has no truer value).
+        alpha = torch.rand(half, 1)
+        mix = alpha * s[:half] + (1 - alpha) * s[half:]
+        mix2 = alpha * s2[:half] + (1 - alpha) * s2[half:]
+        norm = self._input_gradient_norm(i, mix, mix2, done[:half]).sqrt()
+        return (norm - 1).pow(2).mean()
+
+    def _input_gradient_norm(self, i, s, s2, done) -> torch.Tensor:
+        """||grad_(s, s') f_i||^2 per row (log pi does not depend on the discriminator)."""
+        s = s.detach().requires_grad_(True)
+        s2 = s2.detach().requires_grad_(True)
+        f = self._logits(i, s, s2, done, torch.zeros(len(s)))
         grads = torch.autograd.grad(f.sum(), (s, s2), create_graph=True)
-        return sum(g.pow(2).sum(-1) for g in grads).mean()
+        return sum(g.pow(2).sum(-1) for g in grads)
 
     def _logits(self, i, s, s2, done, logp) -> torch.Tensor:
         """f_i(s, s') - log pi(a | s): the logit of D_i."""
