@@ -99,7 +99,8 @@ CANDIDATES["ppo-ant-cpu-best"] = (
     {"learner_kwargs": ANT_CPU_PPO, "transfer_keep_best_every": KEEP_BEST_EVERY},
 )
 CANDIDATES["ppo-ant-cpu-2M-best"] = (
-    "the same with twice the budget, 2M steps",
+    f"the cpu preset's Ant PPO (gamma 0.99) with twice the budget, 2M steps, keeping its "
+    f"best policy rated every {KEEP_BEST_EVERY} iterations",
     {
         "learner_kwargs": ANT_CPU_PPO,
         "transfer_keep_best_every": KEEP_BEST_EVERY,
