@@ -189,6 +189,20 @@ def test_a_preset_transfer_learner_keeps_the_recipes_learner_to_the_sources(tmp_
         runner.transfer_overrides({}, "target")
 
 
+def test_a_transfer_that_keeps_its_best_policy_reuses_the_trainings_not_the_oracle(tmp_path):
+    runner = load_runner()
+    work, results = tmp_path / "w", tmp_path / "r"
+    recipe = {"transfer_keep_best_every": 25}
+    _, _, stages = runner.plan("smoke", "smoke", 1, ("TraIRL",), recipe, "best", work, results)
+    by = {s.name: s for s in stages}
+    assert by["train-trairl-seed0"].folder == results / "smoke-smoke" / "stages"
+    oracle = next(s for n, s in by.items() if n.startswith("transfer-oracle"))
+    assert oracle.folder == results / "smoke-smoke-best" / "stages"
+    # A stage record without the field kept its final policy, as the preset's transfers do.
+    settings = {"learner": "PPO", "transfer_keep_best_every": 0}
+    assert runner.oracle_settings({"learner": "PPO"}) == runner.oracle_settings(settings)
+
+
 def test_an_oracle_serves_every_termination_that_shifts_only_a_learned_reward():
     runner = load_runner()
     base = {"learner": "PPO", "transfer_steps": 10}

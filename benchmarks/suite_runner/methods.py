@@ -77,6 +77,7 @@ LEARNER_FIELDS = (
     "learner_normalize_observations",
     "learner_normalize_reward",
     "transfer_steps",
+    "transfer_keep_best_every",
     "learner_termination",
     "eval_episodes",
 )
@@ -86,7 +87,9 @@ LEARNER_FIELDS = (
 #: transfer's budget or evaluation): with ``--transfer-learner preset`` they hold for the
 #: source learners alone.
 SOURCE_LEARNER_FIELDS = tuple(
-    f for f in LEARNER_FIELDS if f not in ("transfer_steps", "eval_episodes")
+    f
+    for f in LEARNER_FIELDS
+    if f not in ("transfer_steps", "transfer_keep_best_every", "eval_episodes")
 )
 
 

@@ -386,6 +386,7 @@ def retrain_stage_name(method: str, source: str, seed: int) -> str:
 NOT_TRAINING_FIELDS = (
     "name",
     "transfer_steps",
+    "transfer_keep_best_every",
     "transfer_candidates",
     "eval_episodes",
     "goal_bonus",
@@ -463,6 +464,7 @@ def oracle_settings(settings: dict) -> dict:
     # each learner's default observation normalization (None).
     out.setdefault("learner_termination", "env")
     out.setdefault("learner_normalize_observations", None)
+    out.setdefault("transfer_keep_best_every", 0)  # a record without it kept the final policy
     if out["learner_termination"] in ("offset", "penalty"):
         out["learner_termination"] = "env"
     return out
