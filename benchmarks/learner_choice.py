@@ -63,6 +63,11 @@ SB3_DEFAULT_POLICY = {
     "learner_log_std_init": 0.0,
 }
 
+#: The budget of a candidate that names none of its own: 1M steps, the final policy
+#: evaluated, whatever the preset's Ant budget is, so that a candidate stays what its
+#: committed record measured.
+ONE_MILLION = {"transfer_steps": 1_000_000, "transfer_keep_best_every": 0}
+
 #: Candidate learners: (what it is, ``cpu`` preset fields it overrides).
 CANDIDATES: dict[str, tuple[str, dict]] = {
     "ppo-cpu": (
@@ -119,6 +124,9 @@ CANDIDATES["sac-cpu-sac"] = (
         "transfer_steps": SAC_STEPS,
     },
 )
+CANDIDATES = {
+    name: (what, {**ONE_MILLION, **overrides}) for name, (what, overrides) in CANDIDATES.items()
+}
 DEFAULT_TARGET = "TraIRLAnt-Legs01Disabled-v0"
 
 

@@ -679,11 +679,12 @@ def test_a_shared_decoder_is_one_module_that_every_source_trains(tmp_path):
 def test_domain_values_apply_to_their_domain_only():
     cpu = get_config("cpu")
     ant = cpu.for_task("TraIRLAnt-Legs12Disabled-v0")
-    assert (ant.iterations, ant.transfer_steps, ant.learner_termination) == (
-        250,
-        1_000_000,
-        "offset",
-    )
+    assert (
+        ant.iterations,
+        ant.transfer_steps,
+        ant.transfer_keep_best_every,
+        ant.learner_termination,
+    ) == (250, 2_000_000, 25, "offset")
     assert cpu.for_task("TraIRLHalfCheetah-RearDisabled-v0") == cpu
     assert cpu.for_task("Hopper-v5") == cpu and ant.for_task("TraIRLAnt-NoDisability-v0") == ant
     assert TraIRLConfig.from_dict(ant.to_dict()) == ant

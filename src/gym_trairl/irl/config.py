@@ -341,6 +341,9 @@ ASSISTIVE_CPU = {
 #: validation target TraIRLAnt-Legs01Disabled-v0 (docs/training_notes.md, "Ant: the
 #: learner, on a validation target's true reward").
 ANT_CPU_PPO = {**CPU_PPO, "gamma": 0.99}
+#: ``cpu``'s Ant transfers rate their policy every this many iterations (51k steps) and keep
+#: the best (``transfer_keep_best_every``), chosen with the 2M-step budget on the same target.
+ANT_KEEP_BEST_EVERY = 25
 
 PAPER = TraIRLConfig(
     name="paper",
@@ -371,8 +374,9 @@ CPU_DEVIATIONS: dict[str, str] = {
     f"({NOTES}#the-deviations)",
     "shared_decoder": f"one decoder: per-task ones dropped what is constant within a task "
     f"({NOTES}#validation-targets-with-all-six-actuators)",
-    "domain_values": f"Ant's budget and termination handling ({NOTES}#ant-termination) and its "
-    f"learner's gamma 0.99 ({NOTES}#ant-the-learner-on-a-validation-targets-true-reward), "
+    "domain_values": f"Ant's budget and termination handling ({NOTES}#ant-termination), its "
+    f"learner's gamma 0.99 and its transfers' 2M steps, keeping the best policy "
+    f"({NOTES}#ant-the-learner-on-a-validation-targets-true-reward), "
     f"the assistive VAE and budget ({NOTES}#assistive-the-vaes-size-and-what-transfers)",
     "warmup_steps": f"500: a young critic's W1 had a random sign ({NOTES}#the-deviations)",
 }
@@ -396,7 +400,11 @@ CPU = PAPER.replace(
     domain_values={
         "Ant": {
             "iterations": 250,
-            "transfer_steps": 1_000_000,
+            # 2M steps, keeping the best-rated policy: chosen on the validation target
+            # (docs/training_notes.md, "Ant: the learner, on a validation target's true
+            # reward").
+            "transfer_steps": 2_000_000,
+            "transfer_keep_best_every": ANT_KEEP_BEST_EVERY,
             "learner_termination": "offset",
             "learner_kwargs": ANT_CPU_PPO,
         },
