@@ -307,7 +307,7 @@ def test_the_ant_suite_plans_both_targets_with_the_ant_budget(tmp_path):
         "transfer-oracle-ant-legs13disabled-seed0",
     } <= set(names)
     assert names["train-trairl-seed0"].budget.startswith("250 iterations")
-    assert names["transfer-oracle-ant-legs02disabled-seed0"].budget == "1,000,000 steps"
+    assert names["transfer-oracle-ant-legs02disabled-seed0"].budget == "2,000,000 steps"
     _, _, val = runner.plan(
         "ant-val", "cpu", 1, ("TraIRL",), {}, None, tmp_path / "work", tmp_path / "results"
     )
