@@ -44,23 +44,41 @@ REWARD_LEARNERS = (
 )
 
 
-#: ``trainer_for`` options of AIRL-ME's discriminator: ``{option: (AIRLMEConfig field,
-#: type, what it sets)}``.
-AIRL_OPTIONS = {
+def _optional_int(value) -> int | None:
+    return None if value is None else int(value)
+
+
+_NO_AIRL = "has no AIRL-ME discriminator"
+#: ``trainer_for`` options of one baseline's own settings: ``{option: (reward learner,
+#: its config's field, type, what the option sets, what another learner lacks)}``.
+OWN_OPTIONS = {
     "airl_discriminator_steps": (
+        "airl-me",
         "discriminator_steps",
         int,
         "sets AIRL-ME's discriminator updates per iteration",
+        _NO_AIRL,
     ),
     "airl_gradient_penalty": (
+        "airl-me",
         "gradient_penalty",
         float,
         "weighs AIRL-ME's discriminator gradient penalty",
+        _NO_AIRL,
     ),
     "airl_penalty_at": (
+        "airl-me",
         "gradient_penalty_at",
         str,
         "places AIRL-ME's discriminator gradient penalty",
+        _NO_AIRL,
+    ),
+    "i2l_authors_iterations": (
+        "i2l",
+        "authors_iterations",
+        _optional_int,
+        "scales I2L's critic and discriminator updates",
+        "has neither",
     ),
 }
 
@@ -88,12 +106,12 @@ def trainer_for(
     ``"zero-shot"`` the same without a demonstration, ``relabel`` its goal criterion.
     ``"airl-me"`` and ``"i2l"`` take ``baseline_log_std_init``: the initial log std of
     their own learners, instead of their default (:class:`AIRLMEConfig`, :class:`I2LConfig`);
-    ``"airl-me"`` also ``airl_discriminator_steps`` (its discriminator updates per iteration)
-    ``airl_gradient_penalty`` and ``airl_penalty_at`` (``AIRLMEConfig.gradient_penalty``
-    and ``gradient_penalty_at``); ``"i2l"`` also
+    ``"airl-me"`` also ``airl_discriminator_steps`` (its discriminator updates per
+    iteration), ``airl_gradient_penalty`` and ``airl_penalty_at``
+    (``AIRLMEConfig.gradient_penalty`` and ``gradient_penalty_at``); ``"i2l"`` also
     ``i2l_authors_iterations`` (:attr:`I2LConfig.authors_iterations`; ``None``: the table's
-    update counts, unscaled). ``workers`` and
-    ``ray_address`` place the learners (:class:`~gym_trairl.irl.loop.IRLLoop`).
+    update counts, unscaled): :data:`OWN_OPTIONS`. ``workers`` and ``ray_address`` place
+    the learners (:class:`~gym_trairl.irl.loop.IRLLoop`).
 
     Raises:
         ValueError: an unknown name, or not one dataset ID per source.
@@ -147,12 +165,10 @@ def trainer_for(
             **options,
         )
     own = {}
-    for option, (field, kind, what) in AIRL_OPTIONS.items():
+    for option, (learner, field, kind, what, lacks) in OWN_OPTIONS.items():
         if option in options:
-            if name != "airl-me":
-                raise ValueError(
-                    f"{option} {what}; reward learner {name!r} has no AIRL-ME discriminator"
-                )
+            if name != learner:
+                raise ValueError(f"{option} {what}; reward learner {name!r} {lacks}")
             own[field] = kind(options.pop(option))
     if "baseline_log_std_init" in options:
         if name not in ("airl-me", "i2l"):
@@ -163,14 +179,6 @@ def trainer_for(
         own["learner_log_std_init"] = float(options.pop("baseline_log_std_init"))
         if name == "i2l":
             own["ant_learner_log_std_init"] = own["learner_log_std_init"]
-    if "i2l_authors_iterations" in options:
-        if name != "i2l":
-            raise ValueError(
-                "i2l_authors_iterations scales I2L's critic and discriminator updates; reward "
-                f"learner {name!r} has neither"
-            )
-        value = options.pop("i2l_authors_iterations")
-        own["authors_iterations"] = None if value is None else int(value)
     if options:
         raise ValueError(f"reward learner {name!r} takes no options, found {sorted(options)}")
     if name in ("airl-me", "airl-abstraction", "sfm-abstraction"):

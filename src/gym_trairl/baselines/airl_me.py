@@ -57,6 +57,9 @@ from gym_trairl.irl.networks import RewardNet, mlp
 from gym_trairl.learners.learner import Rollout
 from gym_trairl.rewards import RewardModel
 
+#: Where AIRLMEConfig.gradient_penalty is taken.
+PENALTY_POINTS = ("expert", "interpolates")
+
 
 @dataclass(frozen=True)
 class AIRLMEConfig:
@@ -103,9 +106,6 @@ class AIRLMEConfig:
         if not self.gradient_penalty >= 0:
             raise ValueError(f"gradient_penalty should be >= 0, got {self.gradient_penalty}")
 
-
-#: Where AIRLMEConfig.gradient_penalty is taken.
-PENALTY_POINTS = ("expert", "interpolates")
 
 #: The paper's AIRL-ME settings.
 AIRL_ME = AIRLMEConfig()
