@@ -358,6 +358,50 @@ def test_the_average_survives_a_resume_and_is_refused_where_it_cannot_apply(tmp_
         RIMETrainer(fake_sources(), config, tmp_path / "rime")
 
 
+def _rated(trainer, ratings):
+    """Make the trainer's reward_keep_best_every ratings return ``ratings`` (per rating, a
+    mean true return per source) instead of running episodes; other calls go through."""
+    real, queue = trainer.learners.call, iter(ratings)
+
+    def call(name, *args):
+        if name == "evaluate" and args[0][0][1] >= trainer.KEEP_BEST_SEED_OFFSET:
+            return [{"mean": m} for m in next(queue)]
+        return real(name, *args)
+
+    trainer.learners.call = call
+
+
+def test_the_reward_file_is_the_best_rated_iteration_s_and_survives_a_resume(tmp_path):
+    """reward_keep_best_every: every such iteration and the last are rated by the source
+    learners' true return (mean over the sources); the best-rated iteration's reward is the
+    run's reward file, its ratings in kept_reward.json and log.csv; a resumed run keeps the
+    choice; bad values are refused."""
+    config = get_config("smoke", iterations=4, reward_keep_best_every=2)
+    first = TraIRLTrainer(fake_sources(), config, tmp_path / "run", seed=0)
+    _rated(first, [(5.0, 1.0)])
+    first.train(progress=False, stop_after=3)
+    kept = first.kept_reward
+    assert first.kept_iteration == 2 and kept.config["training"]["iterations_done"] == 2
+    resumed = TraIRLTrainer(fake_sources(), config, tmp_path / "run", resume=True)
+    assert resumed.kept_iteration == 2 and [r["rating"] for r in resumed.reward_ratings] == [3.0]
+    _rated(resumed, [(1.0, 2.0)])  # the last iteration's rating, 1.5, is lower
+    resumed.train(progress=False)
+    saved = RewardModel.load(tmp_path / "run" / "reward.safetensors")
+    assert saved.config["training"]["iterations_done"] == 2
+    states = np.random.default_rng(1).normal(size=(64, 17))
+    np.testing.assert_allclose(saved(states), kept(states), rtol=1e-6)
+    assert not np.allclose(saved(states), resumed.export()(states))  # not the last one
+    record = json.loads((tmp_path / "run" / "kept_reward.json").read_text())
+    assert record["iteration"] == 2 and [r["rating"] for r in record["ratings"]] == [3.0, 1.5]
+    log = (tmp_path / "run" / "log.csv").read_text().splitlines()
+    column = log[0].split(",").index("source_rating")
+    assert [row.split(",")[column] for row in log[1:]] == ["", "3.0", "", "1.5"]
+    with pytest.raises(ValueError, match="reward_keep_best_every must be >= 0"):
+        get_config("smoke", reward_keep_best_every=-1)
+    with pytest.raises(ValueError, match="each choose the run's reward file"):
+        get_config("smoke", iterations=4, reward_keep_best_every=2, reward_average_iterations=2)
+
+
 def test_source_learners_start_from_their_experts_cloned_actions(tmp_path):
     """learner_bc_steps: each source learner's policy starts at its expert's actions (a
     constant per source here), before the first iteration; sources with states alone, a

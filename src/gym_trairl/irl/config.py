@@ -114,6 +114,10 @@ class TraIRLConfig:
     """every this many iterations one source's learner starts afresh (0: paper)."""
     reward_average_iterations: int = 0
     """the reward file averages the last this many iterations' parameters (0: paper)."""
+    reward_keep_best_every: int = 0
+    """every this many iterations (and at the last) the source learners' policies are rated
+    on their sources' true rewards, and the best-rated iteration's reward is the run's
+    reward file (f-IRL's selection; 0: the last iteration's)."""
     # learners
     learner: str = "SAC"
     """"SAC" (paper) or "PPO"."""
@@ -219,6 +223,16 @@ class TraIRLConfig:
             raise ValueError(
                 "learner_buffer_iterations and learner_reinit_every must be >= 0, got "
                 f"{self.learner_buffer_iterations} and {self.learner_reinit_every}"
+            )
+        if self.reward_keep_best_every < 0:
+            raise ValueError(
+                "reward_keep_best_every must be >= 0 (0: the last iteration's reward), got "
+                f"{self.reward_keep_best_every}"
+            )
+        if self.reward_keep_best_every and self.reward_average_iterations:
+            raise ValueError(
+                "reward_keep_best_every and reward_average_iterations each choose the run's "
+                "reward file: set one of them to 0"
             )
         if self.reward_ensemble < 1:
             raise ValueError(f"reward_ensemble must be >= 1, got {self.reward_ensemble}")

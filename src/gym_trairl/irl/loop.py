@@ -200,6 +200,10 @@ class IRLLoop:
         self.iteration = 0
         self.history: list[dict] = []
         self.wall_time = self.irl_time = self.learner_time = 0.0
+        # reward_keep_best_every: the ratings so far and the best-rated iteration's reward.
+        self.reward_ratings: list[dict] = []
+        self.kept_reward: RewardModel | None = None
+        self.kept_iteration: int | None = None
         self._build()
         if resume and latest.exists():
             self._load_checkpoint(json.loads(latest.read_text())["dir"])
@@ -377,6 +381,7 @@ class IRLLoop:
                 self._count_time(started, collected, irl_done, time.monotonic())
                 self.iteration += 1
                 self.end_iteration()
+                stats.update(self._rate_reward())
                 self._reinitialize_learner()
                 log.write(self._log_row(stats))
                 self.save_checkpoint()
@@ -386,6 +391,43 @@ class IRLLoop:
         finally:
             log.close()
         return self._finish()
+
+    #: Episodes per source of each ``reward_keep_best_every`` rating; they reset with seeds
+    #: from ``KEEP_BEST_SEED_OFFSET`` + the run's seed on, which no evaluation uses.
+    KEEP_BEST_EPISODES = 5
+    KEEP_BEST_SEED_OFFSET = 3_000_000
+
+    def _rate_reward(self) -> dict[str, float]:
+        """``reward_keep_best_every``: on every such iteration and the last, rate the source
+        learners' deterministic policies by their sources' true return (the mean over the
+        sources of :attr:`KEEP_BEST_EPISODES` episodes each) and keep this iteration's
+        reward file if no earlier rating is higher (the later one on a tie): f-IRL's choice
+        of the reward whose in-loop policy did best in the source. Only the sources' true
+        rewards are read. Returns the rating for the log (empty when none is due)."""
+        cfg, every = self.config, self.config.reward_keep_best_every
+        if not every or (self.iteration % every and self.iteration < cfg.iterations):
+            return {}
+        started = time.monotonic()
+        seed = self.KEEP_BEST_SEED_OFFSET + self.seed
+        rated = self.learners.call(
+            "evaluate", [(self.KEEP_BEST_EPISODES, seed)] * len(self.sources)
+        )
+        score = float(np.mean([r["mean"] for r in rated]))
+        if not self.reward_ratings or score >= max(r["rating"] for r in self.reward_ratings):
+            self.kept_reward, self.kept_iteration = self.export(), self.iteration
+        self.reward_ratings.append(
+            {
+                "iteration": self.iteration,
+                "rating": round(score, 2),
+                "per_source": {
+                    s.env_id: round(r["mean"], 2) for s, r in zip(self.sources, rated, strict=True)
+                },
+            }
+        )
+        spent = time.monotonic() - started  # learner work: counted with the learners
+        self.learner_time += spent
+        self.wall_time += spent
+        return {"source_rating": score}
 
     def close(self) -> None:
         """Close the learners' envs and stop their worker processes or actors."""
@@ -446,6 +488,12 @@ class IRLLoop:
         model = self.export()
         if self.iteration >= self.config.iterations:
             self.evaluate_learners()
+            if self.kept_reward is not None:  # reward_keep_best_every
+                model = self.kept_reward
+                write_json_atomic(
+                    self.run_dir / "kept_reward.json",
+                    {"iteration": self.kept_iteration, "ratings": self.reward_ratings},
+                )
             model.save(self.run_dir / "reward.safetensors")
             self._write_run_files()
         return model
@@ -500,8 +548,11 @@ class IRLLoop:
             "irl_time": self.irl_time,
             "learner_time": self.learner_time,
             "history": self.history,
+            "kept_reward": {"iteration": self.kept_iteration, "ratings": self.reward_ratings},
             "package_version": gym_trairl.__version__,
         }
+        if self.kept_reward is not None:
+            self.kept_reward.save(tmp / "kept_reward.safetensors")
         write_json_atomic(tmp / "state.json", meta)
         final = root / name
         if final.exists():
@@ -554,6 +605,10 @@ class IRLLoop:
         self.history = meta["history"]
         self.wall_time, self.irl_time = meta["wall_time"], meta["irl_time"]
         self.learner_time = meta["learner_time"]
+        kept = meta.get("kept_reward") or {}
+        self.kept_iteration, self.reward_ratings = kept.get("iteration"), kept.get("ratings", [])
+        if (folder / "kept_reward.safetensors").exists():
+            self.kept_reward = RewardModel.load(folder / "kept_reward.safetensors")
         self.reward_model = self.export(expert_sample=False)
         n = len(self.sources)
         self.learners.load([folder / f"learner{i}" for i in range(n)])
