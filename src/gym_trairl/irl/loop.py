@@ -203,7 +203,6 @@ class IRLLoop:
         # reward_keep_best_every: the ratings so far and the best-rated iteration's reward.
         self.reward_ratings: list[dict] = []
         self.kept_reward: RewardModel | None = None
-        self.kept_iteration: int | None = None
         self._build()
         if resume and latest.exists():
             self._load_checkpoint(json.loads(latest.read_text())["dir"])
@@ -412,13 +411,13 @@ class IRLLoop:
         rated = self.learners.call(
             "evaluate", [(self.KEEP_BEST_EPISODES, seed)] * len(self.sources)
         )
-        score = float(np.mean([r["mean"] for r in rated]))
+        score = round(float(np.mean([r["mean"] for r in rated])), 2)
         if not self.reward_ratings or score >= max(r["rating"] for r in self.reward_ratings):
-            self.kept_reward, self.kept_iteration = self.export(), self.iteration
+            self.kept_reward = self.export()
         self.reward_ratings.append(
             {
                 "iteration": self.iteration,
-                "rating": round(score, 2),
+                "rating": score,
                 "per_source": {
                     s.env_id: round(r["mean"], 2) for s, r in zip(self.sources, rated, strict=True)
                 },
@@ -428,6 +427,16 @@ class IRLLoop:
         self.learner_time += spent
         self.wall_time += spent
         return {"source_rating": score}
+
+    @property
+    def kept_iteration(self) -> int | None:
+        """The iteration of :attr:`kept_reward`: the best-rated one, the later on a tie
+        (``None`` before the first rating)."""
+        best = None
+        for rating in self.reward_ratings:
+            if best is None or rating["rating"] >= best["rating"]:
+                best = rating
+        return None if best is None else best["iteration"]
 
     def close(self) -> None:
         """Close the learners' envs and stop their worker processes or actors."""
@@ -548,7 +557,7 @@ class IRLLoop:
             "irl_time": self.irl_time,
             "learner_time": self.learner_time,
             "history": self.history,
-            "kept_reward": {"iteration": self.kept_iteration, "ratings": self.reward_ratings},
+            "reward_ratings": self.reward_ratings,
             "package_version": gym_trairl.__version__,
         }
         if self.kept_reward is not None:
@@ -605,8 +614,7 @@ class IRLLoop:
         self.history = meta["history"]
         self.wall_time, self.irl_time = meta["wall_time"], meta["irl_time"]
         self.learner_time = meta["learner_time"]
-        kept = meta.get("kept_reward") or {}
-        self.kept_iteration, self.reward_ratings = kept.get("iteration"), kept.get("ratings", [])
+        self.reward_ratings = meta.get("reward_ratings", [])
         if (folder / "kept_reward.safetensors").exists():
             self.kept_reward = RewardModel.load(folder / "kept_reward.safetensors")
         self.reward_model = self.export(expert_sample=False)
