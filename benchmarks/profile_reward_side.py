@@ -8,8 +8,11 @@ later iterations by update, the operators that took the most time in one later i
 (torch's profiler), and torch's and numpy's tanh on a batch of the decoder's width.
 
     python benchmarks/profile_reward_side.py [--threads 1 2] [--iterations 10]
+        [--set FIELD=VALUE ...] [--name NAME]
 
-Writes ``benchmarks/results/reward_side_profile.{json,md}``.
+``--set`` profiles a recipe other than ``cpu`` (its update steps, batch or warm-up), as
+``trairl train --set`` takes them. Writes ``benchmarks/results/<NAME>.{json,md}``
+(``reward_side_profile`` by default).
 """
 
 from __future__ import annotations
@@ -28,7 +31,7 @@ from common import machine, machine_line, write_results  # noqa: E402
 SOURCES = ("TraIRLHalfCheetah-RearDisabled-v0", "TraIRLHalfCheetah-FrontDisabled-v0")
 
 
-def profile(threads: int, iterations: int) -> dict:
+def profile(threads: int, iterations: int, overrides: dict | None = None) -> dict:
     import numpy as np
     import torch
     from torch.profiler import profile as torch_profile
@@ -37,7 +40,7 @@ def profile(threads: int, iterations: int) -> dict:
 
     torch.set_num_threads(threads)
     rng = np.random.default_rng(0)
-    config = get_config("cpu", learner_backend="sb3")  # the learners are not timed here
+    config = get_config("cpu", learner_backend="sb3", **(overrides or {}))  # learners not timed
     sources = [SourceTask(e, rng.normal(size=(50_000, 17))) for e in SOURCES]
     trainer = TraIRLTrainer(sources, config, tempfile.mkdtemp())
     steps = config.learner_steps_per_iteration
@@ -104,18 +107,30 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--threads", type=int, nargs="+", default=[1, 2])
     parser.add_argument("--iterations", type=int, default=10, help="later iterations timed")
+    parser.add_argument(
+        "--set", action="append", metavar="FIELD=VALUE", help="a cpu config field to change"
+    )
+    parser.add_argument("--name", default="reward_side_profile", help="the result files' name")
     args = parser.parse_args()
+    from gym_trairl.irl.config import parse_config_overrides
+
+    try:
+        overrides = parse_config_overrides(args.set)
+    except ValueError as err:
+        parser.error(f"--set: {err}")
     rows = []
     for threads in args.threads:
         with ProcessPoolExecutor(1, mp_context=get_context("spawn")) as one:
-            rows.append(one.submit(profile, threads, args.iterations).result())
-    data = {"cases": rows, "machine": machine()}
+            rows.append(one.submit(profile, threads, args.iterations, overrides).result())
+    data = {"cases": rows, "overrides": overrides, "machine": machine()}
     cfg = rows[0]["config"]
     lines = [
         "# The reward side of a `cpu` HalfCheetah training",
         "",
         f"`python benchmarks/profile_reward_side.py --threads {' '.join(map(str, args.threads))}"
-        f" --iterations {args.iterations}`: two sources, batch {cfg['batch_size']}, "
+        f" --iterations {args.iterations}"
+        + "".join(f" --set {item}" for item in args.set or ())
+        + f"`: two sources, batch {cfg['batch_size']}, "
         f"{cfg['vae_steps']} VAE, {cfg['critic_steps']} critic and {cfg['reward_steps']} reward "
         f"steps per iteration, {cfg['warmup_steps']} VAE and critic steps in the first; "
         f"{cfg['iterations']} iterations a training.",
@@ -154,7 +169,7 @@ def main() -> None:
             ),
         ]
     lines += ["", machine_line(data["machine"]), ""]
-    write_results("reward_side_profile", data, "\n".join(lines))
+    write_results(args.name, data, "\n".join(lines))
     print("\n".join(lines))
 
 
