@@ -25,7 +25,8 @@ Two parts, in one run on one machine:
    2-worker training takes at most 0.6 of the sequential one's wall time, with the same
    reward file; the reward side (``irl_time_s``) takes at most 10 % of the sequential
    HalfCheetah training's wall time. Writes ``benchmarks/results/learner_workers.{json,md}``;
-   a rerun resumes unfinished trainings and reuses finished ones.
+   a rerun resumes unfinished trainings and reuses finished ones of the preset's present
+   reward-side updates (``COST_FIELDS``; each row names its commit).
 
     python benchmarks/learner_speed.py --trainings [--work-dir DIR]
 
@@ -39,6 +40,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import shutil
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
@@ -133,6 +135,28 @@ TRAINING_SUITES = {"HalfCheetah": "halfcheetah", "Ant": "ant"}
 TRAINING_WORKERS = (1, 2)
 
 
+#: The fields that set a training's cost besides its learner: a finished training whose
+#: values differ from the preset's now (``reward_updates``) is run again.
+COST_FIELDS = (
+    "iterations",
+    "batch_size",
+    "vae_steps",
+    "critic_steps",
+    "reward_steps",
+    "warmup_steps",
+)
+
+
+def reward_updates(domain: str) -> dict:
+    """The ``cpu`` preset's :data:`COST_FIELDS` in ``domain``'s sources."""
+    from suite_runner.suites import SUITES
+
+    from gym_trairl.irl import get_config
+
+    config = get_config("cpu").for_task(SUITES[TRAINING_SUITES[domain]].sources[0])
+    return {k: getattr(config, k) for k in COST_FIELDS}
+
+
 def training_run(work: str, domain: str, workers: int) -> dict:
     """One ``cpu`` TraIRL training of ``domain`` (seed 0) with its learners in ``workers``
     processes; resumes a checkpointed run. Runs in a fresh process that may use every core,
@@ -180,6 +204,8 @@ def training_run(work: str, domain: str, workers: int) -> dict:
         "process_s": round(time.monotonic() - started, 1),
         "resumed": resume,
         "reward_tensors_sha256": digest.hexdigest(),
+        "reward_updates": reward_updates(domain),
+        "commit": machine()["git_commit"],
     }
 
 
@@ -189,9 +215,18 @@ def trainings(args) -> None:
     done = json.loads(cache.read_text()) if cache.exists() else []
     context = get_context("spawn")
     for domain in TRAINING_SUITES:
+        current = reward_updates(domain)
         for workers in TRAINING_WORKERS:
             if any((r["domain"], r["workers"]) == (domain, workers) for r in done):
-                continue
+                row = next(r for r in done if (r["domain"], r["workers"]) == (domain, workers))
+                if row.get("reward_updates") == current:
+                    continue
+                # Another recipe's training: measured again, from scratch.
+                done.remove(row)
+                shutil.rmtree(
+                    Path(args.work_dir) / "trainings" / domain / f"workers{workers}",
+                    ignore_errors=True,
+                )
             with ProcessPoolExecutor(max_workers=1, mp_context=context) as one:
                 row = one.submit(training_run, args.work_dir, domain, workers).result()
             done.append(row)
@@ -217,8 +252,9 @@ def write_trainings(rows: list[dict]) -> None:
         "updates) in the training's process, a torch thread per core.",
         "",
         "| domain | learner workers | wall time (s) | reward side (s) | reward side share | "
-        "learners (s) | wall / sequential | same reward file |",
-        "|---|---:|---:|---:|---:|---:|---:|---|",
+        "learners (s) | wall / sequential | same reward file | VAE / critic steps, warm-up | "
+        "commit |",
+        "|---|---:|---:|---:|---:|---:|---:|---|---|---|",
     ]
     for domain in TRAINING_SUITES:
         base = by.get((domain, 1))
@@ -228,11 +264,15 @@ def write_trainings(rows: list[dict]) -> None:
                 continue
             ratio = r["wall_time_s"] / base["wall_time_s"] if base else None
             same = base is not None and r["reward_tensors_sha256"] == base["reward_tensors_sha256"]
+            u = r.get("reward_updates", {})
+            updates = "{} / {}, {}".format(
+                *(u.get(k, "") for k in ("vae_steps", "critic_steps", "warmup_steps"))
+            )
             lines.append(
                 f"| {domain} | {workers} | {r['wall_time_s']:,.0f} | {r['irl_time_s']:,.1f} | "
                 f"{r['irl_share']:.1%} | {r['learner_time_s']:,.0f} | "
                 + (f"{ratio:.2f}" if ratio is not None else "")
-                + f" | {'yes' if same else 'no'} |"
+                + f" | {'yes' if same else 'no'} | {updates} | {r.get('commit', '')} |"
             )
             if workers > 1 and base is not None:
                 data["bar"][f"{domain}_wall_at_most_0.6"] = ratio <= 0.6
