@@ -201,6 +201,7 @@ def training_run(work: str, domain: str, workers: int) -> dict:
         "irl_time_s": round(trainer.irl_time, 1),
         "learner_time_s": round(trainer.learner_time, 1),
         "irl_share": round(trainer.irl_time / trainer.wall_time, 4),
+        "checkpoint_time_s": round(trainer.checkpoint_time, 1),
         "process_s": round(time.monotonic() - started, 1),
         "resumed": resume,
         "reward_tensors_sha256": digest.hexdigest(),
@@ -253,8 +254,8 @@ def write_trainings(rows: list[dict]) -> None:
         "",
         "| domain | learner workers | wall time (s) | reward side (s) | reward side share | "
         "learners (s) | wall / sequential | same reward file | VAE / critic steps, warm-up | "
-        "commit |",
-        "|---|---:|---:|---:|---:|---:|---:|---|---|---|",
+        "checkpoints (s) | commit |",
+        "|---|---:|---:|---:|---:|---:|---:|---|---|---:|---|",
     ]
     for domain in TRAINING_SUITES:
         base = by.get((domain, 1))
@@ -272,7 +273,8 @@ def write_trainings(rows: list[dict]) -> None:
                 f"| {domain} | {workers} | {r['wall_time_s']:,.0f} | {r['irl_time_s']:,.1f} | "
                 f"{r['irl_share']:.1%} | {r['learner_time_s']:,.0f} | "
                 + (f"{ratio:.2f}" if ratio is not None else "")
-                + f" | {'yes' if same else 'no'} | {updates} | {r.get('commit', '')} |"
+                + f" | {'yes' if same else 'no'} | {updates} | {r.get('checkpoint_time_s', '')} | "
+                f"{r.get('commit', '')} |"
             )
             if workers > 1 and base is not None:
                 data["bar"][f"{domain}_wall_at_most_0.6"] = ratio <= 0.6
@@ -285,7 +287,9 @@ def write_trainings(rows: list[dict]) -> None:
         "",
         "Wall time is the sum of the iterations' (`IRLLoop.wall_time`), without building the "
         "learners (starting the workers took a few seconds more, `process_s` in the JSON). "
-        "Same reward file: the tensors of `reward.safetensors` are equal bit for bit.",
+        "Same reward file: the tensors of `reward.safetensors` are equal bit for bit. "
+        "Checkpoints: the time spent writing the checkpoint after every iteration, outside "
+        "the wall time (`IRLLoop.checkpoint_time`; not recorded in older rows).",
         "",
         machine_line(data["machine"]),
         "",

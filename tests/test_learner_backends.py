@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import json
+import zipfile
+
 import numpy as np
 import pytest
 import torch
@@ -93,6 +96,12 @@ def test_a_saved_ppo_learner_loads_with_the_same_policy(tmp_path, backend):
     mean, value = learner._actor_critic(obs)
     other = Learner(TARGET, small_config(backend), seed=1, reward_fn=lambda s: s[:, 8])
     other.load(tmp_path / "learner")
+    # The policy's networks are saved once, inside the policy, and linked again on load.
+    with zipfile.ZipFile(tmp_path / "learner.zip") as saved:
+        assert not {"actor", "vf"} & set(json.loads(saved.read("data")))
+    for name in ("actor", "vf"):
+        if backend == "sbx":
+            assert getattr(other.model, name) is getattr(other.model.policy, name)
     loaded_mean, loaded_value = other._actor_critic(obs)
     np.testing.assert_array_equal(loaded_mean, mean)
     np.testing.assert_array_equal(loaded_value, value)

@@ -199,7 +199,10 @@ class IRLLoop:
         self.rng = np.random.default_rng(seed)
         self.iteration = 0
         self.history: list[dict] = []
+        # Seconds spent in the iterations (wall = irl + learner) and, apart from them, in
+        # writing the checkpoints.
         self.wall_time = self.irl_time = self.learner_time = 0.0
+        self.checkpoint_time = 0.0
         # reward_keep_best_every: the ratings so far and the best-rated iteration's reward.
         self.reward_ratings: list[dict] = []
         self.kept_reward: RewardModel | None = None
@@ -383,7 +386,9 @@ class IRLLoop:
                 stats.update(self._rate_reward())
                 self._reinitialize_learner()
                 log.write(self._log_row(stats))
+                saving = time.monotonic()
                 self.save_checkpoint()
+                self.checkpoint_time += time.monotonic() - saving
         except BaseException:
             self.close()  # a stopped run stops its workers; it resumes from its checkpoint
             raise
@@ -556,6 +561,7 @@ class IRLLoop:
             "wall_time": self.wall_time,
             "irl_time": self.irl_time,
             "learner_time": self.learner_time,
+            "checkpoint_time": self.checkpoint_time,
             "history": self.history,
             "reward_ratings": self.reward_ratings,
             "package_version": gym_trairl.__version__,
@@ -614,6 +620,7 @@ class IRLLoop:
         self.history = meta["history"]
         self.wall_time, self.irl_time = meta["wall_time"], meta["irl_time"]
         self.learner_time = meta["learner_time"]
+        self.checkpoint_time = meta.get("checkpoint_time", 0.0)
         self.reward_ratings = meta.get("reward_ratings", [])
         if (folder / "kept_reward.safetensors").exists():
             self.kept_reward = RewardModel.load(folder / "kept_reward.safetensors")

@@ -754,9 +754,22 @@ class Learner:
         )
 
     # -- checkpoints -------------------------------------------------------------------------
+    #: Attributes by which an algorithm names its policy's own networks (SBX's ``actor``,
+    #: ``vf`` and ``qf``): SB3's ``save`` would pickle each a second time beside the policy,
+    #: half of an SBX PPO checkpoint's bytes and time. They are left out and linked again on
+    #: load.
+    POLICY_ALIASES = ("actor", "vf", "qf")
+
     def save(self, prefix: Path) -> None:
         """Write ``<prefix>.zip`` (+ VecNormalize / replay buffer); SB3's formats, our files."""
-        self.model.save(f"{prefix}.zip")
+        policy = self.model.policy
+        aliases = [
+            name
+            for name in self.POLICY_ALIASES
+            if getattr(self.model, name, None) is not None
+            and getattr(self.model, name) is getattr(policy, name, None)
+        ]
+        self.model.save(f"{prefix}.zip", exclude=aliases)
         rms = self.return_rms
         np.savez(
             f"{prefix}.returns.npz",
@@ -781,6 +794,9 @@ class Learner:
             self.venv.norm_reward = False
         algo = algorithms(self.config.learner_backend)[self.config.learner]
         self.model = algo.load(f"{prefix}.zip", env=self.venv, device="cpu")
+        for name in self.POLICY_ALIASES:  # what save() left out: the policy's own networks
+            if getattr(self.model, name, None) is None and hasattr(self.model.policy, name):
+                setattr(self.model, name, getattr(self.model.policy, name))
         if self.config.learner == "SAC":
             self.model.load_replay_buffer(f"{prefix}.replay.pkl")
         saved = np.load(f"{prefix}.returns.npz")
