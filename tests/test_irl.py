@@ -548,7 +548,7 @@ def test_a_killed_run_resumes_and_completes(tmp_path, monkeypatch):
     assert [int(r["iteration"]) for r in rows] == list(range(1, 9))
     # The time spent writing checkpoints is recorded in them, apart from the wall time.
     state = json.loads((run / "checkpoint" / "iter00008" / "state.json").read_text())
-    assert 0 < state["checkpoint_time"] and state["wall_time"] > 0
+    assert state["checkpoint_time"] > 0 and state["wall_time"] > 0
 
 
 # -- transfer ---------------------------------------------------------------------------------
