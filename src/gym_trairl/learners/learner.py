@@ -755,9 +755,8 @@ class Learner:
 
     # -- checkpoints -------------------------------------------------------------------------
     #: Attributes by which an algorithm names its policy's own networks (SBX's ``actor``,
-    #: ``vf`` and ``qf``): SB3's ``save`` would pickle each a second time beside the policy,
-    #: half of an SBX PPO checkpoint's bytes and time. They are left out and linked again on
-    #: load.
+    #: ``vf`` and ``qf``): SB3's ``save`` would pickle each a second time beside the policy
+    #: in every checkpoint. They are left out and linked again on load.
     POLICY_ALIASES = ("actor", "vf", "qf")
 
     def save(self, prefix: Path) -> None:
