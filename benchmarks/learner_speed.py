@@ -218,8 +218,8 @@ def trainings(args) -> None:
     for domain in TRAINING_SUITES:
         current = reward_updates(domain)
         for workers in TRAINING_WORKERS:
-            if any((r["domain"], r["workers"]) == (domain, workers) for r in done):
-                row = next(r for r in done if (r["domain"], r["workers"]) == (domain, workers))
+            row = next((r for r in done if (r["domain"], r["workers"]) == (domain, workers)), None)
+            if row is not None:
                 if row.get("reward_updates") == current:
                     continue
                 # Another recipe's training: measured again, from scratch.
