@@ -467,6 +467,38 @@ def test_a_reward_ensemble_is_one_reward_file_that_averages_its_members(tmp_path
         RIMETrainer(fake_sources(), get_config("smoke", reward_ensemble=2), tmp_path / "r")
 
 
+def test_fresh_learners_train_beside_the_sources_and_start_afresh(tmp_path):
+    """learner_fresh_every: a fresh learner per source after the sources' own; its states
+    join its source's, it starts afresh every N iterations but the last, and it resumes."""
+    sources = fake_sources()
+    config = get_config("smoke", iterations=5, learner_fresh_every=2)
+    trainer = TraIRLTrainer(sources, config, tmp_path / "run")
+    steps = trainer.config.learner_steps_per_iteration
+    first = list(trainer.learners)
+    assert len(first) == 4 and trainer.fresh_learners == 2
+    assert [lrn.seed for lrn in first[2:]] == [500, 501]
+    trainer.train(progress=False, stop_after=2)  # after iteration 2: the fresh ones start over
+    assert trainer.learners[0] is first[0] and trainer.learners[1] is first[1]
+    assert all(trainer.learners[k] is not first[k] for k in (2, 3))
+    assert [lrn.env_steps for lrn in trainer.learners] == [2 * steps, 2 * steps, 0, 0]
+    assert [len(rows) for rows in trainer.learner_states[0]] == [2 * steps, 2 * steps]
+    assert {"true_return/fresh0", "true_return/fresh1"} <= set(trainer.history[-1])
+    resumed = TraIRLTrainer(sources, config, tmp_path / "run", resume=True)
+    assert [lrn.env_steps for lrn in resumed.learners] == [2 * steps, 2 * steps, 0, 0]
+    resumed.train(progress=False)  # iteration 4 starts them over; the last (5) does not
+    assert [lrn.env_steps for lrn in resumed.learners] == [5 * steps] * 2 + [steps] * 2
+    evaluations = json.loads((tmp_path / "run" / "fresh_evaluation.json").read_text())
+    assert set(evaluations) == {REAR, FRONT}
+    with pytest.raises(ValueError, match="learner_fresh_every must be >= 0"):
+        get_config("smoke", learner_fresh_every=-1)
+    with pytest.raises(ValueError, match="set one of them to 0"):
+        get_config("smoke", learner_fresh_every=2, learner_reinit_every=2)
+    from gym_trairl.baselines.rime import RIMETrainer
+
+    with pytest.raises(ValueError, match="learner_fresh_every mixes a fresh learner's states"):
+        RIMETrainer(sources, config, tmp_path / "rime")
+
+
 def test_an_existing_run_needs_resume(tmp_path):
     config = get_config("smoke", iterations=1)
     TraIRLTrainer(fake_sources(), config, tmp_path / "run").train(progress=False)

@@ -112,6 +112,10 @@ class TraIRLConfig:
     """learner states from this many recent iterations feed the VAE and critic; 0: all."""
     learner_reinit_every: int = 0
     """every this many iterations one source's learner starts afresh (0: paper)."""
+    learner_fresh_every: int = 0
+    """a second learner per source, fresh (no cloning, no demonstration resets), trains
+    beside the source's own and starts afresh every this many iterations; its states join
+    the source's learner states (0: paper, none)."""
     reward_average_iterations: int = 0
     """the reward file averages the last this many iterations' parameters (0: paper)."""
     reward_keep_best_every: int = 0
@@ -223,6 +227,17 @@ class TraIRLConfig:
             raise ValueError(
                 "learner_buffer_iterations and learner_reinit_every must be >= 0, got "
                 f"{self.learner_buffer_iterations} and {self.learner_reinit_every}"
+            )
+        if self.learner_fresh_every < 0:
+            raise ValueError(
+                f"learner_fresh_every must be >= 0 (0: no fresh learners), got "
+                f"{self.learner_fresh_every}"
+            )
+        if self.learner_fresh_every and self.learner_reinit_every:
+            raise ValueError(
+                "learner_fresh_every puts a fresh learner beside each source's learner, "
+                "learner_reinit_every replaces the source's learner with one: set one of "
+                f"them to 0, got {self.learner_fresh_every} and {self.learner_reinit_every}"
             )
         if self.reward_keep_best_every < 0:
             raise ValueError(

@@ -232,10 +232,33 @@ class IRLLoop:
         ]
 
     def _make_learners(self) -> LearnerGroup:
-        """One learner per source, on the current reward (line 10 of Algorithm 1), where
-        ``workers`` and ``ray_address`` put them."""
-        specs = [self._learner_spec(i) for i in range(len(self.sources))]
+        """One learner per source, on the current reward (line 10 of Algorithm 1), and with
+        ``learner_fresh_every`` a fresh one per source after them (learner ``n + i`` beside
+        source ``i``'s), where ``workers`` and ``ray_address`` put them."""
+        n = len(self.sources)
+        specs = [self._learner_spec(i) for i in range(n)]
+        if self.config.learner_fresh_every:
+            specs += [self._fresh_spec(i) for i in range(n)]
         return learner_group(specs, self.workers, self.ray_address)
+
+    def _fresh_spec(self, i: int, generation: int = 0) -> LearnerSpec:
+        """What builds the fresh learner beside source ``i``'s (``learner_fresh_every``):
+        the source's task, config and reward, neither cloned nor reset to demonstration
+        states, with a seed of its own per ``generation``."""
+        s, cfg = self.sources[i], self.config
+        return LearnerSpec(
+            source=s.env_id,
+            env=s.env,
+            config=cfg.replace(learner_demo_reset=0.0, learner_bc_steps=0),
+            seed=1000 * self.seed + 500 + i + 10 * generation,
+            reward_fn=self.learner_reward(i),
+            log_dir=self.run_dir / "learners" / f"fresh{i}",
+        )
+
+    @property
+    def fresh_learners(self) -> int:
+        """How many fresh learners train beside the sources' (``learner_fresh_every``)."""
+        return len(self.sources) if self.config.learner_fresh_every else 0
 
     def _learner_spec(self, i: int, generation: int = 0) -> LearnerSpec:
         """What builds the learner of source ``i``; ``generation`` counts its
@@ -259,8 +282,16 @@ class IRLLoop:
 
     def _reinitialize_learner(self) -> None:
         """``learner_reinit_every``: after every this many iterations but in the last ones,
-        the next source in turn gets a fresh learner on the current reward."""
-        cfg, every = self.config, self.config.learner_reinit_every
+        the next source in turn gets a fresh learner on the current reward.
+        ``learner_fresh_every``: after every this many iterations but the last, every fresh
+        learner starts afresh on the current reward."""
+        cfg, n = self.config, len(self.sources)
+        fresh = cfg.learner_fresh_every
+        if fresh and not self.iteration % fresh and self.iteration < cfg.iterations:
+            for i in range(n):
+                spec = self._fresh_spec(i, generation=self.iteration // fresh)
+                self.learners.replace(n + i, spec)
+        every = cfg.learner_reinit_every
         if not every or self.iteration % every or self.iteration > cfg.iterations - every:
             return
         turn = self.iteration // every - 1  # 0 for the first re-initialisation of the run
@@ -291,7 +322,8 @@ class IRLLoop:
     def _check_config(self, config: TraIRLConfig) -> None:
         """Refuse, before anything is built, a config this method cannot run: by default
         ``reward_average_iterations`` and ``reward_ensemble``, which shape TraIRL's own
-        reward network."""
+        reward network, and ``learner_fresh_every``, whose states TraIRL's reward reads
+        without telling the learners apart."""
         if config.reward_average_iterations:
             raise ValueError(
                 f"reward_average_iterations averages TraIRL's encoder and reward; "
@@ -302,6 +334,13 @@ class IRLLoop:
             raise ValueError(
                 f"reward_ensemble averages TraIRL's reward nets; {type(self).__name__} "
                 f"exports networks of its own, so it must be 1, got {config.reward_ensemble}"
+            )
+        if config.learner_fresh_every:
+            raise ValueError(
+                "learner_fresh_every mixes a fresh learner's states into each source's, "
+                f"which TraIRL's reward reads as states alone; {type(self).__name__} reads "
+                "each learner's own transitions (its policy, its episodes), so it must be 0, "
+                f"got {config.learner_fresh_every}"
             )
 
     def _build(self) -> None:
@@ -414,8 +453,9 @@ class IRLLoop:
         started = time.monotonic()
         seed = self.KEEP_BEST_SEED_OFFSET + self.seed
         rated = self.learners.call(
-            "evaluate", [(self.KEEP_BEST_EPISODES, seed)] * len(self.sources)
+            "evaluate", [(self.KEEP_BEST_EPISODES, seed)] * len(self.learners)
         )
+        rated = rated[: len(self.sources)]  # the fresh learners are not rated
         score = round(float(np.mean([r["mean"] for r in rated])), 2)
         if not self.reward_ratings or score >= max(r["rating"] for r in self.reward_ratings):
             self.kept_reward = self.export()
@@ -451,8 +491,11 @@ class IRLLoop:
     def collect_states(self) -> list[torch.Tensor]:
         """One iteration's learner states per source, kept in the state buffers. PPO trains
         after each of its rollouts but the last (line 10, on the current reward)."""
-        latest = []
-        for i, rollouts in enumerate(self.learners.call("collect_iteration")):
+        n, latest = len(self.sources), []
+        collected = self.learners.call("collect_iteration")
+        for i, rollouts in enumerate(collected[:n]):
+            if self.fresh_learners:  # the fresh learner's rows after the source learner's
+                rollouts = [*rollouts, *collected[n + i]]
             samples = torch.cat([self._collected(r) for r in rollouts])
             self.learner_states[i].append(samples)
             latest.append(samples)
@@ -468,11 +511,19 @@ class IRLLoop:
         )
         if name is None:
             return {}
-        return {f"{name}/source{i}": v for i, v in enumerate(self.learners.call(name))}
+        return dict(zip(self._learner_names(name), self.learners.call(name), strict=True))
+
+    def _learner_names(self, prefix: str) -> list[str]:
+        """A log column per learner: ``prefix/source{i}``, then ``prefix/fresh{i}``."""
+        n = len(self.sources)
+        return [f"{prefix}/source{i}" for i in range(n)] + [
+            f"{prefix}/fresh{i}" for i in range(self.fresh_learners)
+        ]
 
     def _set_learner_rewards(self) -> None:
+        n = len(self.sources)
         self.learners.call(
-            "set_reward", [(self.learner_reward(i),) for i in range(len(self.sources))]
+            "set_reward", [(self.learner_reward(i % n),) for i in range(len(self.learners))]
         )
 
     def _count_time(self, started: float, collected: float, irl_done: float, finished: float):
@@ -490,9 +541,10 @@ class IRLLoop:
             "learner_time_s": round(self.learner_time, 2),
             **{k: round(v, 6) for k, v in stats.items()},
         }
-        for i, returns in enumerate(self.learners.call("recent_true_returns")):
+        names = self._learner_names("true_return")
+        for name, returns in zip(names, self.learners.call("recent_true_returns"), strict=True):
             returns = returns[-5:]
-            row[f"true_return/source{i}"] = round(float(np.mean(returns)), 2) if returns else ""
+            row[name] = round(float(np.mean(returns)), 2) if returns else ""
         self.history.append(row)
         return row
 
@@ -519,9 +571,13 @@ class IRLLoop:
         ``run_dir/source_evaluation.json``.
         """
         n, episodes = len(self.sources), self.config.eval_episodes
-        evaluations = self.learners.call("evaluate", [(episodes, self.seed)] * n)
-        results = {s.env_id: e for s, e in zip(self.sources, evaluations, strict=True)}
+        evaluations = self.learners.call("evaluate", [(episodes, self.seed)] * len(self.learners))
+        results = {s.env_id: e for s, e in zip(self.sources, evaluations[:n], strict=True)}
         write_json_atomic(self.run_dir / "source_evaluation.json", results)
+        if self.fresh_learners:
+            # The fresh learners beside the sources', on each source's true reward.
+            fresh = {s.env_id: e for s, e in zip(self.sources, evaluations[n:], strict=True)}
+            write_json_atomic(self.run_dir / "fresh_evaluation.json", fresh)
         return results
 
     def _tensorboard(self):
@@ -541,7 +597,7 @@ class IRLLoop:
         buffer = io.BytesIO()
         torch.save(self._torch_state(), buffer)
         (tmp / "trainer.pt").write_bytes(buffer.getvalue())
-        self.learners.save([tmp / f"learner{i}" for i in range(len(self.sources))])
+        self.learners.save(self._learner_prefixes(tmp))
         np.savez(
             tmp / "buffers.npz",
             obs_mean=self.obs_mean,
@@ -625,9 +681,14 @@ class IRLLoop:
         if (folder / "kept_reward.safetensors").exists():
             self.kept_reward = RewardModel.load(folder / "kept_reward.safetensors")
         self.reward_model = self.export(expert_sample=False)
-        n = len(self.sources)
-        self.learners.load([folder / f"learner{i}" for i in range(n)])
+        self.learners.load(self._learner_prefixes(folder))
         self._set_learner_rewards()
+
+    def _learner_prefixes(self, folder: Path) -> list[Path]:
+        """Each learner's checkpoint prefix: ``learner{i}``, then ``fresh{i}``."""
+        return [folder / f"learner{i}" for i in range(len(self.sources))] + [
+            folder / f"fresh{i}" for i in range(self.fresh_learners)
+        ]
 
 
 def _picklable(obj) -> bool:
