@@ -1323,6 +1323,35 @@ def test_the_demonstration_resets_of_a_recipe_reach_its_sources_not_its_transfer
     assert "-demo" not in str(oracle.folder)  # the preset's oracle serves
 
 
+def test_a_tagged_table_reports_its_own_rewards_check_not_the_untagged_one(tmp_path):
+    """A stage of the same name in the untagged folder checked another recipe's reward."""
+    from types import SimpleNamespace
+
+    runner = load_runner()
+    suite = runner.SUITES["smoke"]
+    base, own = tmp_path / "base", tmp_path / "own"
+    base.mkdir(), own.mkdir()
+
+    def write(folder, method, source, mean):
+        record = {"result": {"evaluation": {"mean": mean}}}
+        name = runner.retrain_stage_name(method, source, 0)
+        (folder / f"{name}.json").write_text(json.dumps(record))
+
+    for source in suite.sources:
+        write(base, "TraIRL", source, 10.0)  # the untagged recipe's reward
+        write(base, "oracle", source, 100.0)  # the oracle's check serves every tag
+    stages = [
+        SimpleNamespace(name="transfer-oracle-x-seed0", folder=base),
+        SimpleNamespace(name="transfer-trairl-x-seed0", folder=own),
+    ]
+    assert runner.retrain_results(suite, 1, ("TraIRL",), stages) == {}
+    for source in suite.sources:
+        write(own, "TraIRL", source, 50.0)
+    cells = runner.retrain_results(suite, 1, ("TraIRL",), stages)["TraIRL"]
+    assert {c["per_seed"][0] for c in cells.values()} == {50.0}
+    assert {c["over_oracle_per_seed"][0] for c in cells.values()} == {0.5}
+
+
 def test_the_retrain_check_retrains_each_reward_in_its_sources_against_their_oracles(
     smoke_run, tmp_path
 ):

@@ -81,7 +81,7 @@ from .plan import (
     transfer_stage_name,
 )
 from .suites import SUITES, Suite
-from .summary import expert_scaled, reward_pearson, source_report, summarize
+from .summary import expert_scaled, retrain_results, reward_pearson, source_report, summarize
 
 __all__ = [
     "CLAIM_POLL_S",
@@ -106,6 +106,7 @@ __all__ = [
     "oracle_settings",
     "parse_set",
     "plan",
+    "retrain_results",
     "retrain_stage_name",
     "reward_pearson",
     "run_stages",

@@ -171,10 +171,23 @@ def retrain_results(suite: Suite, seeds: int | dict, methods, stages: list[Stage
     source, per source the fresh learner's true return per seed, its oracle's, their
     ratio and its IQM and CI. A row whose seed 0 has not finished has none."""
     folders = list(dict.fromkeys(s.folder for s in stages))
+    # A row's check is in the folder of the row's transfers (the tag's, where the
+    # invocation has one): another folder's stage of that name checked another recipe's
+    # reward. The oracle's check may be shared with the untagged folder.
+    own = {
+        method: [
+            s.folder
+            for s in stages
+            if s.name.startswith(
+                (f"retrain-{stage_slug(method)}-", f"transfer-{stage_slug(method)}-")
+            )
+        ]
+        for method in methods
+    }
 
     @functools.cache
-    def record(name: str) -> dict | None:
-        for folder in folders:
+    def record(name: str, method: str = "oracle") -> dict | None:
+        for folder in folders if method == "oracle" else own[method][:1]:
             path = folder / f"{name}.json"
             if path.exists():
                 return json.loads(path.read_text())["result"]
@@ -185,7 +198,7 @@ def retrain_results(suite: Suite, seeds: int | dict, methods, stages: list[Stage
         # The seeds 0, 1, ... whose check has finished in every source (up to the row's).
         n = 0
         while n < seed_count(seeds, method) and all(
-            record(retrain_stage_name(m, source, n)) is not None
+            record(retrain_stage_name(m, source, n), m) is not None
             for source in suite.sources
             for m in (method, "oracle")
         ):
@@ -195,7 +208,7 @@ def retrain_results(suite: Suite, seeds: int | dict, methods, stages: list[Stage
         cells = {}
         for source in suite.sources:
             returns = [
-                record(retrain_stage_name(method, source, k))["evaluation"]["mean"]
+                record(retrain_stage_name(method, source, k), method)["evaluation"]["mean"]
                 for k in range(n)
             ]
             references = [
