@@ -477,6 +477,7 @@ def test_fresh_learners_train_beside_the_sources_and_start_afresh(tmp_path):
     first = list(trainer.learners)
     assert len(first) == 4 and trainer.fresh_learners == 2
     assert [lrn.seed for lrn in first[2:]] == [500, 501]
+    assert trainer.learners.labels[2] == f"the fresh learner beside source 0 ({REAR})"
     trainer.train(progress=False, stop_after=2)  # after iteration 2: the fresh ones start over
     assert trainer.learners[0] is first[0] and trainer.learners[1] is first[1]
     assert all(trainer.learners[k] is not first[k] for k in (2, 3))

@@ -253,6 +253,7 @@ class IRLLoop:
             seed=1000 * self.seed + 500 + i + 10 * generation,
             reward_fn=self.learner_reward(i),
             log_dir=self.run_dir / "learners" / f"fresh{i}",
+            label=f"the fresh learner beside source {i} ({s.env_id})",
         )
 
     @property

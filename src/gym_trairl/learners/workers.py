@@ -59,6 +59,7 @@ class LearnerSpec:
         log_dir: where its SB3 logs and Monitor file go (on the machine that runs it).
         reset_states: expert states for ``learner_demo_reset`` (else ``None``).
         clone: ``(states, actions, steps)`` of ``learner_bc_steps`` (else ``None``).
+        label: how messages name it (default: ``source i (its env ID)``).
     """
 
     source: str
@@ -69,6 +70,7 @@ class LearnerSpec:
     log_dir: Path | None = None
     reset_states: np.ndarray | None = None
     clone: tuple[np.ndarray, np.ndarray, int] | None = None
+    label: str | None = None
 
 
 def build_learner(spec: LearnerSpec):
@@ -204,6 +206,7 @@ class LearnerGroup:
 
     def __init__(self, specs: list[LearnerSpec]):
         self.sources = [s.source for s in specs]
+        self.labels = [s.label or f"source {i} ({s.source})" for i, s in enumerate(specs)]
 
     def __len__(self) -> int:
         return len(self.sources)
@@ -389,7 +392,7 @@ class _WorkerGroup(LearnerGroup):
         self._exchange("load", [[_read_files(p)] for p in prefixes])
 
     def _died(self, host: int, how: str) -> LearnerWorkerDied:
-        mine = [f"source {i} ({s})" for i, s in enumerate(self.sources) if self._host_of(i) == host]
+        mine = [label for i, label in enumerate(self.labels) if self._host_of(i) == host]
         self.close()
         hint = ""
         if not self._started:
