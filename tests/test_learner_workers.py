@@ -109,6 +109,7 @@ def test_in_process_learners_draw_from_their_own_generators():
     try:
         group.call("collect_iteration")
         group.call("update")  # PPO shuffles its minibatches with numpy's global generator
+        assert group.call("env_steps", [()]) == [SMOKE.learner_steps_per_iteration]  # the first
     finally:
         group.close()
     # The training's own numbers are untouched by the learners'.
@@ -139,6 +140,7 @@ def test_an_error_in_one_worker_leaves_the_others_answers_in_order():
         with pytest.raises(ValueError, match="clone_behaviour: states"):
             group.call("clone_behaviour", [(np.zeros((4, 17)), np.zeros((4, 6)), 1), (bad, bad, 1)])
         assert group.call("env_steps") == [0, 0]  # no stale answer left behind
+        assert group.call("env_steps", [()]) == [0]  # args for the first learner only
     finally:
         group.close()
 

@@ -26,7 +26,7 @@ import shutil
 import time
 from collections import deque
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import gymnasium as gym
@@ -244,16 +244,17 @@ class IRLLoop:
     def _fresh_spec(self, i: int, generation: int = 0) -> LearnerSpec:
         """What builds the fresh learner beside source ``i``'s (``learner_fresh_every``):
         the source's task, config and reward, neither cloned nor reset to demonstration
-        states, with a seed of its own per ``generation``."""
-        s, cfg = self.sources[i], self.config
-        return LearnerSpec(
-            source=s.env_id,
-            env=s.env,
-            config=cfg.replace(learner_demo_reset=0.0, learner_bc_steps=0),
+        states, with a seed of its own per ``generation``: the source learner's spec
+        (:meth:`_learner_spec`) with these changes."""
+        env_id = self.sources[i].env_id
+        return replace(
+            self._learner_spec(i),
+            config=self.config.replace(learner_demo_reset=0.0, learner_bc_steps=0),
             seed=1000 * self.seed + 500 + i + 10 * generation,
-            reward_fn=self.learner_reward(i),
             log_dir=self.run_dir / "learners" / f"fresh{i}",
-            label=f"the fresh learner beside source {i} ({s.env_id})",
+            reset_states=None,
+            clone=None,
+            label=f"the fresh learner beside source {i} ({env_id})",
         )
 
     @property
@@ -453,10 +454,9 @@ class IRLLoop:
             return {}
         started = time.monotonic()
         seed = self.KEEP_BEST_SEED_OFFSET + self.seed
-        rated = self.learners.call(
-            "evaluate", [(self.KEEP_BEST_EPISODES, seed)] * len(self.learners)
+        rated = self.learners.call(  # the sources' learners; any fresh ones are not rated
+            "evaluate", [(self.KEEP_BEST_EPISODES, seed)] * len(self.sources)
         )
-        rated = rated[: len(self.sources)]  # the fresh learners are not rated
         score = round(float(np.mean([r["mean"] for r in rated])), 2)
         if not self.reward_ratings or score >= max(r["rating"] for r in self.reward_ratings):
             self.kept_reward = self.export()

@@ -218,8 +218,10 @@ class LearnerGroup:
         raise NotImplementedError
 
     def call(self, name: str, args: list[tuple] | None = None) -> list:
-        """``learner.name(*args[i])`` on every learner ``i`` (no arguments when ``args`` is
-        None), side by side where the learners run apart; the results in source order."""
+        """``learner.name(*args[i])`` on learner ``i`` for each of ``args``: the first
+        ``len(args)`` learners (a training's source learners come before any fresh ones);
+        every learner with no arguments when ``args`` is None. Side by side where the
+        learners run apart; the results in learner order."""
         raise NotImplementedError
 
     def replace(self, i: int, spec: LearnerSpec) -> None:
